@@ -1,0 +1,273 @@
+//! The paper's trajectory-tracking controllers (SPEC §2): a PID and a Mamdani Fuzzy-PID that
+//! retunes the same PID's gains every tick.
+//!
+//! Pure: no I/O, no clock. The in-process simulation and the `asv-controller` process call the
+//! same [`Controller::step`]. The dynamic state is a plain [`PidState`] so that a new controller
+//! instance can take it over (hot-swap) and continue without a bump.
+
+pub mod fuzzy;
+pub mod pid;
+
+pub use fuzzy::{FuzzyConfig, RuleBases, RuleTable, Term};
+pub use pid::{Command, Gains, Pid, PidConfig, PidState};
+
+use serde::{Deserialize, Serialize};
+use std::f64::consts::{PI, TAU};
+use std::fmt;
+
+/// The three controlled axes, in the order of every `[f64; 3]` here: x, y (earth frame), ψ.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Axis {
+    /// North position.
+    X = 0,
+    /// East position.
+    Y = 1,
+    /// Heading.
+    Psi = 2,
+}
+
+/// Axis indices, for loops over `[f64; 3]`.
+pub const AXES: [usize; 3] = [0, 1, 2];
+
+/// Smallest signed angle: wraps `a` (rad) into `[−π, π)`.
+#[inline]
+pub fn ssa(a: f64) -> f64 {
+    (a + PI).rem_euclid(TAU) - PI
+}
+
+/// Tracking error `e = η_ref − η` with the heading error wrapped by [`ssa`].
+#[inline]
+pub fn tracking_error(eta_ref: &[f64; 3], eta: &[f64; 3]) -> [f64; 3] {
+    [
+        eta_ref[0] - eta[0],
+        eta_ref[1] - eta[1],
+        ssa(eta_ref[2] - eta[2]),
+    ]
+}
+
+/// Which control law runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Hash)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerKind {
+    /// Fixed-gain PID (paper eq. 15).
+    Pid,
+    /// PID with gains retuned by the Mamdani scheduler (paper eq. 14).
+    FuzzyPid,
+}
+
+impl ControllerKind {
+    /// The name used on the command line, in scenario files and in `log.csv`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::Pid => "pid",
+            ControllerKind::FuzzyPid => "fuzzy-pid",
+        }
+    }
+
+    /// Parses [`ControllerKind::name`].
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "pid" => Some(ControllerKind::Pid),
+            "fuzzy-pid" => Some(ControllerKind::FuzzyPid),
+            _ => None,
+        }
+    }
+}
+
+impl fmt::Display for ControllerKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Everything both controllers are built from (one scenario file holds it all).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerConfig {
+    /// Sampling time, saturation and derivative filter.
+    pub pid: PidConfig,
+    /// Nominal gains `K₀` (Table 7): the PID's gains and the Fuzzy-PID's baseline.
+    pub gains: Gains,
+    /// The Fuzzy-PID scheduler.
+    pub fuzzy: FuzzyConfig,
+}
+
+/// A controller instance: kind, law and state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Controller {
+    kind: ControllerKind,
+    pid: Pid,
+    gains: Gains,
+    fuzzy: FuzzyConfig,
+}
+
+impl Controller {
+    /// A controller of `kind` at rest.
+    pub fn new(kind: ControllerKind, config: &ControllerConfig) -> Self {
+        Self {
+            kind,
+            pid: Pid::new(config.pid),
+            gains: config.gains,
+            fuzzy: config.fuzzy,
+        }
+    }
+
+    /// Its kind.
+    pub fn kind(&self) -> ControllerKind {
+        self.kind
+    }
+
+    /// The hand-over state after the last step.
+    pub fn state(&self) -> &PidState {
+        self.pid.state()
+    }
+
+    /// Continues from another instance's hand-over state (bumpless transfer).
+    pub fn restore(&mut self, state: PidState) {
+        self.pid.restore(state);
+    }
+
+    /// The gains this controller uses for error `e` and filtered rate `de`:
+    /// `K₀` for PID, `max(0, K₀ + G·y)` per axis and gain for Fuzzy-PID.
+    pub fn scheduled_gains(&self, e: &[f64; 3], de: &[f64; 3]) -> Gains {
+        match self.kind {
+            ControllerKind::Pid => self.gains,
+            ControllerKind::FuzzyPid => {
+                let f = &self.fuzzy;
+                let k0 = &self.gains;
+                let mut g = Gains::default();
+                for i in AXES {
+                    let e_n = e[i] / f.error_scale[i];
+                    let de_n = de[i] / f.error_rate_scale[i];
+                    let y_p = fuzzy::infer(&f.rules.kp, e_n, de_n);
+                    let y_i = fuzzy::infer(&f.rules.ki, e_n, de_n);
+                    let y_d = fuzzy::infer(&f.rules.kd, e_n, de_n);
+                    g.kp[i] = (k0.kp[i] + f.kp_scale[i] * y_p).max(0.0);
+                    g.ki[i] = (k0.ki[i] + f.ki_scale[i] * y_i).max(0.0);
+                    g.kd[i] = (k0.kd[i] + f.kd_scale[i] * y_d).max(0.0);
+                }
+                g
+            }
+        }
+    }
+
+    /// One tick: the command for reference `eta_ref` and measured pose `eta` (m, m, rad).
+    #[inline]
+    pub fn step(&mut self, eta_ref: &[f64; 3], eta: &[f64; 3]) -> Command {
+        let e = tracking_error(eta_ref, eta);
+        let de = self.pid.update_derivative(&e);
+        let gains = self.scheduled_gains(&e, &de);
+        let tau = self.pid.step(&e, &de, eta[2], &gains);
+        Command {
+            tau,
+            gains,
+            error: e,
+            error_rate: de,
+        }
+    }
+
+    /// Starts this (fresh) instance so that its first command equals `tau_applied`, the command
+    /// last applied to the vessel: the integrators are back-calculated for the current error.
+    /// Used when the previous instance died without handing over its state.
+    pub fn start_bumpless(&mut self, eta_ref: &[f64; 3], eta: &[f64; 3], tau_applied: &[f64; 3]) {
+        let e = tracking_error(eta_ref, eta);
+        let de = [0.0; 3];
+        let gains = self.scheduled_gains(&e, &de);
+        self.pid
+            .back_calculate(&e, &de, eta[2], &gains, tau_applied);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config() -> ControllerConfig {
+        ControllerConfig {
+            pid: PidConfig {
+                dt: 0.01,
+                tau_max: [20.0, 20.0, 5.0],
+                derivative_bandwidth: 20.0,
+            },
+            gains: Gains {
+                kp: [100.0, 100.0, 1.0],
+                ki: [0.0, 0.0, 1.0],
+                kd: [100.0, 100.0, 1.0],
+            },
+            fuzzy: FuzzyConfig {
+                error_scale: [1.0, 1.0, 0.5],
+                error_rate_scale: [0.5, 0.5, 0.5],
+                kp_scale: [200.0, 200.0, 3.0],
+                ki_scale: [5.0, 5.0, 3.0],
+                kd_scale: [200.0, 200.0, 3.0],
+                rules: RuleBases::default(),
+            },
+        }
+    }
+
+    #[test]
+    fn ssa_wraps_into_half_open_interval() {
+        assert_eq!(ssa(PI), -PI);
+        assert_eq!(ssa(-PI), -PI);
+        assert!((ssa(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+        assert!((ssa(-7.0) - (-7.0 + TAU)).abs() < 1e-12);
+        for i in -1000..1000 {
+            let a = ssa(i as f64 * 0.0377);
+            assert!((-PI..PI).contains(&a));
+        }
+    }
+
+    #[test]
+    fn fuzzy_gains_are_never_negative() {
+        // Scales larger than K₀ so that K₀ + G·y would go negative without the max(0, ·).
+        let c = Controller::new(ControllerKind::FuzzyPid, &config());
+        let mut saw_zero = false;
+        for i in 0..=20 {
+            for j in 0..=20 {
+                let e = [-2.0 + 0.2 * i as f64; 3];
+                let de = [-2.0 + 0.2 * j as f64; 3];
+                let g = c.scheduled_gains(&e, &de);
+                for v in g.as_log_order() {
+                    assert!(v >= 0.0 && v.is_finite(), "{g:?}");
+                    saw_zero |= v == 0.0;
+                }
+            }
+        }
+        assert!(saw_zero, "the clamp at zero was exercised");
+    }
+
+    #[test]
+    fn pid_reports_its_nominal_gains_and_fuzzy_retunes_them() {
+        let cfg = config();
+        let mut pid = Controller::new(ControllerKind::Pid, &cfg);
+        let mut fz = Controller::new(ControllerKind::FuzzyPid, &cfg);
+        let (r, x) = ([0.5, -0.3, 0.2], [0.0; 3]);
+        assert_eq!(pid.step(&r, &x).gains, cfg.gains);
+        assert_ne!(fz.step(&r, &x).gains, cfg.gains);
+    }
+
+    #[test]
+    fn handover_continues_bumplessly() {
+        let cfg = config();
+        let mut a = Controller::new(ControllerKind::Pid, &cfg);
+        let mut b = Controller::new(ControllerKind::Pid, &cfg);
+        let x = [0.0; 3];
+        for k in 0..50 {
+            a.step(&[0.01 * k as f64, 0.0, 0.001 * k as f64], &x);
+        }
+        b.restore(*a.state());
+        let r = [0.5, 0.0, 0.05];
+        assert_eq!(a.step(&r, &x), b.step(&r, &x));
+    }
+
+    #[test]
+    fn bumpless_start_matches_the_last_applied_command() {
+        let cfg = config();
+        let mut c = Controller::new(ControllerKind::Pid, &cfg);
+        let (r, x) = ([0.01, -0.02, 0.3], [0.0, 0.0, 0.1]);
+        let last = [1.5, -0.5, 0.8];
+        c.start_bumpless(&r, &x, &last);
+        let cmd = c.step(&r, &x);
+        // x and y have K_i = 0 in the paper's circular gains, so only ψ can be matched exactly.
+        assert!((cmd.tau[2] - last[2]).abs() < 1e-12, "{:?}", cmd.tau);
+    }
+}

@@ -1,0 +1,8 @@
+//! The ASV loop's supervisor library: scenario files, the in-process simulation, the log format
+//! and the metrics. The binaries in `src/bin` and `src/main.rs` are thin layers over it.
+
+pub mod metrics;
+pub mod output;
+pub mod record;
+pub mod scenario;
+pub mod sim;

@@ -1,0 +1,128 @@
+//! `asv`: the user's entry point to the ASV loop.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use asv::metrics;
+use asv::output::{self, BadInput};
+use asv::scenario::Scenario;
+use asv::sim::{simulate, SimOptions};
+use asv_controller::ControllerKind;
+use clap::{Parser, Subcommand, ValueEnum};
+
+/// Real-time ASV trajectory tracking: the paper's vessel, PID and Fuzzy-PID controllers.
+#[derive(Debug, Parser)]
+#[command(name = "asv", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// Controller kinds as the command line names them.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum KindArg {
+    /// Fixed-gain PID (paper eq. 15).
+    Pid,
+    /// PID with Mamdani gain scheduling (paper eq. 14).
+    FuzzyPid,
+}
+
+impl From<KindArg> for ControllerKind {
+    fn from(k: KindArg) -> Self {
+        match k {
+            KindArg::Pid => ControllerKind::Pid,
+            KindArg::FuzzyPid => ControllerKind::FuzzyPid,
+        }
+    }
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the whole loop in one process and write log.csv and metrics.json.
+    Simulate {
+        /// Scenario file (TOML), e.g. config/circular.toml.
+        scenario: PathBuf,
+        /// Controller to run (default: the scenario's `controller.default`).
+        #[arg(long, value_enum)]
+        controller: Option<KindArg>,
+        /// Run length in seconds (default: the scenario's `simulation.duration`).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Output folder (default: a new folder under runs/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Do not print the metrics table.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    init_tracing();
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            if let Some(bad) = e.downcast_ref::<BadInput>() {
+                eprintln!("error: {bad}");
+                ExitCode::from(2)
+            } else {
+                eprintln!("error: {e:#}");
+                ExitCode::from(1)
+            }
+        }
+    }
+}
+
+fn init_tracing() {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+}
+
+fn dispatch(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Simulate {
+            scenario,
+            controller,
+            duration,
+            out,
+            quiet,
+        } => cmd_simulate(&scenario, controller.map(Into::into), duration, out, quiet),
+    }
+}
+
+/// Loads a scenario, applying `--duration`; any refusal is bad input (exit 2).
+fn load_scenario(path: &Path, duration: Option<f64>) -> Result<Scenario> {
+    let s = Scenario::load(path).map_err(BadInput::from)?;
+    match duration {
+        Some(d) => Ok(s.with_duration(d).map_err(BadInput::from)?),
+        None => Ok(s),
+    }
+}
+
+fn cmd_simulate(
+    path: &Path,
+    controller: Option<ControllerKind>,
+    duration: Option<f64>,
+    out: Option<PathBuf>,
+    quiet: bool,
+) -> Result<()> {
+    let scenario = load_scenario(path, duration)?;
+    let kind = controller.unwrap_or(scenario.default_controller);
+    tracing::info!(scenario = %scenario.name, controller = %kind, ticks = scenario.ticks(), "simulating in process");
+    let records = simulate(&scenario, &SimOptions { controller: kind });
+    let dir = output::prepare_dir(out, &scenario.name, kind)?;
+    output::write_log_file(&dir, &records)?;
+    let m = metrics::compute(&scenario.name, kind.name(), &records, scenario.dt);
+    output::write_json(&dir.join("metrics.json"), &m).context("writing metrics.json")?;
+    if !quiet {
+        print!("{}", metrics::table(&m));
+        println!("wrote {}", dir.display());
+    }
+    Ok(())
+}

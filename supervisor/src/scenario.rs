@@ -1,0 +1,434 @@
+//! Scenario files (TOML): the vessel, the initial state, the reference, both controllers and the
+//! run's timing, validated completely before anything starts.
+//!
+//! Every refusal is one [`ScenarioError`] that names the file, the key and the reason, printed as
+//! `file: key: reason`, so a user can fix the file without reading code.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use asv_controller::{Controller, ControllerConfig, ControllerKind, FuzzyConfig, Gains, PidConfig};
+use asv_plant::{DisturbanceSpec, Plant, PlantOptions, VesselModel, VesselParams, VesselState};
+use asv_reference::{Reference, Trajectory};
+use serde::Deserialize;
+
+/// A scenario that was refused: which file, which key, and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub struct ScenarioError {
+    /// The file as the user named it.
+    pub file: PathBuf,
+    /// Dotted key path (`vessel.added_mass.x_udot`), or `line L, column C` for syntax errors.
+    pub key: String,
+    /// What is wrong, in words.
+    pub reason: String,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}: {}", self.file.display(), self.key, self.reason)
+    }
+}
+
+/// What happens on a missed command deadline in realtime mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Failsafe {
+    /// Keep applying the last accepted command.
+    #[default]
+    Hold,
+    /// Apply zero force and moment.
+    Zero,
+}
+
+/// The `[simulation]` table.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SimulationFile {
+    dt: f64,
+    duration: f64,
+    #[serde(default = "one")]
+    substeps: u32,
+}
+
+fn one() -> u32 {
+    1
+}
+
+/// The `[initial]` table.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct InitialFile {
+    eta: [f64; 3],
+    nu: [f64; 3],
+}
+
+/// The `[controller]` table.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ControllerFile {
+    default: ControllerKind,
+    tau_max: [f64; 3],
+    derivative_bandwidth: f64,
+    gains: Gains,
+    fuzzy: FuzzyConfig,
+}
+
+/// The `[realtime]` table (multi-process runs only; defaults are the SPEC's).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RealtimeFile {
+    #[serde(default = "default_deadline_fraction")]
+    command_deadline: f64,
+    #[serde(default)]
+    failsafe: Failsafe,
+}
+
+fn default_deadline_fraction() -> f64 {
+    0.8
+}
+
+impl Default for RealtimeFile {
+    fn default() -> Self {
+        Self {
+            command_deadline: default_deadline_fraction(),
+            failsafe: Failsafe::Hold,
+        }
+    }
+}
+
+/// The whole file, as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    name: String,
+    #[serde(default)]
+    description: String,
+    simulation: SimulationFile,
+    vessel: VesselParams,
+    initial: InitialFile,
+    #[serde(default)]
+    disturbance: DisturbanceSpec,
+    reference: Trajectory,
+    controller: ControllerFile,
+    #[serde(default)]
+    realtime: RealtimeFile,
+}
+
+/// Realtime settings of a multi-process run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RealtimeSettings {
+    /// The plant waits for `cmd_k` until this fraction of the tick period after `t_k`.
+    pub command_deadline: f64,
+    /// What the plant applies when the deadline passes.
+    pub failsafe: Failsafe,
+}
+
+/// A validated scenario: every number finite and in range, the model physical.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// Scenario name (used in output folder names and `metrics.json`).
+    pub name: String,
+    /// Free text from the file.
+    pub description: String,
+    /// The file it came from.
+    pub source: PathBuf,
+    /// Tick period `T_s` in s.
+    pub dt: f64,
+    /// Run length in s.
+    pub duration: f64,
+    /// RK4 sub-steps per tick.
+    pub substeps: u32,
+    /// The vessel.
+    pub vessel: VesselParams,
+    /// State at tick 0.
+    pub initial: VesselState,
+    /// Environmental disturbance.
+    pub disturbance: DisturbanceSpec,
+    /// The reference path.
+    pub trajectory: Trajectory,
+    /// The controller `--controller` selects when not given.
+    pub default_controller: ControllerKind,
+    /// Both controllers' settings.
+    pub controller: ControllerConfig,
+    /// Realtime settings for `asv run`.
+    pub realtime: RealtimeSettings,
+    model: VesselModel,
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+            file: path.to_path_buf(),
+            key: "(file)".into(),
+            reason: format!("cannot read: {e}"),
+        })?;
+        Self::parse(path, &text)
+    }
+
+    /// Parses and validates scenario text; `path` is only used in messages.
+    pub fn parse(path: &Path, text: &str) -> Result<Scenario, ScenarioError> {
+        let err = |key: &str, reason: String| ScenarioError {
+            file: path.to_path_buf(),
+            key: key.to_string(),
+            reason,
+        };
+        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            let key = match e.span() {
+                Some(span) => {
+                    let (line, col) = line_col(text, span.start);
+                    format!("line {line}, column {col}")
+                }
+                None => "(syntax)".into(),
+            };
+            err(&key, format!("TOML syntax error: {}", e.message().trim()))
+        })?;
+        if let Some((key, value)) = first_non_finite(&toml::Value::Table(table.clone()), "") {
+            return Err(err(&key, format!("must be a finite number, got {value}")));
+        }
+        let file: ScenarioFile = serde_path_to_error::deserialize(toml::Value::Table(table))
+            .map_err(|e| {
+                let mut key = e.path().to_string();
+                let msg = e.inner().message().to_string();
+                // serde reports a missing field at its parent table: name the field itself.
+                if let Some(field) = msg
+                    .strip_prefix("missing field `")
+                    .and_then(|r| r.strip_suffix('`'))
+                {
+                    key = if key == "." || key.is_empty() {
+                        field.to_string()
+                    } else {
+                        format!("{key}.{field}")
+                    };
+                    return err(&key, "missing".into());
+                }
+                if key == "." {
+                    key = "(top level)".into();
+                }
+                err(&key, msg)
+            })?;
+        Self::validate(path, file)
+    }
+
+    fn validate(path: &Path, f: ScenarioFile) -> Result<Scenario, ScenarioError> {
+        let err = |key: &str, reason: String| ScenarioError {
+            file: path.to_path_buf(),
+            key: key.to_string(),
+            reason,
+        };
+        let positive = |key: &str, v: f64| {
+            if v > 0.0 {
+                Ok(())
+            } else {
+                Err(err(key, format!("must be positive, got {v}")))
+            }
+        };
+        let non_negative = |key: &str, v: &[f64]| {
+            for (i, x) in v.iter().enumerate() {
+                if *x < 0.0 {
+                    return Err(err(
+                        &format!("{key}[{i}]"),
+                        format!("must not be negative, got {x}"),
+                    ));
+                }
+            }
+            Ok(())
+        };
+        let all_positive = |key: &str, v: &[f64]| {
+            for (i, x) in v.iter().enumerate() {
+                if *x <= 0.0 {
+                    return Err(err(
+                        &format!("{key}[{i}]"),
+                        format!("must be positive, got {x}"),
+                    ));
+                }
+            }
+            Ok(())
+        };
+        if f.name.trim().is_empty() {
+            return Err(err("name", "must not be empty".into()));
+        }
+        if !f
+            .name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err(err(
+                "name",
+                "may only contain ASCII letters, digits, '-' and '_' (it names output folders)"
+                    .into(),
+            ));
+        }
+        positive("simulation.dt", f.simulation.dt)?;
+        positive("simulation.duration", f.simulation.duration)?;
+        if f.simulation.duration < f.simulation.dt {
+            return Err(err(
+                "simulation.duration",
+                format!("must be at least one tick (dt = {})", f.simulation.dt),
+            ));
+        }
+        if f.simulation.substeps == 0 {
+            return Err(err("simulation.substeps", "must be at least 1".into()));
+        }
+        positive("vessel.m", f.vessel.m)?;
+        positive("vessel.iz", f.vessel.iz)?;
+        let model =
+            VesselModel::new(f.vessel).map_err(|e| err("vessel.added_mass", e.to_string()))?;
+        match f.disturbance {
+            DisturbanceSpec::GaussMarkov {
+                time_constant,
+                sigma,
+                ..
+            } => {
+                all_positive("disturbance.time_constant", &time_constant)?;
+                non_negative("disturbance.sigma", &sigma)?;
+            }
+            DisturbanceSpec::Sinusoid { frequency, .. } => {
+                non_negative("disturbance.frequency", &frequency)?;
+            }
+            DisturbanceSpec::None | DisturbanceSpec::Constant { .. } => {}
+        }
+        match f.reference {
+            Trajectory::Circle { radius, omega, .. } => {
+                positive("reference.radius", radius)?;
+                if omega == 0.0 {
+                    return Err(err("reference.omega", "must not be zero".into()));
+                }
+            }
+            Trajectory::Lemniscate { a, omega, .. } => {
+                positive("reference.a", a)?;
+                if omega == 0.0 {
+                    return Err(err("reference.omega", "must not be zero".into()));
+                }
+            }
+        }
+        let c = &f.controller;
+        all_positive("controller.tau_max", &c.tau_max)?;
+        positive("controller.derivative_bandwidth", c.derivative_bandwidth)?;
+        non_negative("controller.gains.kp", &c.gains.kp)?;
+        non_negative("controller.gains.ki", &c.gains.ki)?;
+        non_negative("controller.gains.kd", &c.gains.kd)?;
+        all_positive("controller.fuzzy.error_scale", &c.fuzzy.error_scale)?;
+        all_positive(
+            "controller.fuzzy.error_rate_scale",
+            &c.fuzzy.error_rate_scale,
+        )?;
+        non_negative("controller.fuzzy.kp_scale", &c.fuzzy.kp_scale)?;
+        non_negative("controller.fuzzy.ki_scale", &c.fuzzy.ki_scale)?;
+        non_negative("controller.fuzzy.kd_scale", &c.fuzzy.kd_scale)?;
+        let rt = &f.realtime;
+        if !(rt.command_deadline > 0.0 && rt.command_deadline < 1.0) {
+            return Err(err(
+                "realtime.command_deadline",
+                format!(
+                    "must be a fraction of the tick strictly between 0 and 1, got {}",
+                    rt.command_deadline
+                ),
+            ));
+        }
+        Ok(Scenario {
+            name: f.name,
+            description: f.description,
+            source: path.to_path_buf(),
+            dt: f.simulation.dt,
+            duration: f.simulation.duration,
+            substeps: f.simulation.substeps,
+            vessel: f.vessel,
+            initial: VesselState::new(f.initial.eta, f.initial.nu),
+            disturbance: f.disturbance,
+            trajectory: f.reference,
+            default_controller: c.default,
+            controller: ControllerConfig {
+                pid: PidConfig {
+                    dt: f.simulation.dt,
+                    tau_max: c.tau_max,
+                    derivative_bandwidth: c.derivative_bandwidth,
+                },
+                gains: c.gains,
+                fuzzy: c.fuzzy,
+            },
+            realtime: RealtimeSettings {
+                command_deadline: rt.command_deadline,
+                failsafe: rt.failsafe,
+            },
+            model,
+        })
+    }
+
+    /// Overrides the run length (`--duration`), validated like the file's value.
+    pub fn with_duration(mut self, duration: f64) -> Result<Scenario, ScenarioError> {
+        if !(duration.is_finite() && duration >= self.dt) {
+            return Err(ScenarioError {
+                file: self.source.clone(),
+                key: "--duration".into(),
+                reason: format!(
+                    "must be a finite number of seconds of at least one tick ({} s), got {duration}",
+                    self.dt
+                ),
+            });
+        }
+        self.duration = duration;
+        Ok(self)
+    }
+
+    /// Number of ticks in the run: `round(duration / dt)`.
+    pub fn ticks(&self) -> u64 {
+        (self.duration / self.dt).round() as u64
+    }
+
+    /// Time of tick `k` in s. Computed as `k·dt` everywhere, so every process agrees bit for bit.
+    pub fn time_of(&self, k: u64) -> f64 {
+        k as f64 * self.dt
+    }
+
+    /// A plant at tick 0.
+    pub fn plant(&self) -> Plant {
+        Plant::new(
+            self.model.clone(),
+            self.initial,
+            self.disturbance,
+            PlantOptions {
+                dt: self.dt,
+                substeps: self.substeps,
+            },
+        )
+    }
+
+    /// The reference generator.
+    pub fn reference(&self) -> Reference {
+        Reference::new(self.trajectory)
+    }
+
+    /// A fresh controller of `kind`.
+    pub fn controller(&self, kind: ControllerKind) -> Controller {
+        Controller::new(kind, &self.controller)
+    }
+}
+
+/// 1-based line and column of byte offset `pos`.
+fn line_col(text: &str, pos: usize) -> (usize, usize) {
+    let before = &text[..pos.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}
+
+/// The first NaN or infinite float in a TOML tree, with its dotted path.
+fn first_non_finite(v: &toml::Value, path: &str) -> Option<(String, f64)> {
+    match v {
+        toml::Value::Float(x) if !x.is_finite() => Some((path.to_string(), *x)),
+        toml::Value::Table(t) => t.iter().find_map(|(k, v)| {
+            let p = if path.is_empty() {
+                k.clone()
+            } else {
+                format!("{path}.{k}")
+            };
+            first_non_finite(v, &p)
+        }),
+        toml::Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .find_map(|(i, v)| first_non_finite(v, &format!("{path}[{i}]"))),
+        _ => None,
+    }
+}

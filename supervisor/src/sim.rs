@@ -1,0 +1,49 @@
+//! The whole loop in one process, from the same libraries the processes use: the determinism
+//! reference every multi-process run is compared against byte for byte.
+
+use asv_controller::ControllerKind;
+
+use crate::record::{ControllerLabel, TickRecord};
+use crate::scenario::Scenario;
+
+/// Options of an in-process run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    /// Controller that starts the run (epoch 1).
+    pub controller: ControllerKind,
+}
+
+/// Runs the scenario in process and returns every tick's record.
+///
+/// Per tick `k`: the plant's state at `t_k`, the reference at `t_k = k·dt`, the controller's
+/// command `cmd_k`, then one RK4 step under `cmd_k`, exactly the order of SPEC §5.
+pub fn simulate(scenario: &Scenario, options: &SimOptions) -> Vec<TickRecord> {
+    let ticks = scenario.ticks();
+    let mut plant = scenario.plant();
+    let reference = scenario.reference();
+    let mut controller = scenario.controller(options.controller);
+    let label = ControllerLabel {
+        kind: options.controller,
+        epoch: 1,
+    };
+    let mut records = Vec::with_capacity(ticks as usize);
+    for k in 0..ticks {
+        let t = scenario.time_of(k);
+        let state = *plant.state();
+        let eta: [f64; 3] = state.eta.into();
+        let reference = reference.at(t);
+        let cmd = controller.step(&reference.eta, &eta);
+        records.push(TickRecord::new(
+            k,
+            t,
+            eta,
+            state.nu.into(),
+            reference.eta,
+            cmd.tau,
+            cmd.gains.as_log_order(),
+            label,
+        ));
+        plant.step(cmd.tau);
+    }
+    records
+}
