@@ -47,7 +47,7 @@ enum Command {
         #[arg(long, value_enum)]
         controller: Option<KindArg>,
         /// Run length in seconds (default: the scenario's `simulation.duration`).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         duration: Option<f64>,
         /// Output folder (default: a new folder under runs/).
         #[arg(long)]

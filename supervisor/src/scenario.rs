@@ -181,7 +181,8 @@ impl Scenario {
                 }
                 None => "(syntax)".into(),
             };
-            err(&key, format!("TOML syntax error: {}", e.message().trim()))
+            let message = e.message().trim().replace('\n', "; ");
+            err(&key, format!("TOML syntax error: {message}"))
         })?;
         if let Some((key, value)) = first_non_finite(&toml::Value::Table(table.clone()), "") {
             return Err(err(&key, format!("must be a finite number, got {value}")));
@@ -379,6 +380,11 @@ impl Scenario {
     /// Time of tick `k` in s. Computed as `k·dt` everywhere, so every process agrees bit for bit.
     pub fn time_of(&self, k: u64) -> f64 {
         k as f64 * self.dt
+    }
+
+    /// The vessel model (validated: `M` positive definite).
+    pub fn model(&self) -> &VesselModel {
+        &self.model
     }
 
     /// A plant at tick 0.

@@ -1,0 +1,68 @@
+//! Nothing in the tick path allocates: a counting global allocator watches thousands of PID and
+//! Fuzzy-PID steps (and a hand-over) and must see zero allocations.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use asv_controller::{
+    Controller, ControllerConfig, ControllerKind, FuzzyConfig, Gains, PidConfig, RuleBases,
+};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn controller_steps_do_not_allocate() {
+    let config = ControllerConfig {
+        pid: PidConfig {
+            dt: 0.01,
+            tau_max: [20.0, 20.0, 5.0],
+            derivative_bandwidth: 20.0,
+        },
+        gains: Gains {
+            kp: [100.0, 100.0, 1.0],
+            ki: [0.0, 0.0, 1.0],
+            kd: [100.0, 100.0, 1.0],
+        },
+        fuzzy: FuzzyConfig {
+            error_scale: [0.5; 3],
+            error_rate_scale: [0.5; 3],
+            kp_scale: [50.0, 50.0, 4.0],
+            ki_scale: [2.0; 3],
+            kd_scale: [50.0, 50.0, 2.0],
+            rules: RuleBases::default(),
+        },
+    };
+    let mut pid = Controller::new(ControllerKind::Pid, &config);
+    let mut fuzzy = Controller::new(ControllerKind::FuzzyPid, &config);
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let mut sum = 0.0;
+    for k in 0..5000 {
+        let t = k as f64 * 0.01;
+        let r = [t.sin(), t.cos(), 0.3 * t];
+        let x = [0.9 * t.sin(), 1.1 * t.cos(), 0.29 * t];
+        sum += pid.step(&r, &x).tau[0];
+        sum += fuzzy.step(&r, &x).tau[2];
+    }
+    fuzzy.restore(*pid.state());
+    sum += fuzzy.step(&[0.1; 3], &[0.0; 3]).tau[1];
+    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    assert!(sum.is_finite());
+    assert_eq!(after - before, 0, "allocations in the tick path");
+}
