@@ -2,7 +2,10 @@
 //! and the metrics. The binaries in `src/bin` and `src/main.rs` are thin layers over it.
 
 pub mod metrics;
+pub mod node;
 pub mod output;
 pub mod record;
 pub mod scenario;
 pub mod sim;
+pub mod tick;
+pub mod wire;

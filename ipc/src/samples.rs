@@ -1,0 +1,305 @@
+//! The payloads exchanged between the ASV processes.
+//!
+//! Every type is `#[repr(C)]`, `Copy`, holds only `u64`/`u32`/`f64` (arrays of them) and has
+//! a stable iceoryx2 type name, so that processes built from different crates agree on the
+//! layout. Changing any field (order, type, count) is a wire change: bump
+//! [`PAYLOAD_VERSION`](crate::PAYLOAD_VERSION), which every service carries as an attribute,
+//! so that a stale binary fails to open the service instead of misreading memory. The unit
+//! tests at the bottom pin sizes and alignments so such a change is visible in review.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Plant -> everyone: the vessel state at the start of tick `k` (before `cmd_k` acts).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("asv::StateSample")]
+pub struct StateSample {
+    /// Tick number, `t_k = k * dt`.
+    pub k: u64,
+    /// Pose `[x, y, psi]` in the earth frame (m, m, rad; `psi` unwrapped).
+    pub eta: [f64; 3],
+    /// Body velocities `[u, v, r]` (m/s, m/s, rad/s).
+    pub nu: [f64; 3],
+    /// CLOCK_MONOTONIC ns at which the plant woke up for this tick.
+    pub t_wake_ns: u64,
+    /// CLOCK_MONOTONIC ns just before this sample was published.
+    pub t_publish_ns: u64,
+    /// Bit set, see [`StateSample::FLAG_FINAL`].
+    pub flags: u32,
+}
+
+impl StateSample {
+    /// `flags` bit 0: this is the last tick of the run; peers finish and exit after it.
+    pub const FLAG_FINAL: u32 = 1;
+
+    /// Whether [`Self::FLAG_FINAL`] is set, so consumers need not repeat the bit test.
+    pub fn is_final(&self) -> bool {
+        self.flags & Self::FLAG_FINAL != 0
+    }
+}
+
+/// Reference generator -> controller/supervisor: `eta_ref(t_k)` and its analytic derivatives.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("asv::ReferenceSample")]
+pub struct ReferenceSample {
+    /// Tick number the reference is evaluated at.
+    pub k: u64,
+    /// `[x_r, y_r, psi_r]` (m, m, rad; `psi_r` unwrapped).
+    pub eta_ref: [f64; 3],
+    /// First time derivative of `eta_ref`.
+    pub eta_ref_dot: [f64; 3],
+    /// Second time derivative of `eta_ref`.
+    pub eta_ref_ddot: [f64; 3],
+    /// CLOCK_MONOTONIC ns just before publishing.
+    pub t_publish_ns: u64,
+}
+
+/// The controller's internal state, sent with every command so that a standby or restarted
+/// controller can take over bumplessly.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("asv::HandoverState")]
+pub struct HandoverState {
+    /// Integrator state per axis `[x, y, psi]`.
+    pub integral: [f64; 3],
+    /// Low-pass filtered error derivative per axis.
+    pub derivative_filtered: [f64; 3],
+    /// Error of the previous tick per axis (heading wrapped).
+    pub previous_error: [f64; 3],
+    /// 1 when `previous_error` is valid (0 before the first tick); u32 instead of bool for a
+    /// stable layout.
+    pub has_previous: u32,
+    /// Explicit padding so the struct has no uninitialised bytes; always 0.
+    pub _pad: u32,
+}
+
+/// Controller -> plant/supervisor: the command for tick `k`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("asv::CommandSample")]
+pub struct CommandSample {
+    /// Tick of the state/reference pair this command was computed from.
+    pub k: u64,
+    /// Epoch of the controller instance; the plant accepts only the active epoch.
+    pub epoch: u32,
+    /// Controller kind, [`CommandSample::KIND_PID`] or [`CommandSample::KIND_FUZZY_PID`].
+    pub kind: u32,
+    /// Generalised force `[tau_x, tau_y, tau_psi]` in the body frame (N, N, N m).
+    pub tau: [f64; 3],
+    /// Gains used for this command:
+    /// `[kp_x, ki_x, kd_x, kp_y, ki_y, kd_y, kp_psi, ki_psi, kd_psi]`.
+    pub gains: [f64; 9],
+    /// Controller state after computing this command, for bumpless hand-over.
+    pub handover: HandoverState,
+    /// CLOCK_MONOTONIC ns when the controller held both `state_k` and `ref_k`.
+    pub t_receive_ns: u64,
+    /// CLOCK_MONOTONIC ns just before publishing.
+    pub t_publish_ns: u64,
+}
+
+impl CommandSample {
+    /// `kind`: classical PID.
+    pub const KIND_PID: u32 = 0;
+    /// `kind`: Mamdani fuzzy-PID.
+    pub const KIND_FUZZY_PID: u32 = 1;
+}
+
+/// Plant -> supervisor: what the plant actually applied over tick `k`, for recording and timing.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("asv::AppliedSample")]
+pub struct AppliedSample {
+    /// Tick the command was applied over, `[t_k, t_{k+1})`.
+    pub k: u64,
+    /// Epoch of the command applied (the last accepted one when a failsafe holds it).
+    pub epoch: u32,
+    /// One of `STATUS_*`.
+    pub status: u32,
+    /// The force actually applied.
+    pub tau: [f64; 3],
+    /// CLOCK_MONOTONIC ns when the plant woke for tick `k`.
+    pub t_wake_ns: u64,
+    /// CLOCK_MONOTONIC ns when `state_k` was published.
+    pub t_state_publish_ns: u64,
+    /// CLOCK_MONOTONIC ns when the plant held `cmd_k` (0 when a failsafe was applied).
+    pub t_command_ns: u64,
+}
+
+impl AppliedSample {
+    /// `status`: the controller's `cmd_k` was applied.
+    pub const STATUS_APPLIED: u32 = 0;
+    /// `status`: failsafe, `cmd_k` missed its deadline.
+    pub const STATUS_FAILSAFE_DEADLINE_MISS: u32 = 1;
+    /// `status`: failsafe, `cmd_k` was rejected (non-finite or out of range).
+    pub const STATUS_FAILSAFE_REJECTED: u32 = 2;
+}
+
+/// Supervisor -> processes: run control. Build it with the constructors, which document
+/// which field carries what.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("asv::ControlSample")]
+pub struct ControlSample {
+    /// One of [`ControlSample::START`], [`ControlSample::STOP`],
+    /// [`ControlSample::ACTIVATE_EPOCH`].
+    pub kind: u32,
+    /// ACTIVATE_EPOCH: the epoch that becomes active; otherwise 0.
+    pub epoch: u32,
+    /// START: absolute CLOCK_MONOTONIC ns of tick 0. ACTIVATE_EPOCH: first tick of the new
+    /// epoch (same as `tick`). STOP: 0.
+    pub arg: u64,
+    /// START: first tick (0). STOP: last tick to run (`u64::MAX`: stop now).
+    /// ACTIVATE_EPOCH: first tick of the new epoch.
+    pub tick: u64,
+}
+
+impl ControlSample {
+    /// `kind`: start ticking; `arg` = t0 (CLOCK_MONOTONIC ns of tick 0).
+    pub const START: u32 = 1;
+    /// `kind`: stop after tick `tick`, then exit.
+    pub const STOP: u32 = 2;
+    /// `kind`: from tick `arg`/`tick` on, commands of epoch `epoch` are the active ones.
+    pub const ACTIVATE_EPOCH: u32 = 3;
+
+    /// START with tick 0 at absolute CLOCK_MONOTONIC `t0_ns`.
+    pub fn start(t0_ns: u64) -> Self {
+        Self {
+            kind: Self::START,
+            epoch: 0,
+            arg: t0_ns,
+            tick: 0,
+        }
+    }
+
+    /// STOP after `last_tick` (`u64::MAX`: as soon as possible).
+    pub fn stop(last_tick: u64) -> Self {
+        Self {
+            kind: Self::STOP,
+            epoch: 0,
+            arg: 0,
+            tick: last_tick,
+        }
+    }
+
+    /// ACTIVATE_EPOCH `epoch` from tick `from_tick` on (the swap tick).
+    pub fn activate_epoch(epoch: u32, from_tick: u64) -> Self {
+        Self {
+            kind: Self::ACTIVATE_EPOCH,
+            epoch,
+            arg: from_tick,
+            tick: from_tick,
+        }
+    }
+}
+
+/// Processes -> supervisor: "I am subscribed and ready" and, repeated, a heartbeat.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("asv::ReadySample")]
+pub struct ReadySample {
+    /// Who: [`ReadySample::PLANT`], [`ReadySample::CONTROLLER`] or [`ReadySample::REFERENCE`].
+    pub process: u32,
+    /// Controller epoch (0 for plant and reference).
+    pub epoch: u32,
+    /// OS process id, so the supervisor can match it to the child it spawned.
+    pub pid: u32,
+}
+
+impl ReadySample {
+    /// `process`: the plant.
+    pub const PLANT: u32 = 0;
+    /// `process`: a controller instance (see `epoch`).
+    pub const CONTROLLER: u32 = 1;
+    /// `process`: the reference generator.
+    pub const REFERENCE: u32 = 2;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::mem::{align_of, offset_of, size_of};
+
+    #[test]
+    fn sizes_and_alignment_are_pinned() {
+        assert_eq!(
+            (size_of::<StateSample>(), align_of::<StateSample>()),
+            (80, 8)
+        );
+        assert_eq!(offset_of!(StateSample, flags), 72);
+        assert_eq!(
+            (size_of::<ReferenceSample>(), align_of::<ReferenceSample>()),
+            (88, 8)
+        );
+        assert_eq!(
+            (size_of::<HandoverState>(), align_of::<HandoverState>()),
+            (80, 8)
+        );
+        assert_eq!(
+            (size_of::<CommandSample>(), align_of::<CommandSample>()),
+            (208, 8)
+        );
+        assert_eq!(offset_of!(CommandSample, tau), 16);
+        assert_eq!(offset_of!(CommandSample, gains), 40);
+        assert_eq!(offset_of!(CommandSample, handover), 112);
+        assert_eq!(offset_of!(CommandSample, t_publish_ns), 200);
+        assert_eq!(
+            (size_of::<AppliedSample>(), align_of::<AppliedSample>()),
+            (64, 8)
+        );
+        assert_eq!(
+            (size_of::<ControlSample>(), align_of::<ControlSample>()),
+            (24, 8)
+        );
+        assert_eq!(
+            (size_of::<ReadySample>(), align_of::<ReadySample>()),
+            (12, 4)
+        );
+    }
+
+    #[test]
+    fn type_names_are_stable() {
+        // SAFETY: `type_name` is only `unsafe` because implementors must guarantee a unique
+        // layout per name; reading it has no preconditions.
+        unsafe {
+            assert_eq!(
+                <StateSample as ZeroCopySend>::type_name(),
+                "asv::StateSample"
+            );
+            assert_eq!(
+                <ReferenceSample as ZeroCopySend>::type_name(),
+                "asv::ReferenceSample"
+            );
+            assert_eq!(
+                <CommandSample as ZeroCopySend>::type_name(),
+                "asv::CommandSample"
+            );
+            assert_eq!(
+                <AppliedSample as ZeroCopySend>::type_name(),
+                "asv::AppliedSample"
+            );
+            assert_eq!(
+                <ControlSample as ZeroCopySend>::type_name(),
+                "asv::ControlSample"
+            );
+            assert_eq!(
+                <ReadySample as ZeroCopySend>::type_name(),
+                "asv::ReadySample"
+            );
+        }
+    }
+
+    #[test]
+    fn control_constructors_fill_documented_fields() {
+        let s = ControlSample::start(123);
+        assert_eq!((s.kind, s.arg, s.tick), (ControlSample::START, 123, 0));
+        let a = ControlSample::activate_epoch(2, 500);
+        assert_eq!((a.kind, a.epoch, a.arg, a.tick), (3, 2, 500, 500));
+        assert_eq!(ControlSample::stop(9).tick, 9);
+        let f = StateSample {
+            flags: StateSample::FLAG_FINAL,
+            ..Default::default()
+        };
+        assert!(f.is_final());
+    }
+}

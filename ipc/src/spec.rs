@@ -1,0 +1,161 @@
+//! Service names and their QoS, in one place, so that every process opens every service with
+//! identical settings (iceoryx2 refuses to open a service whose settings are smaller than the
+//! ones requested).
+//!
+//! ## Overflow policy
+//!
+//! All services use iceoryx2's *safe overflow*: a publisher never blocks; when a subscriber's
+//! buffer is full, its oldest sample is replaced by the newest. A real-time plant must never
+//! be stalled by a slow consumer (the recorder, a dying controller). The price is that a
+//! consumer can lose samples, and it sees that as a gap in `k`: the supervisor's recorder
+//! counts `lost_samples` from those gaps, and subscribes with a buffer of
+//! [`RECORDER_BUFFER`] samples so that, draining in batches, it does not lose any in practice.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::samples::{
+    AppliedSample, CommandSample, ControlSample, ReadySample, ReferenceSample, StateSample,
+};
+
+/// QoS of one publish-subscribe service and its paired event service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ServiceSpec {
+    /// Service name, e.g. `"asv/state"`; the paired event service is `"<name>/event"`.
+    /// Names need no run prefix: the prefix is applied to every iceoryx2 file of the run.
+    pub name: &'static str,
+    /// Paired event service name (`"<name>/event"`).
+    pub event_name: &'static str,
+    /// Largest buffer a subscriber may ask for; sizes every publisher's sample pool
+    /// (`max_subscribers * (buffer + 2) + history + 2` samples).
+    pub subscriber_max_buffer_size: usize,
+    /// Buffer of a subscriber created without an explicit size.
+    pub default_buffer_size: usize,
+    /// Samples a publisher keeps for subscribers that connect later and ask for history.
+    pub history_size: usize,
+    /// Publishers that may exist at once (e.g. old and new controller during a swap).
+    pub max_publishers: usize,
+    /// Subscribers that may exist at once.
+    pub max_subscribers: usize,
+    /// Processes (nodes) that may have the service open at once; dead nodes hold a slot
+    /// until they are cleaned up.
+    pub max_nodes: usize,
+}
+
+/// Buffer size for a consumer that must not lose a tick while it drains in batches
+/// (the supervisor's recorder): 40 s of 10 ms ticks.
+pub const RECORDER_BUFFER: usize = 4096;
+
+const DATA_NODES: usize = 16;
+
+/// `StateSample`, plant -> all.
+pub const STATE: ServiceSpec = ServiceSpec {
+    name: "asv/state",
+    event_name: "asv/state/event",
+    subscriber_max_buffer_size: RECORDER_BUFFER,
+    default_buffer_size: 64,
+    history_size: 1,
+    max_publishers: 2,
+    max_subscribers: 8,
+    max_nodes: DATA_NODES,
+};
+
+/// `ReferenceSample`, reference -> controller, supervisor. The reference may run ahead of
+/// the plant, but by less than the consumers' buffer (default 64 ticks) or they lose the
+/// oldest references.
+pub const REFERENCE: ServiceSpec = ServiceSpec {
+    name: "asv/reference",
+    event_name: "asv/reference/event",
+    subscriber_max_buffer_size: RECORDER_BUFFER,
+    default_buffer_size: 64,
+    history_size: 1,
+    max_publishers: 2,
+    max_subscribers: 8,
+    max_nodes: DATA_NODES,
+};
+
+/// `CommandSample`, controller(s) -> plant, supervisor. Four publishers: the active and a
+/// standby controller during a swap, plus a restarted one while a dead one is not yet
+/// cleaned up.
+pub const COMMAND: ServiceSpec = ServiceSpec {
+    name: "asv/command",
+    event_name: "asv/command/event",
+    subscriber_max_buffer_size: RECORDER_BUFFER,
+    default_buffer_size: 64,
+    history_size: 1,
+    max_publishers: 4,
+    max_subscribers: 8,
+    max_nodes: DATA_NODES,
+};
+
+/// `AppliedSample`, plant -> supervisor.
+pub const APPLIED: ServiceSpec = ServiceSpec {
+    name: "asv/applied",
+    event_name: "asv/applied/event",
+    subscriber_max_buffer_size: RECORDER_BUFFER,
+    default_buffer_size: 64,
+    history_size: 1,
+    max_publishers: 2,
+    max_subscribers: 8,
+    max_nodes: DATA_NODES,
+};
+
+/// `ControlSample`, supervisor -> all processes. Keeps a history of 16 so that a process
+/// that subscribes late can ask for what it missed.
+pub const CONTROL: ServiceSpec = ServiceSpec {
+    name: "asv/control",
+    event_name: "asv/control/event",
+    subscriber_max_buffer_size: 256,
+    default_buffer_size: 64,
+    history_size: 16,
+    max_publishers: 2,
+    max_subscribers: 16,
+    max_nodes: DATA_NODES,
+};
+
+/// `ReadySample`, every process -> supervisor (ready, then heartbeats). Many publishers:
+/// plant, reference, controllers of several epochs, restarts.
+pub const READY: ServiceSpec = ServiceSpec {
+    name: "asv/ready",
+    event_name: "asv/ready/event",
+    subscriber_max_buffer_size: 256,
+    default_buffer_size: 256,
+    history_size: 0,
+    max_publishers: 12,
+    max_subscribers: 4,
+    max_nodes: DATA_NODES,
+};
+
+/// Every service of a run, e.g. for diagnostics.
+pub const ALL: [ServiceSpec; 6] = [STATE, REFERENCE, COMMAND, APPLIED, CONTROL, READY];
+
+/// A payload that can travel through a service: `#[repr(C)]`, `Copy`, `ZeroCopySend`.
+/// Blanket-implemented; it exists so signatures need not spell out the bounds.
+pub trait Payload: core::fmt::Debug + Copy + ZeroCopySend + 'static {}
+
+impl<T: core::fmt::Debug + Copy + ZeroCopySend + 'static> Payload for T {}
+
+/// Binds a sample type to its service, so `session.sender::<StateSample>()` cannot open the
+/// wrong service.
+pub trait Topic: Payload {
+    /// The service this sample type travels on.
+    const SPEC: ServiceSpec;
+}
+
+impl Topic for StateSample {
+    const SPEC: ServiceSpec = STATE;
+}
+impl Topic for ReferenceSample {
+    const SPEC: ServiceSpec = REFERENCE;
+}
+impl Topic for CommandSample {
+    const SPEC: ServiceSpec = COMMAND;
+}
+impl Topic for AppliedSample {
+    const SPEC: ServiceSpec = APPLIED;
+}
+impl Topic for ControlSample {
+    const SPEC: ServiceSpec = CONTROL;
+}
+impl Topic for ReadySample {
+    const SPEC: ServiceSpec = READY;
+}

@@ -1,0 +1,387 @@
+//! The deterministic tick: absolute deadlines `t₀ + k·period` on an injected clock, and the
+//! plant's command gate (which command is applied over tick `k`, or which failsafe).
+//!
+//! Both are pure logic over a [`Clock`], so they are tested with [`ManualClock`] without
+//! sleeping; the processes use [`MonotonicClock`].
+
+use std::cell::Cell;
+
+use asv_controller::ControllerKind;
+
+use crate::scenario::Failsafe;
+
+/// A monotonic clock in ns that can also sleep until an absolute time.
+pub trait Clock {
+    /// Now, in ns of the clock's epoch.
+    fn now_ns(&self) -> u64;
+    /// Returns at or after `t_ns`.
+    fn sleep_until_ns(&self, t_ns: u64);
+}
+
+/// `CLOCK_MONOTONIC`, shared by all processes of a run, with absolute-time sleeps (no drift).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MonotonicClock;
+
+impl Clock for MonotonicClock {
+    fn now_ns(&self) -> u64 {
+        asv_ipc::monotonic_ns()
+    }
+    fn sleep_until_ns(&self, t_ns: u64) {
+        // An error means SIGINT/SIGTERM arrived; every loop checks for that itself.
+        let _ = asv_ipc::sleep_until_ns(t_ns);
+    }
+}
+
+/// A clock that only moves when told to: sleeping jumps to the wake-up time, plus an optional
+/// injected oversleep (to model a late wake-up).
+#[derive(Debug, Default)]
+pub struct ManualClock {
+    now: Cell<u64>,
+    oversleep: Cell<u64>,
+}
+
+impl ManualClock {
+    /// A clock at `t_ns`.
+    pub fn at(t_ns: u64) -> Self {
+        Self {
+            now: Cell::new(t_ns),
+            oversleep: Cell::new(0),
+        }
+    }
+    /// Moves time forward by `dt_ns`.
+    pub fn advance(&self, dt_ns: u64) {
+        self.now.set(self.now.get() + dt_ns);
+    }
+    /// Makes the next sleeps wake `ns` late.
+    pub fn set_oversleep(&self, ns: u64) {
+        self.oversleep.set(ns);
+    }
+}
+
+impl Clock for ManualClock {
+    fn now_ns(&self) -> u64 {
+        self.now.get()
+    }
+    fn sleep_until_ns(&self, t_ns: u64) {
+        if t_ns > self.now.get() {
+            self.now.set(t_ns + self.oversleep.get());
+        }
+    }
+}
+
+/// The tick schedule of a realtime run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TickSchedule {
+    /// Absolute start of tick 0 (clock ns).
+    pub t0_ns: u64,
+    /// Tick period in ns (`dt`).
+    pub period_ns: u64,
+    /// How long after `t_k` the plant waits for `cmd_k` (ns, < period).
+    pub command_budget_ns: u64,
+}
+
+impl TickSchedule {
+    /// A schedule for `dt` seconds per tick with the command deadline at `fraction` of it.
+    pub fn new(t0_ns: u64, dt: f64, fraction: f64) -> Self {
+        let period_ns = (dt * 1e9).round() as u64;
+        Self {
+            t0_ns,
+            period_ns,
+            command_budget_ns: (period_ns as f64 * fraction).round() as u64,
+        }
+    }
+
+    /// `t₀ + k·period`: computed from `k`, never accumulated, so there is no drift.
+    pub fn tick_start_ns(&self, k: u64) -> u64 {
+        self.t0_ns + k * self.period_ns
+    }
+
+    /// The absolute time by which `cmd_k` must be in the plant's hands.
+    pub fn command_deadline_ns(&self, k: u64) -> u64 {
+        self.tick_start_ns(k) + self.command_budget_ns
+    }
+
+    /// How late a wake-up at `woke_ns` is for tick `k` (0 if early).
+    pub fn lateness_ns(&self, k: u64, woke_ns: u64) -> u64 {
+        woke_ns.saturating_sub(self.tick_start_ns(k))
+    }
+}
+
+/// Waits for each tick's absolute start on a clock; a late tick runs at once and the next one
+/// keeps its own deadline (no drift, no skipped ticks).
+#[derive(Debug)]
+pub struct Pacer<'c, C: Clock> {
+    clock: &'c C,
+    schedule: TickSchedule,
+}
+
+impl<'c, C: Clock> Pacer<'c, C> {
+    /// A pacer over `clock`.
+    pub fn new(clock: &'c C, schedule: TickSchedule) -> Self {
+        Self { clock, schedule }
+    }
+
+    /// The schedule.
+    pub fn schedule(&self) -> &TickSchedule {
+        &self.schedule
+    }
+
+    /// Sleeps until tick `k` starts; returns the wake-up time.
+    pub fn wait_for_tick(&self, k: u64) -> u64 {
+        self.clock.sleep_until_ns(self.schedule.tick_start_ns(k));
+        self.clock.now_ns()
+    }
+}
+
+/// A command as the plant receives it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IncomingCommand {
+    /// Tick it was computed for.
+    pub k: u64,
+    /// Epoch of the controller instance.
+    pub epoch: u32,
+    /// Its kind.
+    pub kind: ControllerKind,
+    /// Body-frame command (N, N, N·m).
+    pub tau: [f64; 3],
+    /// Gains it used, log order.
+    pub gains: [f64; 9],
+}
+
+/// Why the plant applied what it applied over a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// `cmd_k` of the active epoch, accepted.
+    Applied,
+    /// No acceptable `cmd_k` by the deadline: the failsafe was applied.
+    DeadlineMiss,
+    /// `cmd_k` was non-finite or outside `±τ_max`: refused, failsafe applied.
+    Rejected,
+}
+
+/// What the plant applies over tick `k`, with the gains and producer it is logged with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AppliedCommand {
+    /// Tick.
+    pub k: u64,
+    /// The force applied.
+    pub tau: [f64; 3],
+    /// Epoch of the command applied (of the last accepted one under a failsafe).
+    pub epoch: u32,
+    /// Kind of the command's producer.
+    pub kind: ControllerKind,
+    /// Gains logged with the row.
+    pub gains: [f64; 9],
+    /// Why.
+    pub verdict: Verdict,
+}
+
+/// Decides, tick by tick, what the plant applies: only commands of the active epoch for the
+/// current tick, finite and within `±τ_max`; otherwise the failsafe (hold the last accepted
+/// command, or zero).
+#[derive(Debug, Clone)]
+pub struct CommandGate {
+    tau_max: [f64; 3],
+    failsafe: Failsafe,
+    active_epoch: u32,
+    /// A scheduled switch: `(epoch, from_tick)`.
+    switch: Option<(u32, u64)>,
+    last: AppliedCommand,
+    deadline_misses: u64,
+    rejected: u64,
+}
+
+impl CommandGate {
+    /// A gate accepting `epoch` first; before any command, the failsafe holds zero.
+    pub fn new(tau_max: [f64; 3], failsafe: Failsafe, epoch: u32, kind: ControllerKind) -> Self {
+        Self {
+            tau_max,
+            failsafe,
+            active_epoch: epoch,
+            switch: None,
+            last: AppliedCommand {
+                k: 0,
+                tau: [0.0; 3],
+                epoch,
+                kind,
+                gains: [0.0; 9],
+                verdict: Verdict::DeadlineMiss,
+            },
+            deadline_misses: 0,
+            rejected: 0,
+        }
+    }
+
+    /// From tick `from_tick` on, only `epoch` is accepted.
+    pub fn schedule_switch(&mut self, epoch: u32, from_tick: u64) {
+        self.switch = Some((epoch, from_tick));
+    }
+
+    /// The epoch accepted at tick `k`.
+    pub fn active_epoch(&self, k: u64) -> u32 {
+        match self.switch {
+            Some((epoch, from)) if k >= from => epoch,
+            _ => self.active_epoch,
+        }
+    }
+
+    /// Whether a received command is for tick `k` from the epoch active then (anything else is
+    /// stale or from an inactive instance and is dropped unseen).
+    pub fn is_for(&self, k: u64, cmd: &IncomingCommand) -> bool {
+        cmd.k == k && cmd.epoch == self.active_epoch(k)
+    }
+
+    /// The command applied over tick `k`, given what arrived by the deadline.
+    pub fn decide(&mut self, k: u64, cmd: Option<&IncomingCommand>) -> AppliedCommand {
+        if let Some((epoch, from)) = self.switch {
+            if k >= from {
+                self.active_epoch = epoch;
+                self.switch = None;
+            }
+        }
+        let verdict = match cmd {
+            Some(c) if self.is_for(k, c) => {
+                let in_range = c
+                    .tau
+                    .iter()
+                    .zip(&self.tau_max)
+                    .all(|(t, m)| t.is_finite() && t.abs() <= *m);
+                if in_range {
+                    self.last = AppliedCommand {
+                        k,
+                        tau: c.tau,
+                        epoch: c.epoch,
+                        kind: c.kind,
+                        gains: c.gains,
+                        verdict: Verdict::Applied,
+                    };
+                    return self.last;
+                }
+                self.rejected += 1;
+                Verdict::Rejected
+            }
+            _ => {
+                self.deadline_misses += 1;
+                Verdict::DeadlineMiss
+            }
+        };
+        let tau = match self.failsafe {
+            Failsafe::Hold => self.last.tau,
+            Failsafe::Zero => [0.0; 3],
+        };
+        AppliedCommand {
+            k,
+            tau,
+            verdict,
+            ..self.last
+        }
+    }
+
+    /// Ticks without an acceptable command by the deadline.
+    pub fn deadline_misses(&self) -> u64 {
+        self.deadline_misses
+    }
+
+    /// Commands refused as non-finite or out of range.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+
+    /// The last accepted command.
+    pub fn last_accepted(&self) -> &AppliedCommand {
+        &self.last
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schedule_has_no_drift_even_after_late_wakeups() {
+        let clock = ManualClock::at(1_000);
+        let pacer = Pacer::new(&clock, TickSchedule::new(1_000_000, 0.01, 0.8));
+        let s = *pacer.schedule();
+        assert_eq!(s.period_ns, 10_000_000);
+        assert_eq!(s.command_budget_ns, 8_000_000);
+        let woke = pacer.wait_for_tick(0);
+        assert_eq!(woke, 1_000_000);
+        // Tick 1 wakes 3 ms late; tick 2 keeps its absolute deadline t0 + 2·period.
+        clock.set_oversleep(3_000_000);
+        let woke = pacer.wait_for_tick(1);
+        assert_eq!(s.lateness_ns(1, woke), 3_000_000);
+        clock.set_oversleep(0);
+        let woke = pacer.wait_for_tick(2);
+        assert_eq!(woke, 1_000_000 + 2 * 10_000_000);
+        assert_eq!(s.lateness_ns(2, woke), 0);
+        // Far behind (a whole period late): the tick runs at once, none is skipped.
+        clock.advance(25_000_000);
+        let woke = pacer.wait_for_tick(3);
+        assert_eq!(woke, clock.now_ns());
+        assert_eq!(s.lateness_ns(3, woke), woke - s.tick_start_ns(3));
+        assert_eq!(
+            s.tick_start_ns(1_000_000),
+            1_000_000 + 1_000_000 * 10_000_000
+        );
+    }
+
+    fn cmd(k: u64, epoch: u32, tau: [f64; 3]) -> IncomingCommand {
+        IncomingCommand {
+            k,
+            epoch,
+            kind: ControllerKind::Pid,
+            tau,
+            gains: [1.0; 9],
+        }
+    }
+
+    #[test]
+    fn gate_applies_holds_and_rejects() {
+        let mut g = CommandGate::new([10.0, 10.0, 2.0], Failsafe::Hold, 1, ControllerKind::Pid);
+        let a = g.decide(0, Some(&cmd(0, 1, [1.0, 2.0, 0.5])));
+        assert_eq!((a.verdict, a.tau), (Verdict::Applied, [1.0, 2.0, 0.5]));
+        // Missing: hold the last accepted.
+        let a = g.decide(1, None);
+        assert_eq!((a.verdict, a.tau), (Verdict::DeadlineMiss, [1.0, 2.0, 0.5]));
+        // Stale tick: counts as missing.
+        let a = g.decide(2, Some(&cmd(1, 1, [3.0, 0.0, 0.0])));
+        assert_eq!(a.verdict, Verdict::DeadlineMiss);
+        // Non-finite and out of range: rejected, failsafe applied.
+        let a = g.decide(3, Some(&cmd(3, 1, [f64::NAN, 0.0, 0.0])));
+        assert_eq!((a.verdict, a.tau), (Verdict::Rejected, [1.0, 2.0, 0.5]));
+        let a = g.decide(4, Some(&cmd(4, 1, [0.0, 0.0, 2.5])));
+        assert_eq!(a.verdict, Verdict::Rejected);
+        assert_eq!((g.deadline_misses(), g.rejected()), (2, 2));
+        // Exactly at the limit is fine (the controller clamps to it).
+        assert_eq!(
+            g.decide(5, Some(&cmd(5, 1, [10.0, -10.0, 2.0]))).verdict,
+            Verdict::Applied
+        );
+    }
+
+    #[test]
+    fn gate_with_zero_failsafe_applies_zero() {
+        let mut g = CommandGate::new([10.0; 3], Failsafe::Zero, 1, ControllerKind::Pid);
+        g.decide(0, Some(&cmd(0, 1, [1.0, 1.0, 1.0])));
+        assert_eq!(g.decide(1, None).tau, [0.0; 3]);
+    }
+
+    #[test]
+    fn gate_accepts_only_the_active_epoch() {
+        let mut g = CommandGate::new([10.0; 3], Failsafe::Hold, 1, ControllerKind::Pid);
+        g.schedule_switch(2, 5);
+        assert!(g.is_for(4, &cmd(4, 1, [0.0; 3])));
+        assert!(!g.is_for(4, &cmd(4, 2, [0.0; 3])));
+        assert_eq!(
+            g.decide(4, Some(&cmd(4, 2, [1.0; 3]))).verdict,
+            Verdict::DeadlineMiss
+        );
+        assert!(g.is_for(5, &cmd(5, 2, [0.0; 3])));
+        assert_eq!(
+            g.decide(5, Some(&cmd(5, 1, [1.0; 3]))).verdict,
+            Verdict::DeadlineMiss
+        );
+        let a = g.decide(6, Some(&cmd(6, 2, [1.0; 3])));
+        assert_eq!((a.verdict, a.epoch), (Verdict::Applied, 2));
+    }
+}
