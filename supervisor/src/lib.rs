@@ -1,10 +1,12 @@
 //! The ASV loop's supervisor library: scenario files, the in-process simulation, the log format
 //! and the metrics. The binaries in `src/bin` and `src/main.rs` are thin layers over it.
 
+pub mod children;
 pub mod metrics;
 pub mod node;
 pub mod output;
 pub mod record;
+pub mod run;
 pub mod scenario;
 pub mod sim;
 pub mod tick;

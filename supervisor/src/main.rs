@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use asv::metrics;
 use asv::output::{self, BadInput};
+use asv::run::{run, timing_table, RunOptions};
 use asv::scenario::Scenario;
 use asv::sim::{simulate, SimOptions};
 use asv_controller::ControllerKind;
@@ -56,6 +57,32 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Run the loop as three processes (plant, controller, reference) over iceoryx2.
+    Run {
+        /// Scenario file (TOML), e.g. config/circular.toml.
+        scenario: PathBuf,
+        /// Lockstep: no sleeping, as fast as the machine allows (default: realtime).
+        #[arg(long)]
+        lockstep: bool,
+        /// Controller to run (default: the scenario's `controller.default`).
+        #[arg(long, value_enum)]
+        controller: Option<KindArg>,
+        /// Run length in seconds (default: the scenario's `simulation.duration`).
+        #[arg(long, allow_negative_numbers = true)]
+        duration: Option<f64>,
+        /// Output folder (default: a new folder under runs/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// SCHED_FIFO priority (1–99) and mlockall for the loop processes, where permitted.
+        #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
+        rt_priority: Option<i32>,
+        /// Folder of asv-plant, asv-controller and asv-reference (default: beside asv).
+        #[arg(long, hide = true)]
+        bin_dir: Option<PathBuf>,
+        /// Do not print the tables or show progress.
+        #[arg(long, short)]
+        quiet: bool,
+    },
 }
 
 fn main() -> ExitCode {
@@ -93,6 +120,34 @@ fn dispatch(cli: Cli) -> Result<()> {
             out,
             quiet,
         } => cmd_simulate(&scenario, controller.map(Into::into), duration, out, quiet),
+        Command::Run {
+            scenario,
+            lockstep,
+            controller,
+            duration,
+            out,
+            rt_priority,
+            bin_dir,
+            quiet,
+        } => {
+            let scenario = load_scenario(&scenario, duration)?;
+            let kind = controller
+                .map(Into::into)
+                .unwrap_or(scenario.default_controller);
+            let bin_dir = match bin_dir {
+                Some(d) => d,
+                None => asv::children::default_bin_dir()?,
+            };
+            let opts = RunOptions {
+                scenario,
+                controller: kind,
+                lockstep,
+                rt_priority,
+                bin_dir,
+                progress: !quiet,
+            };
+            cmd_run(&opts, out, quiet)
+        }
     }
 }
 
@@ -125,4 +180,27 @@ fn cmd_simulate(
         println!("wrote {}", dir.display());
     }
     Ok(())
+}
+
+fn cmd_run(opts: &RunOptions, out: Option<PathBuf>, quiet: bool) -> Result<()> {
+    let s = &opts.scenario;
+    let dir = output::prepare_dir(out, &s.name, opts.controller)?;
+    let report = run(opts)?;
+    output::write_log_file(&dir, &report.records)?;
+    let m = metrics::compute(&s.name, opts.controller.name(), &report.records, s.dt);
+    output::write_json(&dir.join("metrics.json"), &m).context("writing metrics.json")?;
+    output::write_json(&dir.join("timing.json"), &report.timing).context("writing timing.json")?;
+    if !quiet {
+        print!("{}", metrics::table(&m));
+        print!("{}", timing_table(&report.timing));
+        println!("wrote {} (run {})", dir.display(), report.prefix);
+    }
+    match report.failure {
+        None => Ok(()),
+        Some(f) => Err(anyhow::anyhow!(
+            "{f}; partial log of {} ticks in {}",
+            report.records.len(),
+            dir.display()
+        )),
+    }
 }

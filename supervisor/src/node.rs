@@ -12,6 +12,36 @@ use clap::Args;
 use crate::output::BadInput;
 use crate::scenario::Scenario;
 
+/// How many ticks the reference generator publishes ahead of the plant (references are pure
+/// functions of time, so running ahead costs nothing and spares a wake-up per tick).
+pub const REFERENCE_LOOKAHEAD: u64 = 512;
+
+/// Logs to stderr at `warn` unless `RUST_LOG` says otherwise.
+pub fn init_process_tracing() {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// The process exit code for a loop's result: 0, 2 for bad input, 1 otherwise (with the
+/// error on stderr).
+pub fn exit_code(result: Result<()>, who: &str) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{who}: error: {e:#}");
+            if e.downcast_ref::<BadInput>().is_some() {
+                std::process::ExitCode::from(2)
+            } else {
+                std::process::ExitCode::from(1)
+            }
+        }
+    }
+}
+
 /// Arguments every loop process takes (the supervisor passes them; users need not).
 #[derive(Debug, Clone, Args)]
 pub struct NodeArgs {

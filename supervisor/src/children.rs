@@ -1,0 +1,178 @@
+//! The supervisor's child processes: started, watched, reaped (with their peak memory) and
+//! stopped — SIGTERM first, SIGKILL as the last resort — even when the supervisor fails.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+
+/// Which loop process a child is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// `asv-plant`.
+    Plant,
+    /// `asv-controller` (one per epoch).
+    Controller,
+    /// `asv-reference`.
+    Reference,
+}
+
+impl Role {
+    /// The binary's name.
+    pub fn binary(self) -> &'static str {
+        match self {
+            Role::Plant => "asv-plant",
+            Role::Controller => "asv-controller",
+            Role::Reference => "asv-reference",
+        }
+    }
+
+    /// The name used in `timing.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Plant => "plant",
+            Role::Controller => "controller",
+            Role::Reference => "reference",
+        }
+    }
+}
+
+/// How a child ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exit {
+    /// Exited with this code.
+    Code(i32),
+    /// Killed by this signal.
+    Signal(i32),
+}
+
+impl std::fmt::Display for Exit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Exit::Code(c) => write!(f, "exit code {c}"),
+            Exit::Signal(s) => write!(f, "signal {s}"),
+        }
+    }
+}
+
+/// One started child.
+#[derive(Debug)]
+pub struct Child {
+    /// Its role.
+    pub role: Role,
+    /// Controller epoch (0 for plant and reference).
+    pub epoch: u32,
+    /// OS process id.
+    pub pid: i32,
+    /// How it ended, once reaped.
+    pub exit: Option<Exit>,
+    /// Peak resident set size in KiB (from `wait4`'s rusage once reaped, `/proc` before).
+    pub max_rss_kib: u64,
+}
+
+impl Child {
+    /// Reaps the child if it has exited (non-blocking); returns how it ended.
+    pub fn poll(&mut self) -> Option<Exit> {
+        if self.exit.is_some() {
+            return self.exit;
+        }
+        let mut status = 0;
+        // SAFETY: rusage is plain data; wait4 writes it only on success.
+        let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+        // SAFETY: valid pointers; WNOHANG never blocks.
+        let r = unsafe { libc::wait4(self.pid, &mut status, libc::WNOHANG, &mut usage) };
+        if r == self.pid {
+            self.max_rss_kib = self.max_rss_kib.max(usage.ru_maxrss as u64);
+            self.exit = Some(if libc::WIFEXITED(status) {
+                Exit::Code(libc::WEXITSTATUS(status))
+            } else {
+                Exit::Signal(libc::WTERMSIG(status))
+            });
+        }
+        self.exit
+    }
+
+    /// Whether it is still running.
+    pub fn running(&mut self) -> bool {
+        self.poll().is_none()
+    }
+
+    /// Samples its peak resident size from `/proc` while it runs.
+    pub fn sample_memory(&mut self) {
+        if let Some(kib) = peak_rss_kib(self.pid) {
+            self.max_rss_kib = self.max_rss_kib.max(kib);
+        }
+    }
+
+    /// Sends `signal` if it is still running.
+    pub fn signal(&mut self, signal: i32) {
+        if self.running() {
+            // SAFETY: kill has no memory preconditions; the pid is our unreaped child.
+            unsafe {
+                libc::kill(self.pid, signal);
+            }
+        }
+    }
+
+    /// Waits up to `grace` for it to exit by itself, then SIGTERM, then SIGKILL.
+    pub fn stop(&mut self, grace: Duration) {
+        if !wait_exit(self, grace) {
+            self.signal(libc::SIGTERM);
+            if !wait_exit(self, Duration::from_millis(500)) {
+                self.signal(libc::SIGKILL);
+                wait_exit(self, Duration::from_secs(5));
+            }
+        }
+    }
+}
+
+fn wait_exit(c: &mut Child, within: Duration) -> bool {
+    let end = Instant::now() + within;
+    loop {
+        if c.poll().is_some() {
+            return true;
+        }
+        if Instant::now() >= end {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// `VmHWM` of a process in KiB.
+pub fn peak_rss_kib(pid: i32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+}
+
+/// Where the loop binaries are: beside the running `asv`.
+pub fn default_bin_dir() -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating the asv binary")?;
+    Ok(exe
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from(".")))
+}
+
+/// Starts `bin_dir/<role binary> args…`; stdout is discarded, stderr shared with ours.
+pub fn spawn(bin_dir: &Path, role: Role, epoch: u32, args: &[String]) -> Result<Child> {
+    let path = bin_dir.join(role.binary());
+    let child = Command::new(&path)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .with_context(|| format!("starting {}", path.display()))?;
+    Ok(Child {
+        role,
+        epoch,
+        pid: child.id() as i32,
+        exit: None,
+        max_rss_kib: 0,
+    })
+}
