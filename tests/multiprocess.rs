@@ -1,0 +1,301 @@
+//! `asv run` with real processes: lockstep and realtime logs equal the in-process simulation
+//! byte for byte, concurrent runs do not see each other, no sample is lost, and Ctrl-C leaves
+//! no process and no shared-memory file behind. Every run has its own iceoryx2 prefix, so
+//! these tests run in parallel with each other and with the rest of the suite.
+
+mod support;
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use support::{repo, repo_file};
+
+/// `asv simulate` into a fresh folder; returns the folder.
+fn simulate(scenario: &str, controller: &str, duration: Option<&str>) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let mut args = vec![
+        "simulate",
+        scenario,
+        "--controller",
+        controller,
+        "-q",
+        "--out",
+    ];
+    let out = dir.path().to_str().expect("utf-8 path").to_string();
+    args.push(&out);
+    if let Some(d) = duration {
+        args.extend(["--duration", d]);
+    }
+    let o = support::asv(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    dir
+}
+
+fn run_command(scenario: &str, controller: &str, out: &Path, extra: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_asv"));
+    c.args(["run", scenario, "--controller", controller, "-q", "--out"])
+        .arg(out)
+        .args(extra)
+        .current_dir(repo())
+        .stdin(Stdio::null());
+    c
+}
+
+fn timing(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("timing.json")).expect("timing.json written");
+    serde_json::from_str(&text).expect("timing.json is JSON")
+}
+
+fn assert_same_file(a: &Path, b: &Path) {
+    let x = std::fs::read(a).unwrap_or_else(|e| panic!("{}: {e}", a.display()));
+    let y = std::fs::read(b).unwrap_or_else(|e| panic!("{}: {e}", b.display()));
+    assert!(x == y, "{} and {} differ", a.display(), b.display());
+}
+
+#[test]
+fn lockstep_logs_equal_the_in_process_simulation() {
+    for scenario in ["config/circular.toml", "config/lemniscate.toml"] {
+        for controller in ["pid", "fuzzy-pid"] {
+            let sim = simulate(scenario, controller, None);
+            let out = tempfile::tempdir().expect("temp dir");
+            let o = run_command(scenario, controller, out.path(), &["--lockstep"])
+                .output()
+                .expect("asv run starts");
+            assert!(
+                o.status.success(),
+                "{scenario} {controller}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            assert_same_file(&sim.path().join("log.csv"), &out.path().join("log.csv"));
+            assert_same_file(
+                &sim.path().join("metrics.json"),
+                &out.path().join("metrics.json"),
+            );
+            let t = timing(out.path());
+            assert_eq!(t["mode"], "lockstep");
+            assert_eq!(t["ticks"], 10_000);
+            assert_eq!(t["lost_samples"], 0);
+            assert_eq!(t["deadline_misses"], 0);
+            assert_eq!(t["rejected_commands"], 0);
+            assert_eq!(t["loop_latency_us"]["samples"], 10_000);
+            assert!(t["swaps"].as_array().expect("array").is_empty());
+        }
+    }
+}
+
+#[test]
+fn concurrent_lockstep_runs_do_not_see_each_other() {
+    let scenarios = [
+        ("config/circular.toml", "fuzzy-pid"),
+        ("config/lemniscate.toml", "pid"),
+    ];
+    let outs: Vec<tempfile::TempDir> = scenarios
+        .iter()
+        .map(|_| tempfile::tempdir().expect("temp dir"))
+        .collect();
+    let children: Vec<Child> = scenarios
+        .iter()
+        .zip(&outs)
+        .map(|((s, c), out)| {
+            run_command(s, c, out.path(), &["--lockstep"])
+                .stderr(Stdio::piped())
+                .spawn()
+                .expect("asv run starts")
+        })
+        .collect();
+    for (child, ((s, c), out)) in children.into_iter().zip(scenarios.iter().zip(&outs)) {
+        let o = child.wait_with_output().expect("asv run ends");
+        assert!(
+            o.status.success(),
+            "{s} {c}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let sim = simulate(s, c, None);
+        assert_same_file(&sim.path().join("log.csv"), &out.path().join("log.csv"));
+        assert_eq!(timing(out.path())["lost_samples"], 0);
+    }
+}
+
+#[test]
+fn realtime_run_keeps_every_tick() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let started = Instant::now();
+    let o = run_command(
+        "config/lemniscate.toml",
+        "fuzzy-pid",
+        out.path(),
+        &["--duration", "2"],
+    )
+    .output()
+    .expect("asv run starts");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Paced in real time: 200 ticks of 10 ms cannot finish much faster than 2 s.
+    assert!(started.elapsed() >= Duration::from_millis(1900));
+    let t = timing(out.path());
+    assert_eq!(t["mode"], "realtime");
+    assert_eq!(t["ticks"], 200);
+    assert_eq!(t["lost_samples"], 0);
+    assert_eq!(t["wake_lateness_us"]["samples"], 200);
+    let log = support::read_log(&out.path().join("log.csv"));
+    assert_eq!(log.rows.len(), 200);
+    assert!(log.rows.iter().enumerate().all(|(k, r)| r.tick == k as u64));
+    let misses = t["deadline_misses"].as_u64().expect("count");
+    let applied = t["loop_latency_us"]["samples"].as_u64().expect("count");
+    assert_eq!(
+        misses + applied,
+        200,
+        "every tick is either applied or a counted miss"
+    );
+    if misses == 0 {
+        let sim = simulate("config/lemniscate.toml", "fuzzy-pid", Some("2"));
+        assert_same_file(&sim.path().join("log.csv"), &out.path().join("log.csv"));
+    }
+}
+
+/// Processes whose parent is `ppid`, with their command lines.
+fn children_of(ppid: u32) -> Vec<(u32, String)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        // Field 4 (after the parenthesised name) is the parent pid.
+        let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r.to_string()) else {
+            continue;
+        };
+        let parent: u32 = rest
+            .split_whitespace()
+            .nth(1)
+            .and_then(|p| p.parse().ok())
+            .unwrap_or(0);
+        if parent == ppid {
+            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            out.push((pid, String::from_utf8_lossy(&cmd).replace('\0', " ")));
+        }
+    }
+    out
+}
+
+fn alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // A zombie is dead; only its entry remains until it is reaped.
+        Ok(stat) => !stat
+            .rsplit_once(')')
+            .is_some_and(|(_, r)| r.trim_start().starts_with('Z')),
+        Err(_) => false,
+    }
+}
+
+/// Every file of the run `prefix` under /dev/shm and /tmp/iceoryx2.
+fn run_files(prefix: &str) -> Vec<String> {
+    let mut found = Vec::new();
+    let mut stack = vec![
+        Path::new("/dev/shm").to_path_buf(),
+        Path::new("/tmp/iceoryx2").to_path_buf(),
+    ];
+    while let Some(dir) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let path = e.path();
+            if e.file_name().to_string_lossy().starts_with(prefix) {
+                found.push(path.display().to_string());
+            }
+            if path.is_dir() {
+                stack.push(path);
+            }
+        }
+    }
+    found
+}
+
+/// Kills the supervisor and its children if a test fails half-way.
+struct KillOnDrop(Option<Child>, Vec<u32>);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        for pid in &self.1 {
+            // SAFETY: kill has no memory preconditions.
+            unsafe { libc::kill(*pid as i32, libc::SIGKILL) };
+        }
+        if let Some(c) = &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+#[test]
+fn sigint_stops_everything_and_leaves_no_files() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let child = run_command(
+        "config/circular.toml",
+        "pid",
+        out.path(),
+        &["--duration", "60"],
+    )
+    .stderr(Stdio::piped())
+    .spawn()
+    .expect("asv run starts");
+    let sup = child.id();
+    let mut guard = KillOnDrop(Some(child), Vec::new());
+    // Wait until all three loop processes run and the loop has ticked for a while.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let kids = loop {
+        let kids = children_of(sup);
+        if kids.len() == 3 {
+            break kids;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the three processes did not start: {kids:?}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    guard.1 = kids.iter().map(|(p, _)| *p).collect();
+    let prefix = kids[0]
+        .1
+        .split_whitespace()
+        .skip_while(|a| *a != "--prefix")
+        .nth(1)
+        .expect("children get --prefix")
+        .to_string();
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(
+        !run_files(&prefix).is_empty(),
+        "a running loop has shared-memory files"
+    );
+
+    // SAFETY: kill has no memory preconditions.
+    unsafe { libc::kill(sup as i32, libc::SIGINT) };
+    let signalled = Instant::now();
+    let child = guard.0.take().expect("child present");
+    let o = child.wait_with_output().expect("asv run ends");
+    let took = signalled.elapsed();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    assert!(took < Duration::from_secs(3), "shutdown took {took:?}");
+    for (pid, cmd) in &kids {
+        assert!(!alive(*pid), "child {pid} ({cmd}) survived");
+    }
+    assert_eq!(
+        run_files(&prefix),
+        Vec::<String>::new(),
+        "files of run {prefix} left behind"
+    );
+    // The partial log was flushed: whole ticks from 0, well short of the 6000 asked for.
+    let log = support::read_log(&out.path().join("log.csv"));
+    assert!(
+        log.rows.len() >= 50 && log.rows.len() < 6000,
+        "{} rows",
+        log.rows.len()
+    );
+    assert!(log.rows.iter().enumerate().all(|(k, r)| r.tick == k as u64));
+    let _ = repo_file("config/circular.toml");
+}
