@@ -76,6 +76,9 @@ enum Command {
         /// SCHED_FIFO priority (1–99) and mlockall for the loop processes, where permitted.
         #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
         rt_priority: Option<i32>,
+        /// Never busy-poll: every wait blocks on its event (a baseline for benchmarks).
+        #[arg(long)]
+        no_spin: bool,
         /// Folder of asv-plant, asv-controller and asv-reference (default: beside asv).
         #[arg(long, hide = true)]
         bin_dir: Option<PathBuf>,
@@ -127,6 +130,7 @@ fn dispatch(cli: Cli) -> Result<()> {
             duration,
             out,
             rt_priority,
+            no_spin,
             bin_dir,
             quiet,
         } => {
@@ -145,6 +149,7 @@ fn dispatch(cli: Cli) -> Result<()> {
                 rt_priority,
                 bin_dir,
                 progress: !quiet,
+                no_spin,
             };
             cmd_run(&opts, out, quiet)
         }

@@ -60,6 +60,10 @@ pub struct NodeArgs {
     /// SCHED_FIFO priority (1–99) and mlockall, where permitted.
     #[arg(long)]
     pub rt_priority: Option<i32>,
+    /// Never busy-poll: every wait blocks on the event (the baseline the spinning is measured
+    /// against).
+    #[arg(long)]
+    pub no_spin: bool,
     /// Lockstep watchdog: give up when a peer has said nothing for this many seconds.
     #[arg(long, default_value_t = 5.0)]
     pub watchdog: f64,
@@ -72,6 +76,15 @@ impl NodeArgs {
         match self.duration {
             Some(d) => Ok(s.with_duration(d).map_err(BadInput::from)?),
             None => Ok(s),
+        }
+    }
+
+    /// `ns`, or 0 with `--no-spin`.
+    pub fn spin_ns(&self, ns: u64) -> u64 {
+        if self.no_spin {
+            0
+        } else {
+            ns
         }
     }
 
@@ -93,6 +106,11 @@ pub fn die_with_parent() {
             0,
             0,
         );
+    }
+    // Timer wake-ups as precise as the kernel allows (the default slack is 50 µs).
+    // SAFETY: prctl(PR_SET_TIMERSLACK) only sets a value of the calling thread.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0);
     }
     // The parent may have died before the call: then we were re-parented already.
     // SAFETY: getppid has no preconditions.

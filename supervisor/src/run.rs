@@ -35,6 +35,8 @@ pub struct RunOptions {
     pub bin_dir: PathBuf,
     /// Show a progress bar on stderr.
     pub progress: bool,
+    /// Never busy-poll (the blocking baseline).
+    pub no_spin: bool,
 }
 
 /// Latency percentiles in µs (`timing.json`).
@@ -327,6 +329,9 @@ fn supervise(
     ];
     if opts.lockstep {
         common.push("--lockstep".into());
+    }
+    if opts.no_spin {
+        common.push("--no-spin".into());
     }
     if let Some(p) = opts.rt_priority {
         common.extend(["--rt-priority".into(), p.to_string()]);

@@ -16,6 +16,13 @@ pub trait Clock {
     fn now_ns(&self) -> u64;
     /// Returns at or after `t_ns`.
     fn sleep_until_ns(&self, t_ns: u64);
+    /// Busy-waits until `t_ns` (for the last few µs before a deadline, where a timer wake-up
+    /// would be late).
+    fn spin_until_ns(&self, t_ns: u64) {
+        while self.now_ns() < t_ns {
+            std::hint::spin_loop();
+        }
+    }
 }
 
 /// `CLOCK_MONOTONIC`, shared by all processes of a run, with absolute-time sleeps (no drift).
@@ -61,6 +68,9 @@ impl ManualClock {
 impl Clock for ManualClock {
     fn now_ns(&self) -> u64 {
         self.now.get()
+    }
+    fn spin_until_ns(&self, t_ns: u64) {
+        self.now.set(self.now.get().max(t_ns));
     }
     fn sleep_until_ns(&self, t_ns: u64) {
         if t_ns > self.now.get() {
@@ -109,16 +119,29 @@ impl TickSchedule {
 
 /// Waits for each tick's absolute start on a clock; a late tick runs at once and the next one
 /// keeps its own deadline (no drift, no skipped ticks).
+///
+/// With an `early_ns` margin it sleeps until `t_k − early` and busy-waits the rest, so a
+/// timer that wakes up to `early` late still starts the tick on time (hybrid sleep/spin).
 #[derive(Debug)]
 pub struct Pacer<'c, C: Clock> {
     clock: &'c C,
     schedule: TickSchedule,
+    early_ns: u64,
 }
 
 impl<'c, C: Clock> Pacer<'c, C> {
-    /// A pacer over `clock`.
+    /// A pacer over `clock` that sleeps right up to each tick.
     pub fn new(clock: &'c C, schedule: TickSchedule) -> Self {
-        Self { clock, schedule }
+        Self::with_early_wake(clock, schedule, 0)
+    }
+
+    /// A pacer that wakes `early_ns` before each tick and spins to its start.
+    pub fn with_early_wake(clock: &'c C, schedule: TickSchedule, early_ns: u64) -> Self {
+        Self {
+            clock,
+            schedule,
+            early_ns,
+        }
     }
 
     /// The schedule.
@@ -128,7 +151,10 @@ impl<'c, C: Clock> Pacer<'c, C> {
 
     /// Sleeps until tick `k` starts; returns the wake-up time.
     pub fn wait_for_tick(&self, k: u64) -> u64 {
-        self.clock.sleep_until_ns(self.schedule.tick_start_ns(k));
+        let start = self.schedule.tick_start_ns(k);
+        self.clock
+            .sleep_until_ns(start.saturating_sub(self.early_ns));
+        self.clock.spin_until_ns(start);
         self.clock.now_ns()
     }
 }
@@ -323,6 +349,19 @@ mod tests {
             s.tick_start_ns(1_000_000),
             1_000_000 + 1_000_000 * 10_000_000
         );
+    }
+
+    #[test]
+    fn early_wake_absorbs_timer_lateness() {
+        let clock = ManualClock::at(0);
+        let s = TickSchedule::new(1_000_000, 0.01, 0.8);
+        let pacer = Pacer::with_early_wake(&clock, s, 300_000);
+        // The timer wakes 200 µs late, inside the 300 µs margin: the tick starts on time.
+        clock.set_oversleep(200_000);
+        assert_eq!(s.lateness_ns(0, pacer.wait_for_tick(0)), 0);
+        // 500 µs late overshoots the margin by 200 µs: that is the lateness.
+        clock.set_oversleep(500_000);
+        assert_eq!(s.lateness_ns(1, pacer.wait_for_tick(1)), 200_000);
     }
 
     fn cmd(k: u64, epoch: u32, tau: [f64; 3]) -> IncomingCommand {

@@ -90,6 +90,10 @@ struct Args {
     /// iox-spin: how long to busy-poll before blocking, in µs.
     #[arg(long, default_value_t = 20)]
     spin_us: u64,
+    /// Pace the round trips on absolute deadlines this many µs apart (0: back to back), so
+    /// that the baseline sees what a 10 ms control loop sees: idle, cold cores between ticks.
+    #[arg(long, default_value_t = 0)]
+    interval_us: u64,
     /// Print one JSON line instead of text.
     #[arg(long)]
     json: bool,
@@ -199,10 +203,12 @@ fn iox_measure(
         }
         let spin = spin(args);
         let mut start = Instant::now();
+        let t0 = asv_ipc::monotonic_ns();
         for seq in 0..total {
             if seq == args.warmup {
                 start = Instant::now();
             }
+            pace(args, t0, seq);
             let t = Instant::now();
             tx.send(ping(seq))?;
             let pong = rx
@@ -242,6 +248,13 @@ fn iox_echo(args: &Args, prefix: &str) -> Result<(), BoxError> {
     }
 }
 
+/// With `--interval-us`, sleeps until round trip `seq`'s absolute start `t0 + seq·interval`.
+fn pace(args: &Args, t0: u64, seq: u64) {
+    if args.interval_us > 0 {
+        let _ = asv_ipc::sleep_until_ns(t0 + (seq + 1) * args.interval_us * 1_000);
+    }
+}
+
 fn as_bytes(p: &Ping) -> [u8; PAYLOAD_BYTES] {
     let mut out = [0u8; PAYLOAD_BYTES];
     out[..8].copy_from_slice(&p.seq.to_ne_bytes());
@@ -269,10 +282,12 @@ fn uds_measure(args: &Args, total: u64, hist: &mut Histogram<u64>) -> Result<Dur
             stream.set_read_timeout(Some(PEER_TIMEOUT))?;
             let mut buf = [0u8; PAYLOAD_BYTES];
             let mut start = Instant::now();
+            let t0 = asv_ipc::monotonic_ns();
             for seq in 0..total {
                 if seq == args.warmup {
                     start = Instant::now();
                 }
+                pace(args, t0, seq);
                 let t = Instant::now();
                 stream.write_all(&as_bytes(&ping(seq)))?;
                 stream.read_exact(&mut buf)?;

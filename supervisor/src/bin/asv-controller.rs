@@ -32,8 +32,10 @@ struct Args {
     /// Epoch of this instance (1 for the first; every swap or restart adds one).
     #[arg(long, default_value_t = 1)]
     epoch: u32,
-    /// Realtime: wake this many µs before each tick and poll for the state.
-    #[arg(long, default_value_t = 200)]
+    /// Realtime: wake this many µs before each tick and poll for the state. More than the
+    /// plant's own early wake-up plus the timer's usual lateness, so that the controller is
+    /// already polling when the state comes (about 10 % of a core at 10 ms ticks).
+    #[arg(long, default_value_t = 1000)]
     wake_early_us: u64,
 }
 
@@ -89,7 +91,7 @@ fn run(args: &Args) -> Result<()> {
     let t0 = hs.wait_for_start(Duration::from_secs(30))?;
     let clock = MonotonicClock;
     let schedule = TickSchedule::new(t0, scenario.dt, scenario.realtime.command_deadline);
-    let wake_early_ns = args.wake_early_us * 1_000;
+    let wake_early_ns = args.node.spin_ns(args.wake_early_us * 1_000);
     let watchdog_ns = args.node.watchdog_ns();
     let mut next_k = 0u64;
     loop {
@@ -133,7 +135,9 @@ fn wait_state(
     watchdog_ns: u64,
 ) -> Result<StateSample> {
     let start = monotonic_ns();
-    let spin_until = if args.node.lockstep {
+    let spin_until = if args.node.no_spin {
+        0
+    } else if args.node.lockstep {
         start + 50_000
     } else {
         schedule.tick_start_ns(k) + schedule.period_ns / 2

@@ -26,9 +26,16 @@ struct Args {
     #[arg(long, default_value = "pid")]
     kind: String,
     /// Realtime: how long to busy-poll for `cmd_k` after publishing `state_k`, µs.
-    #[arg(long, default_value_t = 500)]
+    #[arg(long, default_value_t = 1000)]
     spin_us: u64,
+    /// Realtime: wake this many µs before each tick and spin to its start (0: timer only).
+    #[arg(long, default_value_t = 200)]
+    wake_early_us: u64,
 }
+
+/// Lockstep: busy-poll this long for `cmd_k` before blocking (the controller answers in a few
+/// µs when it is spinning itself).
+const LOCKSTEP_SPIN_NS: u64 = 50_000;
 
 fn main() -> ExitCode {
     asv::node::init_process_tracing();
@@ -60,8 +67,12 @@ fn run(args: &Args) -> Result<()> {
     let t0 = hs.wait_for_start(Duration::from_secs(30))?;
     let clock = MonotonicClock;
     let schedule = TickSchedule::new(t0, scenario.dt, scenario.realtime.command_deadline);
-    let pacer = Pacer::new(&clock, schedule);
-    let spin_ns = args.spin_us * 1_000;
+    let pacer = Pacer::with_early_wake(
+        &clock,
+        schedule,
+        args.node.spin_ns(args.wake_early_us * 1_000),
+    );
+    let spin_ns = args.node.spin_ns(args.spin_us * 1_000);
     let watchdog_ns = args.node.watchdog_ns();
 
     for k in 0..ticks {
@@ -148,7 +159,7 @@ fn wait_lockstep(
     spin_ns: u64,
     watchdog_ns: u64,
 ) -> Result<Option<asv::tick::IncomingCommand>> {
-    let spin_until = t_state + spin_ns.min(50_000);
+    let spin_until = t_state + spin_ns.min(LOCKSTEP_SPIN_NS);
     let give_up = t_state + watchdog_ns;
     loop {
         match commands.recv_spin_until_ns(spin_until, give_up.min(monotonic_ns() + 50_000_000))? {
