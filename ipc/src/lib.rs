@@ -56,7 +56,7 @@ pub use error::{IpcError, Result};
 pub use prefix::{
     prefix_files, remove_prefix_files, unique_prefix, validate_prefix, MAX_PREFIX_LEN,
 };
-pub use receiver::{wait_any, Receiver, ReceiverOptions, Waitable, MAX_WAIT_ANY};
+pub use receiver::{wait_any, Poller, Receiver, ReceiverOptions, Waitable, MAX_WAIT_ANY};
 pub use sender::Sender;
 pub use session::{cleanup_dead_nodes, list_nodes, NodeInfo, NodeStatus, Session};
 pub use signals::{termination_requested, SIGNAL_LATENCY};

@@ -70,20 +70,7 @@ impl<T: Payload> Receiver<T> {
         event: &EventFactory<ipc::Service>,
     ) -> Result<Self> {
         let service = spec.name;
-        let buffer = options
-            .buffer_size
-            .unwrap_or(spec.default_buffer_size)
-            .clamp(1, spec.subscriber_max_buffer_size);
-        let subscriber = pubsub
-            .subscriber_builder()
-            .buffer_size(buffer)
-            .history_request(options.history.min(spec.history_size))
-            .create()
-            .map_err(|e| IpcError::PortCreation {
-                service,
-                port: "subscriber",
-                reason: format!("{e:?}"),
-            })?;
+        let subscriber = create_subscriber(spec, options, pubsub)?;
         let listener = event
             .listener_builder()
             .create()
@@ -246,6 +233,86 @@ impl<T: Payload> Receiver<T> {
             events: libc::POLLIN,
             revents: 0,
         }
+    }
+}
+
+/// Creates the subscriber of a [`Receiver`] or [`Poller`].
+fn create_subscriber<T: Payload>(
+    spec: &ServiceSpec,
+    options: ReceiverOptions,
+    pubsub: &PubSubFactory<ipc::Service, T, ()>,
+) -> Result<Subscriber<ipc::Service, T, ()>> {
+    let buffer = options
+        .buffer_size
+        .unwrap_or(spec.default_buffer_size)
+        .clamp(1, spec.subscriber_max_buffer_size);
+    pubsub
+        .subscriber_builder()
+        .buffer_size(buffer)
+        .history_request(options.history.min(spec.history_size))
+        .create()
+        .map_err(|e| IpcError::PortCreation {
+            service: spec.name,
+            port: "subscriber",
+            reason: format!("{e:?}"),
+        })
+}
+
+/// Receives `T` without wake-ups, for consumers that poll on their own timer (the
+/// supervisor's recorder, the reference generator watching the plant's progress). It has no
+/// listener, so a publisher's `notify()` neither wakes it nor costs a syscall for it: the
+/// tick path pays only for the peers that really wait.
+pub struct Poller<T: Payload> {
+    subscriber: Subscriber<ipc::Service, T, ()>,
+    service: &'static str,
+}
+
+impl<T: Payload> std::fmt::Debug for Poller<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Poller")
+            .field("service", &self.service)
+            .field("buffer_size", &self.subscriber.buffer_size())
+            .finish()
+    }
+}
+
+impl<T: Payload> Poller<T> {
+    pub(crate) fn new(
+        spec: &ServiceSpec,
+        options: ReceiverOptions,
+        pubsub: &PubSubFactory<ipc::Service, T, ()>,
+    ) -> Result<Self> {
+        Ok(Self {
+            subscriber: create_subscriber(spec, options, pubsub)?,
+            service: spec.name,
+        })
+    }
+
+    /// The buffer size this poller got.
+    pub fn buffer_size(&self) -> usize {
+        self.subscriber.buffer_size()
+    }
+
+    /// The oldest buffered sample, if any; never blocks.
+    pub fn try_recv(&self) -> Result<Option<T>> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(IpcError::Receive {
+                service: self.service,
+                reason: format!("{e:?}"),
+            }),
+        }
+    }
+
+    /// Hands every buffered sample, oldest first, to `f`; returns how many. Never blocks.
+    pub fn drain(&self, f: &mut impl FnMut(T)) -> Result<usize> {
+        let mut n = 0;
+        while let Some(v) = self.try_recv()? {
+            f(v);
+            n += 1;
+        }
+        Ok(n)
     }
 }
 

@@ -10,7 +10,7 @@ use iceoryx2::service::attribute::AttributeVerifier;
 
 use crate::error::{IpcError, Result};
 use crate::prefix::normalize_prefix;
-use crate::receiver::{Receiver, ReceiverOptions};
+use crate::receiver::{Poller, Receiver, ReceiverOptions};
 use crate::sender::Sender;
 use crate::spec::{Payload, ServiceSpec, Topic};
 use crate::{log_bridge, signals, PAYLOAD_VERSION};
@@ -159,6 +159,20 @@ impl Session {
                 buffer_size: Some(buffer),
                 ..Default::default()
             },
+        )
+    }
+
+    /// Subscriber of `T` without wake-ups (see [`Poller`]) with `buffer` samples, e.g.
+    /// [`RECORDER_BUFFER`](crate::RECORDER_BUFFER) for the recorder.
+    pub fn poller<T: Topic>(&self, buffer: usize) -> Result<Poller<T>> {
+        let service = self.open_pubsub::<T>(&T::SPEC)?;
+        Poller::new(
+            &T::SPEC,
+            ReceiverOptions {
+                buffer_size: Some(buffer),
+                ..Default::default()
+            },
+            &service,
         )
     }
 

@@ -1,6 +1,7 @@
 //! The ASV loop's supervisor library: scenario files, the in-process simulation, the log format
 //! and the metrics. The binaries in `src/bin` and `src/main.rs` are thin layers over it.
 
+pub mod bench;
 pub mod children;
 pub mod metrics;
 pub mod node;

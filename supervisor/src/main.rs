@@ -86,6 +86,30 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Measure the loop's latency and jitter against ping-pong and cyclictest baselines.
+    Bench {
+        /// Scenario whose loop is measured.
+        #[arg(default_value = "config/circular.toml")]
+        scenario: PathBuf,
+        /// Seconds of realtime loop (and of each paced baseline and of cyclictest).
+        #[arg(long, default_value_t = 20.0)]
+        duration: f64,
+        /// SCHED_FIFO priority for everything measured, where permitted.
+        #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
+        rt_priority: Option<i32>,
+        /// Round trips of each back-to-back ping-pong.
+        #[arg(long, default_value_t = 20_000)]
+        round_trips: u64,
+        /// Repetitions of each lockstep run and back-to-back ping-pong (median reported).
+        #[arg(long, default_value_t = 5)]
+        repetitions: usize,
+        /// Also write the report as JSON to this file.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Folder of the asv binaries (default: beside asv).
+        #[arg(long, hide = true)]
+        bin_dir: Option<PathBuf>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -152,6 +176,40 @@ fn dispatch(cli: Cli) -> Result<()> {
                 no_spin,
             };
             cmd_run(&opts, out, quiet)
+        }
+        Command::Bench {
+            scenario,
+            duration,
+            rt_priority,
+            round_trips,
+            repetitions,
+            json,
+            bin_dir,
+        } => {
+            let scenario = load_scenario(&scenario, None)?;
+            let bin_dir = match bin_dir {
+                Some(d) => d,
+                None => asv::children::default_bin_dir()?,
+            };
+            if !(duration.is_finite() && duration >= 1.0) {
+                return Err(
+                    BadInput(format!("--duration: must be at least 1 s, got {duration}")).into(),
+                );
+            }
+            let opts = asv::bench::BenchOptions {
+                scenario,
+                duration,
+                rt_priority,
+                bin_dir,
+                round_trips: round_trips.max(100),
+                repetitions,
+            };
+            let report = asv::bench::bench(&opts, |stage| eprintln!("asv bench: {stage}…"))?;
+            print!("{}", asv::bench::table(&report));
+            if let Some(path) = json {
+                output::write_json(&path, &report)?;
+            }
+            Ok(())
         }
     }
 }

@@ -16,6 +16,11 @@ use crate::scenario::Scenario;
 /// functions of time, so running ahead costs nothing and spares a wake-up per tick).
 pub const REFERENCE_LOOKAHEAD: u64 = 512;
 
+/// A controller switch is named at least this many ticks after the last tick the supervisor
+/// has seen applied, so that the plant (which looks at run control every 8 ticks) and the
+/// new controller know it before it comes.
+pub const SWITCH_LEAD_TICKS: u64 = 25;
+
 /// Logs to stderr at `warn` unless `RUST_LOG` says otherwise.
 pub fn init_process_tracing() {
     use tracing_subscriber::EnvFilter;

@@ -312,10 +312,11 @@ fn supervise(
 ) -> Result<RunReport> {
     let s = &opts.scenario;
     let ticks = s.ticks();
-    let rx_state = session.receiver_with_buffer::<StateSample>(RECORDER_BUFFER)?;
-    let rx_ref = session.receiver_with_buffer::<ReferenceSample>(RECORDER_BUFFER)?;
-    let rx_cmd = session.receiver_with_buffer::<CommandSample>(RECORDER_BUFFER)?;
-    let rx_applied = session.receiver_with_buffer::<AppliedSample>(RECORDER_BUFFER)?;
+    // The recorder polls on its own timer: pollers, so the loop never pays a wake-up for it.
+    let rx_state = session.poller::<StateSample>(RECORDER_BUFFER)?;
+    let rx_ref = session.poller::<ReferenceSample>(RECORDER_BUFFER)?;
+    let rx_cmd = session.poller::<CommandSample>(RECORDER_BUFFER)?;
+    let rx_applied = session.poller::<AppliedSample>(RECORDER_BUFFER)?;
     let rx_ready = session.receiver::<ReadySample>()?;
     let tx_control = session.sender::<ControlSample>()?;
 
@@ -386,10 +387,12 @@ fn supervise(
     let mut failure = None;
     let mut next_report = monotonic_ns() + 1_000_000_000;
     let mut seen_applied = 0u64;
+    // Drain often enough that the 4096-sample buffers never overflow (lockstep runs at
+    // >100k ticks/s), rarely enough in realtime not to disturb the loop.
     let poll = if opts.lockstep {
-        Duration::from_millis(1)
+        Duration::from_millis(2)
     } else {
-        Duration::from_millis(5)
+        Duration::from_millis(50)
     };
     loop {
         rx_state.drain(&mut |v| rec.state(v))?;

@@ -14,6 +14,10 @@ use asv_ipc::samples::{CommandSample, ReadySample, ReferenceSample, StateSample}
 use asv_ipc::{monotonic_ns, termination_requested, Receiver, Session};
 use clap::Parser;
 
+/// Run control (stop) is looked at every this many ticks, not every tick: it is a port
+/// access the tick path can do without.
+const CONTROL_CHECK_TICKS: u64 = 16;
+
 /// References are kept in a ring of this many ticks (the reference runs at most
 /// `asv::node::REFERENCE_LOOKAHEAD` ticks ahead).
 const RING: usize = 4096;
@@ -106,15 +110,21 @@ fn run(args: &Args) -> Result<()> {
             tracing::info!(epoch = args.epoch, "final state received; controller done");
             return Ok(());
         }
-        if hs.stop_requested(|_| {})? {
+        let k = state.k;
+        if k % CONTROL_CHECK_TICKS == 0 && hs.stop_requested(|_| {})? {
             tracing::info!(epoch = args.epoch, "stopped by the supervisor");
             return Ok(());
         }
-        let k = state.k;
-        references.drain(&mut |r| refs.insert(r))?;
+        // The reference runs ahead in batches: look at the port only when the ring lacks ref_k.
         let reference = match refs.get(k) {
             Some(r) => *r,
-            None => wait_reference(&references, &mut refs, k, watchdog_ns)?,
+            None => {
+                references.drain(&mut |r| refs.insert(r))?;
+                match refs.get(k) {
+                    Some(r) => *r,
+                    None => wait_reference(&references, &mut refs, k, watchdog_ns)?,
+                }
+            }
         };
         let t_receive = monotonic_ns().max(t_receive_state);
         let cmd = controller.step(&reference.eta_ref, &state.eta);

@@ -33,6 +33,9 @@ struct Args {
     wake_early_us: u64,
 }
 
+/// Run control is looked at every this many ticks (a port access the tick path can spare).
+const CONTROL_CHECK_TICKS: u64 = 8;
+
 /// Lockstep: busy-poll this long for `cmd_k` before blocking (the controller answers in a few
 /// µs when it is spinning itself).
 const LOCKSTEP_SPIN_NS: u64 = 50_000;
@@ -81,15 +84,17 @@ fn run(args: &Args) -> Result<()> {
         } else {
             pacer.wait_for_tick(k)
         };
-        let mut stop = false;
-        let stop_now = hs.stop_requested(|c| {
-            if c.kind == ControlSample::ACTIVATE_EPOCH {
-                gate.schedule_switch(c.epoch, c.tick);
+        // Run control every CONTROL_CHECK_TICKS ticks: a switch is named at least that far
+        // ahead (see `asv::node::SWITCH_LEAD_TICKS`), and a stop can wait that long.
+        if k % CONTROL_CHECK_TICKS == 0 {
+            let stop = hs.stop_requested(|c| {
+                if c.kind == ControlSample::ACTIVATE_EPOCH {
+                    gate.schedule_switch(c.epoch, c.tick);
+                }
+            })?;
+            if stop || termination_requested() {
+                bail!("stopped at tick {k}");
             }
-        })?;
-        stop |= stop_now;
-        if stop || termination_requested() {
-            bail!("stopped at tick {k}");
         }
         let s = *plant.state();
         let t_state = monotonic_ns();
@@ -114,7 +119,8 @@ fn run(args: &Args) -> Result<()> {
                 "rejected a non-finite or out-of-range command; failsafe applied"
             );
         }
-        applied_tx.send(AppliedSample {
+        // Only the recorder reads this, by polling: no wake-up needed.
+        applied_tx.send_without_notify(AppliedSample {
             k,
             epoch: a.epoch,
             status: match a.verdict {

@@ -19,9 +19,10 @@ use clap::Parser;
 struct Args {
     #[command(flatten)]
     node: NodeArgs,
-    /// How often to look at the plant's progress and top up the references, µs.
-    #[arg(long, default_value_t = 1000)]
-    poll_us: u64,
+    /// How often to look at the plant's progress and top up the references, µs (default:
+    /// 1 ms in lockstep, 50 ms in realtime, both well inside the look-ahead).
+    #[arg(long)]
+    poll_us: Option<u64>,
 }
 
 fn main() -> ExitCode {
@@ -35,12 +36,16 @@ fn run(args: &Args) -> Result<()> {
     let scenario = args.node.load_scenario()?;
     let session = Session::open(&args.node.prefix, "reference")?;
     let out = session.sender::<ReferenceSample>()?;
-    let progress = session.receiver::<StateSample>()?;
+    let progress = session.poller::<StateSample>(asv_ipc::RECORDER_BUFFER)?;
     let hs = Handshake::open(&session, ReadySample::REFERENCE, 0)?;
     apply_rt_priority(args.node.rt_priority, "reference");
     let reference = scenario.reference();
     let ticks = scenario.ticks();
     hs.wait_for_start(Duration::from_secs(30))?;
+    let poll_ns = 1_000
+        * args
+            .poll_us
+            .unwrap_or(if args.node.lockstep { 1_000 } else { 50_000 });
 
     let mut next = 0u64; // next tick to publish
     let mut seen = 0u64; // latest tick the plant has published a state for
@@ -71,7 +76,7 @@ fn run(args: &Args) -> Result<()> {
         if hs.stop_requested(|_| {})? {
             return Ok(());
         }
-        asv_ipc::sleep_until_ns(monotonic_ns() + args.poll_us * 1_000)?;
+        asv_ipc::sleep_until_ns(monotonic_ns() + poll_ns)?;
         progress.drain(&mut |s| {
             seen = seen.max(s.k);
             done |= s.is_final();
