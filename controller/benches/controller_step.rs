@@ -11,6 +11,7 @@ fn config() -> ControllerConfig {
             dt: 0.01,
             tau_max: [20.0, 20.0, 5.0],
             derivative_bandwidth: 20.0,
+            bumpless_time_constant: 1.0,
         },
         gains: Gains {
             kp: [100.0, 100.0, 1.0],

@@ -165,15 +165,51 @@ impl Controller {
         }
     }
 
+    /// The body-frame command this instance would give for these inputs, before saturation,
+    /// without changing its state.
+    fn preview_unsaturated(&self, eta_ref: &[f64; 3], eta: &[f64; 3]) -> [f64; 3] {
+        let mut probe = self.clone();
+        let e = tracking_error(eta_ref, eta);
+        let de = probe.pid.update_derivative(&e);
+        let gains = probe.scheduled_gains(&e, &de);
+        probe.pid.unsaturated(&e, &de, eta[2], &gains)
+    }
+
+    /// Takes over from `previous` (another instance, of any kind, holding its state after the
+    /// last tick it commanded) for the inputs of the first tick this instance commands.
+    ///
+    /// Bumpless transfer: the state (integrators, derivative filter, previous error) is taken
+    /// over, and the difference between the command `previous` would have given now and the
+    /// one this instance gives becomes an offset that decays with
+    /// `bumpless_time_constant`. So the first command is exactly the old controller's next
+    /// one, and the new law takes over smoothly; for the same kind the offset is zero.
+    pub fn take_over(&mut self, previous: &Controller, eta_ref: &[f64; 3], eta: &[f64; 3]) {
+        self.pid.restore(*previous.state());
+        let want = previous.preview_unsaturated(eta_ref, eta);
+        let have = self.preview_unsaturated(eta_ref, eta);
+        let mut bias = previous.state().bias;
+        for i in AXES {
+            bias[i] += want[i] - have[i];
+        }
+        self.pid.set_bias(bias);
+    }
+
     /// Starts this (fresh) instance so that its first command equals `tau_applied`, the command
-    /// last applied to the vessel: the integrators are back-calculated for the current error.
-    /// Used when the previous instance died without handing over its state.
+    /// last applied to the vessel, when the previous instance died without handing over its
+    /// state: the integrators are back-calculated for the current error (axes with `K_i > 0`),
+    /// and what they cannot absorb becomes a decaying offset as in [`Controller::take_over`].
     pub fn start_bumpless(&mut self, eta_ref: &[f64; 3], eta: &[f64; 3], tau_applied: &[f64; 3]) {
         let e = tracking_error(eta_ref, eta);
         let de = [0.0; 3];
         let gains = self.scheduled_gains(&e, &de);
         self.pid
             .back_calculate(&e, &de, eta[2], &gains, tau_applied);
+        let have = self.preview_unsaturated(eta_ref, eta);
+        let mut bias = [0.0; 3];
+        for i in AXES {
+            bias[i] = tau_applied[i] - have[i];
+        }
+        self.pid.set_bias(bias);
     }
 }
 
@@ -187,6 +223,7 @@ mod tests {
                 dt: 0.01,
                 tau_max: [20.0, 20.0, 5.0],
                 derivative_bandwidth: 20.0,
+                bumpless_time_constant: 1.0,
             },
             gains: Gains {
                 kp: [100.0, 100.0, 1.0],
@@ -267,7 +304,61 @@ mod tests {
         let last = [1.5, -0.5, 0.8];
         c.start_bumpless(&r, &x, &last);
         let cmd = c.step(&r, &x);
-        // x and y have K_i = 0 in the paper's circular gains, so only ψ can be matched exactly.
-        assert!((cmd.tau[2] - last[2]).abs() < 1e-12, "{:?}", cmd.tau);
+        for i in AXES {
+            assert!((cmd.tau[i] - last[i]).abs() < 1e-12, "{:?}", cmd.tau);
+        }
+    }
+
+    #[test]
+    fn take_over_between_kinds_is_bumpless_and_same_kind_is_exact() {
+        let cfg = config();
+        let track = |k: usize| {
+            let t = k as f64 * 0.01;
+            (
+                [0.5 * t.sin(), 0.3 * t, 0.2 * t],
+                [0.45 * t.sin(), 0.29 * t, 0.19 * t],
+            )
+        };
+        for (from, to) in [
+            (ControllerKind::Pid, ControllerKind::FuzzyPid),
+            (ControllerKind::FuzzyPid, ControllerKind::Pid),
+            (ControllerKind::Pid, ControllerKind::Pid),
+        ] {
+            let mut old = Controller::new(from, &cfg);
+            for k in 0..300 {
+                let (r, x) = track(k);
+                old.step(&r, &x);
+            }
+            let (r, x) = track(300);
+            let mut continued = old.clone();
+            let expected = continued.step(&r, &x);
+            let mut new = Controller::new(to, &cfg);
+            new.take_over(&old, &r, &x);
+            let got = new.step(&r, &x);
+            for i in AXES {
+                assert!(
+                    (got.tau[i] - expected.tau[i]).abs() < 1e-9,
+                    "{from}→{to}: {:?} vs {:?}",
+                    got.tau,
+                    expected.tau
+                );
+            }
+            if from == to {
+                assert_eq!(
+                    new.state(),
+                    continued.state(),
+                    "same kind continues exactly"
+                );
+            }
+            // The offset decays: after 5 s it is below 1 % of its start.
+            let b0 = new.state().bias;
+            for k in 301..801 {
+                let (r, x) = track(k);
+                new.step(&r, &x);
+            }
+            for i in AXES {
+                assert!(new.state().bias[i].abs() <= 0.01 * b0[i].abs() + 1e-15);
+            }
+        }
     }
 }

@@ -52,6 +52,8 @@ pub struct PidConfig {
     pub tau_max: [f64; 3],
     /// Bandwidth of the first-order derivative filter in rad/s (`f64::INFINITY`: unfiltered).
     pub derivative_bandwidth: f64,
+    /// Time constant in s with which a take-over offset decays (bumpless transfer).
+    pub bumpless_time_constant: f64,
 }
 
 impl PidConfig {
@@ -79,6 +81,9 @@ pub struct PidState {
     pub previous_error: [f64; 3],
     /// Whether `previous_error` is valid (false before the first tick: no derivative kick).
     pub has_previous: bool,
+    /// Bumpless-transfer offset added to the body-frame command before saturation (N, N,
+    /// N·m); set when this instance takes over, decaying with `bumpless_time_constant`.
+    pub bias: [f64; 3],
 }
 
 /// What a controller step produces.
@@ -94,12 +99,22 @@ pub struct Command {
     pub error_rate: [f64; 3],
 }
 
+/// `u = K_p e + K_i I + K_d ė` per axis (earth frame for x and y).
+fn earth_command(e: &[f64; 3], de: &[f64; 3], gains: &Gains, integral: &[f64; 3]) -> [f64; 3] {
+    let mut u = [0.0; 3];
+    for i in AXES {
+        u[i] = gains.kp[i] * e[i] + gains.ki[i] * integral[i] + gains.kd[i] * de[i];
+    }
+    u
+}
+
 /// The PID law and its state. The gains are passed to each step, so the Fuzzy-PID is the same
 /// law with gains retuned every tick.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pid {
     config: PidConfig,
     alpha: f64,
+    bias_decay: f64,
     state: PidState,
 }
 
@@ -108,6 +123,7 @@ impl Pid {
     pub fn new(config: PidConfig) -> Self {
         Self {
             alpha: config.filter_alpha(),
+            bias_decay: (-config.dt / config.bumpless_time_constant).exp(),
             config,
             state: PidState::default(),
         }
@@ -162,13 +178,9 @@ impl Pid {
     /// when either body component `τ_x` or `τ_y` is clamped. So a long saturation leaves the
     /// integrators where they were when it began, and they unwind as soon as the error turns.
     pub fn step(&mut self, e: &[f64; 3], de: &[f64; 3], psi: f64, gains: &Gains) -> [f64; 3] {
+        let unsat = self.unsaturated(e, de, psi, gains);
         let s = &mut self.state;
-        let mut u = [0.0; 3];
-        for i in AXES {
-            u[i] = gains.kp[i] * e[i] + gains.ki[i] * s.integral[i] + gains.kd[i] * de[i];
-        }
-        let (sn, cs) = psi.sin_cos();
-        let unsat = [cs * u[0] + sn * u[1], -sn * u[0] + cs * u[1], u[2]];
+        let u = earth_command(e, de, gains, &s.integral);
         let mut tau = [0.0; 3];
         let mut clamped = [false; 3];
         for i in AXES {
@@ -186,7 +198,27 @@ impl Pid {
         }
         s.previous_error = *e;
         s.has_previous = true;
+        for b in s.bias.iter_mut() {
+            *b *= self.bias_decay;
+        }
         tau
+    }
+
+    /// The body-frame command before saturation, bias included, for this tick's inputs.
+    pub fn unsaturated(&self, e: &[f64; 3], de: &[f64; 3], psi: f64, gains: &Gains) -> [f64; 3] {
+        let u = earth_command(e, de, gains, &self.state.integral);
+        let (sn, cs) = psi.sin_cos();
+        let b = &self.state.bias;
+        [
+            cs * u[0] + sn * u[1] + b[0],
+            -sn * u[0] + cs * u[1] + b[1],
+            u[2] + b[2],
+        ]
+    }
+
+    /// Sets the take-over offset.
+    pub fn set_bias(&mut self, bias: [f64; 3]) {
+        self.state.bias = bias;
     }
 
     /// Sets the integrators so that the command for error `e`, rate `de`, heading `ψ` and
@@ -231,6 +263,7 @@ mod tests {
             dt: 0.01,
             tau_max: [10.0, 10.0, 2.0],
             derivative_bandwidth: 20.0,
+            bumpless_time_constant: 1.0,
         })
     }
 

@@ -34,6 +34,7 @@ fn controller_steps_do_not_allocate() {
             dt: 0.01,
             tau_max: [20.0, 20.0, 5.0],
             derivative_bandwidth: 20.0,
+            bumpless_time_constant: 1.0,
         },
         gains: Gains {
             kp: [100.0, 100.0, 1.0],

@@ -26,6 +26,10 @@ pub struct StateSample {
     pub t_publish_ns: u64,
     /// Bit set, see [`StateSample::FLAG_FINAL`].
     pub flags: u32,
+    /// The controller epoch whose `cmd_k` the plant accepts for this tick: a controller of
+    /// another epoch learns from it that it has been superseded (and exits), a standby one
+    /// that it is now active (and takes over).
+    pub active_epoch: u32,
 }
 
 impl StateSample {
@@ -72,6 +76,8 @@ pub struct HandoverState {
     pub has_previous: u32,
     /// Explicit padding so the struct has no uninitialised bytes; always 0.
     pub _pad: u32,
+    /// Bumpless take-over offset on the body-frame command per axis (decaying).
+    pub bias: [f64; 3],
 }
 
 /// Controller -> plant/supervisor: the command for tick `k`.
@@ -193,6 +199,79 @@ impl ControlSample {
     }
 }
 
+/// Length of the fixed text fields of [`SwapRequest`].
+pub const SWAP_TEXT_LEN: usize = 256;
+
+/// `asv swap` -> supervisor: replace the active controller.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("asv::SwapRequest")]
+pub struct SwapRequest {
+    /// Request id chosen by the requester, echoed in the reply.
+    pub id: u64,
+    /// Controller kind, as in [`CommandSample::kind`].
+    pub kind: u32,
+    /// Bytes used in `bin`.
+    pub bin_len: u32,
+    /// Bytes used in `scenario`.
+    pub scenario_len: u32,
+    /// Explicit padding; always 0.
+    pub _pad: u32,
+    /// Controller binary to start (UTF-8 path; empty: the usual `asv-controller`).
+    pub bin: [u8; SWAP_TEXT_LEN],
+    /// Scenario file for the new controller's settings (UTF-8 path; empty: the run's).
+    pub scenario: [u8; SWAP_TEXT_LEN],
+}
+
+impl Default for SwapRequest {
+    fn default() -> Self {
+        Self {
+            id: 0,
+            kind: 0,
+            bin_len: 0,
+            scenario_len: 0,
+            _pad: 0,
+            bin: [0; SWAP_TEXT_LEN],
+            scenario: [0; SWAP_TEXT_LEN],
+        }
+    }
+}
+
+/// Supervisor -> `asv swap`: what became of a [`SwapRequest`].
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("asv::SwapReply")]
+pub struct SwapReply {
+    /// The request's id.
+    pub id: u64,
+    /// 0: swapped; 1: refused (see `message`).
+    pub status: u32,
+    /// New controller epoch (when swapped).
+    pub epoch: u32,
+    /// First tick of the new controller (when swapped).
+    pub tick: u64,
+    /// Bytes used in `message`.
+    pub message_len: u32,
+    /// Explicit padding; always 0.
+    pub _pad: u32,
+    /// Human-readable outcome (UTF-8).
+    pub message: [u8; 120],
+}
+
+impl Default for SwapReply {
+    fn default() -> Self {
+        Self {
+            id: 0,
+            status: 0,
+            epoch: 0,
+            tick: 0,
+            message_len: 0,
+            _pad: 0,
+            message: [0; 120],
+        }
+    }
+}
+
 /// Processes -> supervisor: "I am subscribed and ready" and, repeated, a heartbeat.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
@@ -227,22 +306,23 @@ mod tests {
             (80, 8)
         );
         assert_eq!(offset_of!(StateSample, flags), 72);
+        assert_eq!(offset_of!(StateSample, active_epoch), 76);
         assert_eq!(
             (size_of::<ReferenceSample>(), align_of::<ReferenceSample>()),
             (88, 8)
         );
         assert_eq!(
             (size_of::<HandoverState>(), align_of::<HandoverState>()),
-            (80, 8)
+            (104, 8)
         );
         assert_eq!(
             (size_of::<CommandSample>(), align_of::<CommandSample>()),
-            (208, 8)
+            (232, 8)
         );
         assert_eq!(offset_of!(CommandSample, tau), 16);
         assert_eq!(offset_of!(CommandSample, gains), 40);
         assert_eq!(offset_of!(CommandSample, handover), 112);
-        assert_eq!(offset_of!(CommandSample, t_publish_ns), 200);
+        assert_eq!(offset_of!(CommandSample, t_publish_ns), 224);
         assert_eq!(
             (size_of::<AppliedSample>(), align_of::<AppliedSample>()),
             (64, 8)
@@ -255,6 +335,8 @@ mod tests {
             (size_of::<ReadySample>(), align_of::<ReadySample>()),
             (12, 4)
         );
+        assert_eq!(size_of::<SwapRequest>(), 24 + 2 * SWAP_TEXT_LEN);
+        assert_eq!(size_of::<SwapReply>(), 152);
     }
 
     #[test]

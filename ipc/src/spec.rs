@@ -15,6 +15,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use crate::samples::{
     AppliedSample, CommandSample, ControlSample, ReadySample, ReferenceSample, StateSample,
+    SwapReply, SwapRequest,
 };
 
 /// QoS of one publish-subscribe service and its paired event service.
@@ -47,6 +48,11 @@ pub const RECORDER_BUFFER: usize = 4096;
 
 const DATA_NODES: usize = 16;
 
+/// References kept for late subscribers: the reference generator runs up to 512 ticks
+/// ahead, so a controller that starts mid-run (swap, restart) asks for this much history to
+/// get the references of the ticks still to come.
+pub const REFERENCE_HISTORY: usize = 1024;
+
 /// `StateSample`, plant -> all.
 pub const STATE: ServiceSpec = ServiceSpec {
     name: "asv/state",
@@ -67,7 +73,7 @@ pub const REFERENCE: ServiceSpec = ServiceSpec {
     event_name: "asv/reference/event",
     subscriber_max_buffer_size: RECORDER_BUFFER,
     default_buffer_size: 64,
-    history_size: 1,
+    history_size: REFERENCE_HISTORY,
     max_publishers: 2,
     max_subscribers: 8,
     max_nodes: DATA_NODES,
@@ -125,8 +131,41 @@ pub const READY: ServiceSpec = ServiceSpec {
     max_nodes: DATA_NODES,
 };
 
+/// `SwapRequest`, `asv swap` -> supervisor.
+pub const SWAP_REQUEST: ServiceSpec = ServiceSpec {
+    name: "asv/swap-request",
+    event_name: "asv/swap-request/event",
+    subscriber_max_buffer_size: 16,
+    default_buffer_size: 16,
+    history_size: 0,
+    max_publishers: 8,
+    max_subscribers: 2,
+    max_nodes: DATA_NODES,
+};
+
+/// `SwapReply`, supervisor -> `asv swap`.
+pub const SWAP_REPLY: ServiceSpec = ServiceSpec {
+    name: "asv/swap-reply",
+    event_name: "asv/swap-reply/event",
+    subscriber_max_buffer_size: 16,
+    default_buffer_size: 16,
+    history_size: 0,
+    max_publishers: 2,
+    max_subscribers: 8,
+    max_nodes: DATA_NODES,
+};
+
 /// Every service of a run, e.g. for diagnostics.
-pub const ALL: [ServiceSpec; 6] = [STATE, REFERENCE, COMMAND, APPLIED, CONTROL, READY];
+pub const ALL: [ServiceSpec; 8] = [
+    STATE,
+    REFERENCE,
+    COMMAND,
+    APPLIED,
+    CONTROL,
+    READY,
+    SWAP_REQUEST,
+    SWAP_REPLY,
+];
 
 /// A payload that can travel through a service: `#[repr(C)]`, `Copy`, `ZeroCopySend`.
 /// Blanket-implemented; it exists so signatures need not spell out the bounds.
@@ -155,6 +194,12 @@ impl Topic for AppliedSample {
 }
 impl Topic for ControlSample {
     const SPEC: ServiceSpec = CONTROL;
+}
+impl Topic for SwapRequest {
+    const SPEC: ServiceSpec = SWAP_REQUEST;
+}
+impl Topic for SwapReply {
+    const SPEC: ServiceSpec = SWAP_REPLY;
 }
 impl Topic for ReadySample {
     const SPEC: ServiceSpec = READY;

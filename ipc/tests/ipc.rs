@@ -77,6 +77,7 @@ fn every_sample_type_round_trips() {
             t_wake_ns: 11,
             t_publish_ns: 12,
             flags: StateSample::FLAG_FINAL,
+            active_epoch: 3,
         },
     );
     roundtrip(
@@ -103,6 +104,7 @@ fn every_sample_type_round_trips() {
                 previous_error: [0.7, 0.8, 0.9],
                 has_previous: 1,
                 _pad: 0,
+                bias: [1.0, -1.0, 0.5],
             },
             t_receive_ns: 14,
             t_publish_ns: 15,

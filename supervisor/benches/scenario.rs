@@ -21,18 +21,13 @@ fn whole_scenario(c: &mut Criterion) {
         let s = scenario(name);
         for kind in [ControllerKind::Pid, ControllerKind::FuzzyPid] {
             g.bench_function(format!("{name}/{kind}"), |b| {
-                b.iter(|| simulate(&s, &SimOptions { controller: kind }))
+                b.iter(|| simulate(&s, &SimOptions::single(kind)))
             });
         }
     }
     g.finish();
     let s = scenario("circular");
-    let records = simulate(
-        &s,
-        &SimOptions {
-            controller: ControllerKind::Pid,
-        },
-    );
+    let records = simulate(&s, &SimOptions::single(ControllerKind::Pid));
     c.bench_function("write_log_csv_10000_rows", |b| {
         let mut buf = Vec::with_capacity(4 << 20);
         b.iter(|| {

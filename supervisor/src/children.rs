@@ -160,7 +160,12 @@ pub fn default_bin_dir() -> Result<PathBuf> {
 
 /// Starts `bin_dir/<role binary> args…`; stdout is discarded, stderr shared with ours.
 pub fn spawn(bin_dir: &Path, role: Role, epoch: u32, args: &[String]) -> Result<Child> {
-    let path = bin_dir.join(role.binary());
+    spawn_binary(&bin_dir.join(role.binary()), role, epoch, args)
+}
+
+/// Starts the binary at `path` in `role` (e.g. another controller binary for a swap).
+pub fn spawn_binary(path: &Path, role: Role, epoch: u32, args: &[String]) -> Result<Child> {
+    let path = path.to_path_buf();
     let child = Command::new(&path)
         .args(args)
         .stdin(Stdio::null())

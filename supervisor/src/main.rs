@@ -53,6 +53,10 @@ enum Command {
         /// Output folder (default: a new folder under runs/).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Swap the controller at S seconds to KIND (`S=KIND`, repeatable; adds to the
+        /// scenario's `[[swap]]` list).
+        #[arg(long = "swap-at", value_name = "S=KIND")]
+        swap_at: Vec<String>,
         /// Do not print the metrics table.
         #[arg(long, short)]
         quiet: bool,
@@ -73,6 +77,10 @@ enum Command {
         /// Output folder (default: a new folder under runs/).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Swap the controller at S seconds to KIND (`S=KIND`, repeatable; adds to the
+        /// scenario's `[[swap]]` list).
+        #[arg(long = "swap-at", value_name = "S=KIND")]
+        swap_at: Vec<String>,
         /// SCHED_FIFO priority (1–99) and mlockall for the loop processes, where permitted.
         #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
         rt_priority: Option<i32>,
@@ -86,6 +94,23 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Hot-swap the controller of a running `asv run` session.
+    Swap {
+        /// The new controller's kind.
+        #[arg(value_enum)]
+        kind: KindArg,
+        /// The session (its run id, from `asv status`); default: the only running one.
+        #[arg(long)]
+        run: Option<String>,
+        /// Another controller binary to start (it must take asv-controller's arguments).
+        #[arg(long)]
+        bin: Option<PathBuf>,
+        /// Take the new controller's settings from this scenario file.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+    },
+    /// List running `asv run` sessions and their active controllers.
+    Status,
     /// Measure the loop's latency and jitter against ping-pong and cyclictest baselines.
     Bench {
         /// Scenario whose loop is measured.
@@ -131,7 +156,8 @@ fn main() -> ExitCode {
 
 fn init_tracing() {
     use tracing_subscriber::EnvFilter;
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn"));
+    let filter =
+        EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn,iceoryx2=error"));
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -145,20 +171,25 @@ fn dispatch(cli: Cli) -> Result<()> {
             controller,
             duration,
             out,
+            swap_at,
             quiet,
-        } => cmd_simulate(&scenario, controller.map(Into::into), duration, out, quiet),
+        } => {
+            let scenario = load_scenario(&scenario, duration, &swap_at)?;
+            cmd_simulate(&scenario, controller.map(Into::into), out, quiet)
+        }
         Command::Run {
             scenario,
             lockstep,
             controller,
             duration,
             out,
+            swap_at,
             rt_priority,
             no_spin,
             bin_dir,
             quiet,
         } => {
-            let scenario = load_scenario(&scenario, duration)?;
+            let scenario = load_scenario(&scenario, duration, &swap_at)?;
             let kind = controller
                 .map(Into::into)
                 .unwrap_or(scenario.default_controller);
@@ -177,6 +208,57 @@ fn dispatch(cli: Cli) -> Result<()> {
             };
             cmd_run(&opts, out, quiet)
         }
+        Command::Swap {
+            kind,
+            run,
+            bin,
+            scenario,
+        } => {
+            let run = match run {
+                Some(r) => r,
+                None => {
+                    let sessions = asv::registry::list();
+                    match sessions.as_slice() {
+                        [one] => one.run.clone(),
+                        [] => {
+                            return Err(BadInput(
+                                "no running session (start one with asv run)".into(),
+                            )
+                            .into())
+                        }
+                        _ => {
+                            return Err(BadInput(format!(
+                                "{} sessions are running; name one with --run (see asv status)",
+                                sessions.len()
+                            ))
+                            .into())
+                        }
+                    }
+                }
+            };
+            let done = asv::swap::request_swap(
+                &run,
+                kind.into(),
+                bin.as_deref(),
+                scenario.as_deref(),
+                std::time::Duration::from_secs(15),
+            )?;
+            println!("{}: {}", run, done.message);
+            Ok(())
+        }
+        Command::Status => {
+            let sessions = asv::registry::list();
+            if sessions.is_empty() {
+                println!("no running sessions");
+            }
+            for s in sessions {
+                println!(
+                    "{}  pid {}  scenario {}  controller {}",
+                    s.run, s.pid, s.scenario, s.controller
+                );
+            }
+            Ok(())
+        }
         Command::Bench {
             scenario,
             duration,
@@ -186,7 +268,7 @@ fn dispatch(cli: Cli) -> Result<()> {
             json,
             bin_dir,
         } => {
-            let scenario = load_scenario(&scenario, None)?;
+            let scenario = load_scenario(&scenario, None, &[])?;
             let bin_dir = match bin_dir {
                 Some(d) => d,
                 None => asv::children::default_bin_dir()?,
@@ -214,29 +296,49 @@ fn dispatch(cli: Cli) -> Result<()> {
     }
 }
 
-/// Loads a scenario, applying `--duration`; any refusal is bad input (exit 2).
-fn load_scenario(path: &Path, duration: Option<f64>) -> Result<Scenario> {
-    let s = Scenario::load(path).map_err(BadInput::from)?;
-    match duration {
-        Some(d) => Ok(s.with_duration(d).map_err(BadInput::from)?),
-        None => Ok(s),
+/// Loads a scenario, applying `--duration` and `--swap-at`; any refusal is bad input (exit 2).
+fn load_scenario(path: &Path, duration: Option<f64>, swaps: &[String]) -> Result<Scenario> {
+    let mut s = Scenario::load(path).map_err(BadInput::from)?;
+    if let Some(d) = duration {
+        s = s.with_duration(d).map_err(BadInput::from)?;
     }
+    Ok(s.with_swaps(swaps).map_err(BadInput::from)?)
+}
+
+/// The controller(s) of a run for `metrics.json`: `pid`, or `pid→fuzzy-pid` with swaps.
+fn controllers_label(first: ControllerKind, scenario: &Scenario) -> String {
+    let mut label = first.name().to_string();
+    for s in scenario.swaps_in_run() {
+        label.push('→');
+        label.push_str(s.kind.name());
+    }
+    label
 }
 
 fn cmd_simulate(
-    path: &Path,
+    scenario: &Scenario,
     controller: Option<ControllerKind>,
-    duration: Option<f64>,
     out: Option<PathBuf>,
     quiet: bool,
 ) -> Result<()> {
-    let scenario = load_scenario(path, duration)?;
+    let scenario = scenario.clone();
     let kind = controller.unwrap_or(scenario.default_controller);
     tracing::info!(scenario = %scenario.name, controller = %kind, ticks = scenario.ticks(), "simulating in process");
-    let records = simulate(&scenario, &SimOptions { controller: kind });
+    let records = simulate(
+        &scenario,
+        &SimOptions {
+            controller: kind,
+            swaps: scenario.swaps_in_run(),
+        },
+    );
     let dir = output::prepare_dir(out, &scenario.name, kind)?;
     output::write_log_file(&dir, &records)?;
-    let m = metrics::compute(&scenario.name, kind.name(), &records, scenario.dt);
+    let m = metrics::compute(
+        &scenario.name,
+        &controllers_label(kind, &scenario),
+        &records,
+        scenario.dt,
+    );
     output::write_json(&dir.join("metrics.json"), &m).context("writing metrics.json")?;
     if !quiet {
         print!("{}", metrics::table(&m));
@@ -250,7 +352,12 @@ fn cmd_run(opts: &RunOptions, out: Option<PathBuf>, quiet: bool) -> Result<()> {
     let dir = output::prepare_dir(out, &s.name, opts.controller)?;
     let report = run(opts)?;
     output::write_log_file(&dir, &report.records)?;
-    let m = metrics::compute(&s.name, opts.controller.name(), &report.records, s.dt);
+    let m = metrics::compute(
+        &s.name,
+        &controllers_label(opts.controller, s),
+        &report.records,
+        s.dt,
+    );
     output::write_json(&dir.join("metrics.json"), &m).context("writing metrics.json")?;
     output::write_json(&dir.join("timing.json"), &report.timing).context("writing timing.json")?;
     if !quiet {

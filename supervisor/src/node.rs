@@ -24,7 +24,8 @@ pub const SWITCH_LEAD_TICKS: u64 = 25;
 /// Logs to stderr at `warn` unless `RUST_LOG` says otherwise.
 pub fn init_process_tracing() {
     use tracing_subscriber::EnvFilter;
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn"));
+    let filter =
+        EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn,iceoryx2=error"));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -99,9 +100,14 @@ impl NodeArgs {
     }
 }
 
+/// The supervisor's pid, as it was when this process started.
+static PARENT: std::sync::OnceLock<i32> = std::sync::OnceLock::new();
+
 /// Exits this process (SIGTERM, which iceoryx2 turns into a termination request) when the
 /// supervisor that started it dies, so a killed supervisor leaves no orphans.
 pub fn die_with_parent() {
+    // SAFETY: getppid has no preconditions.
+    let _ = PARENT.set(unsafe { libc::getppid() });
     // SAFETY: prctl(PR_SET_PDEATHSIG) only sets a flag of the calling process.
     unsafe {
         libc::prctl(
@@ -122,6 +128,19 @@ pub fn die_with_parent() {
     if unsafe { libc::getppid() } == 1 {
         std::process::exit(1);
     }
+}
+
+/// When the supervisor died (this process was re-parented), nobody else will remove the
+/// run's iceoryx2 files: the plant does, once its peers have had a moment to exit.
+pub fn clean_up_if_orphaned(prefix: &str) {
+    // SAFETY: getppid has no preconditions.
+    let now = unsafe { libc::getppid() };
+    if PARENT.get().is_none_or(|p| *p == now) {
+        return;
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let _ = asv_ipc::cleanup_dead_nodes(prefix);
+    let _ = asv_ipc::remove_prefix_files(prefix);
 }
 
 /// Applies SCHED_FIFO at `priority` and locks memory, warning (not failing) where the

@@ -3,13 +3,14 @@
 //! reference, applied command) without losing one, collects the timing, and stops and cleans
 //! up everything on completion, failure or Ctrl-C.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{anyhow, Context, Result};
 use asv_controller::ControllerKind;
 use asv_ipc::samples::{
     AppliedSample, CommandSample, ControlSample, ReadySample, ReferenceSample, StateSample,
+    SwapReply, SwapRequest,
 };
 use asv_ipc::{monotonic_ns, termination_requested, Session, RECORDER_BUFFER};
 use hdrhistogram::Histogram;
@@ -17,6 +18,7 @@ use serde::Serialize;
 
 use crate::children::{self, Child, Role};
 use crate::record::{ControllerLabel, TickRecord};
+use crate::registry;
 use crate::scenario::Scenario;
 use crate::wire::kind_from_wire;
 
@@ -252,11 +254,51 @@ impl Recorder {
     }
 }
 
+/// How a controller epoch came to be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Origin {
+    /// Epoch 1.
+    Initial,
+    /// A scheduled or requested swap.
+    Swap,
+    /// A restart after the previous instance failed.
+    Restart,
+}
+
+/// One controller epoch of the run.
+#[derive(Debug, Clone)]
+struct Epoch {
+    epoch: u32,
+    kind: ControllerKind,
+    origin: Origin,
+}
+
+/// A controller started but not yet active.
+#[derive(Debug, Clone)]
+struct Pending {
+    epoch: u32,
+    /// When it was started (for the time-out).
+    started_ns: u64,
+    /// ACTIVATE_EPOCH has been sent.
+    activated: bool,
+    /// The `asv swap` request to answer, if any.
+    request: Option<u64>,
+}
+
+/// Limits of the fault handling.
+const MAX_RESTARTS: usize = 5;
+/// Consecutive failsafe ticks (missed or rejected) after which a live controller is
+/// declared failed and replaced.
+const FAILED_TICKS: u64 = 5;
+/// Lockstep: a controller that lets this long pass without a tick is declared hung.
+const LOCKSTEP_HANG_NS: u64 = 500_000_000;
+
 /// The run's processes and iceoryx2 files; dropping it stops every child and removes the
 /// files, whatever path the supervisor leaves by.
 struct RunGuard {
     prefix: String,
     children: Vec<Child>,
+    registry: Option<PathBuf>,
 }
 
 impl RunGuard {
@@ -268,15 +310,14 @@ impl RunGuard {
             c.stop(grace);
         }
     }
-
-    fn child(&mut self, role: Role) -> Option<&mut Child> {
-        self.children.iter_mut().find(|c| c.role == role)
-    }
 }
 
 impl Drop for RunGuard {
     fn drop(&mut self) {
         self.stop_all(Duration::from_millis(200));
+        if let Some(r) = &self.registry {
+            let _ = std::fs::remove_file(r);
+        }
         if let Err(e) = asv_ipc::cleanup_dead_nodes(&self.prefix) {
             tracing::debug!("dead-node cleanup: {e}");
         }
@@ -295,234 +336,610 @@ pub fn run(opts: &RunOptions) -> Result<RunReport> {
     let mut guard = RunGuard {
         prefix: prefix.clone(),
         children: Vec::new(),
+        registry: None,
     };
     let report = {
         let session = Session::open(&prefix, "supervisor").context("joining the run")?;
-        supervise(opts, &prefix, &session, &mut guard)
+        let mut sup = Supervisor::new(opts, &prefix, &session, &mut guard)?;
+        sup.supervise()
     };
     drop(guard);
     report
 }
 
-fn supervise(
-    opts: &RunOptions,
-    prefix: &str,
-    session: &Session,
-    guard: &mut RunGuard,
-) -> Result<RunReport> {
-    let s = &opts.scenario;
-    let ticks = s.ticks();
-    // The recorder polls on its own timer: pollers, so the loop never pays a wake-up for it.
-    let rx_state = session.poller::<StateSample>(RECORDER_BUFFER)?;
-    let rx_ref = session.poller::<ReferenceSample>(RECORDER_BUFFER)?;
-    let rx_cmd = session.poller::<CommandSample>(RECORDER_BUFFER)?;
-    let rx_applied = session.poller::<AppliedSample>(RECORDER_BUFFER)?;
-    let rx_ready = session.receiver::<ReadySample>()?;
-    let tx_control = session.sender::<ControlSample>()?;
+/// The supervisor of one run.
+struct Supervisor<'a> {
+    opts: &'a RunOptions,
+    prefix: &'a str,
+    session: &'a Session,
+    guard: &'a mut RunGuard,
+    common: Vec<String>,
+    epochs: Vec<Epoch>,
+    pending: Option<Pending>,
+    restarts: Vec<RestartRecord>,
+    restart_count: [usize; 2],
+    ready: Vec<ReadySample>,
+    tx_control: asv_ipc::Sender<ControlSample>,
+    rx_ready: asv_ipc::Receiver<ReadySample>,
+    rx_swap: asv_ipc::Poller<SwapRequest>,
+    tx_swap: asv_ipc::Sender<SwapReply>,
+}
 
-    let mut common = vec![
-        "--prefix".to_string(),
-        prefix.to_string(),
-        "--scenario".to_string(),
-        s.source.display().to_string(),
-        "--duration".to_string(),
-        format!("{}", s.duration),
-    ];
-    if opts.lockstep {
-        common.push("--lockstep".into());
+impl<'a> Supervisor<'a> {
+    fn new(
+        opts: &'a RunOptions,
+        prefix: &'a str,
+        session: &'a Session,
+        guard: &'a mut RunGuard,
+    ) -> Result<Self> {
+        let s = &opts.scenario;
+        let mut common = vec![
+            "--prefix".to_string(),
+            prefix.to_string(),
+            "--scenario".to_string(),
+            s.source.display().to_string(),
+            "--duration".to_string(),
+            format!("{}", s.duration),
+        ];
+        if opts.lockstep {
+            common.push("--lockstep".into());
+        }
+        if opts.no_spin {
+            common.push("--no-spin".into());
+        }
+        if let Some(p) = opts.rt_priority {
+            common.extend(["--rt-priority".into(), p.to_string()]);
+        }
+        Ok(Self {
+            opts,
+            prefix,
+            session,
+            guard,
+            common,
+            epochs: Vec::new(),
+            pending: None,
+            restarts: Vec::new(),
+            restart_count: [0; 2],
+            ready: Vec::new(),
+            tx_control: session.sender::<ControlSample>()?,
+            rx_ready: session.receiver::<ReadySample>()?,
+            rx_swap: session.poller::<SwapRequest>(16)?,
+            tx_swap: session.sender::<SwapReply>()?,
+        })
     }
-    if opts.no_spin {
-        common.push("--no-spin".into());
-    }
-    if let Some(p) = opts.rt_priority {
-        common.extend(["--rt-priority".into(), p.to_string()]);
-    }
-    let kind = opts.controller;
-    let with = |extra: &[&str]| {
-        let mut a = common.clone();
-        a.extend(extra.iter().map(|s| s.to_string()));
+
+    fn args(&self, extra: &[String]) -> Vec<String> {
+        let mut a = self.common.clone();
+        a.extend(extra.iter().cloned());
         a
-    };
-    guard.children.push(children::spawn(
-        &opts.bin_dir,
-        Role::Plant,
-        0,
-        &with(&["--epoch", "1", "--kind", kind.name()]),
-    )?);
-    guard.children.push(children::spawn(
-        &opts.bin_dir,
-        Role::Reference,
-        0,
-        &with(&[]),
-    )?);
-    guard.children.push(children::spawn(
-        &opts.bin_dir,
-        Role::Controller,
-        1,
-        &with(&["--epoch", "1", "--kind", kind.name()]),
-    )?);
+    }
 
-    wait_ready(guard, &rx_ready)?;
-    let t0 = monotonic_ns() + 20_000_000;
-    tx_control.send(ControlSample::start(t0))?;
-    tracing::info!(%prefix, ticks, lockstep = opts.lockstep, "tick 0 starts");
+    fn spawn_controller(
+        &mut self,
+        kind: ControllerKind,
+        origin: Origin,
+        extra: &[String],
+        bin: Option<&Path>,
+    ) -> Result<u32> {
+        let epoch = self.epochs.last().map_or(1, |e| e.epoch + 1);
+        let mut a = vec![
+            "--epoch".to_string(),
+            epoch.to_string(),
+            "--kind".to_string(),
+            kind.name().to_string(),
+        ];
+        a.extend(extra.iter().cloned());
+        let args = self.args(&a);
+        let child = match bin {
+            Some(b) => children::spawn_binary(b, Role::Controller, epoch, &args)?,
+            None => children::spawn(&self.opts.bin_dir, Role::Controller, epoch, &args)?,
+        };
+        self.guard.children.push(child);
+        self.epochs.push(Epoch {
+            epoch,
+            kind,
+            origin,
+        });
+        Ok(epoch)
+    }
 
-    let progress = if opts.progress {
-        let pb = indicatif::ProgressBar::new(ticks);
-        pb.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:30}] {pos}/{len} ticks {msg}",
-            )
-            .expect("static template is valid")
-            .progress_chars("=> "),
-        );
-        Some(pb)
-    } else {
-        None
-    };
+    fn spawn_reference(&mut self) -> Result<()> {
+        let args = self.args(&[]);
+        let child = children::spawn(&self.opts.bin_dir, Role::Reference, 0, &args)?;
+        self.guard.children.push(child);
+        Ok(())
+    }
 
-    let mut rec = Recorder::new(ticks);
-    let mut wake = Histogram::<u64>::new(3).expect("3 significant digits is valid");
-    let mut misses = 0u64;
-    let mut failure = None;
-    let mut next_report = monotonic_ns() + 1_000_000_000;
-    let mut seen_applied = 0u64;
-    // Drain often enough that the 4096-sample buffers never overflow (lockstep runs at
-    // >100k ticks/s), rarely enough in realtime not to disturb the loop.
-    let poll = if opts.lockstep {
-        Duration::from_millis(2)
-    } else {
-        Duration::from_millis(50)
-    };
-    loop {
-        rx_state.drain(&mut |v| rec.state(v))?;
-        rx_ref.drain(&mut |v| rec.reference(v))?;
-        rx_cmd.drain(&mut |v| rec.command(v))?;
-        rx_applied.drain(&mut |v| rec.applied(v))?;
-        // Live jitter for the progress line (the full histograms are built at the end).
-        while seen_applied < rec.applied_done {
-            if let Some(a) = rec.applied[seen_applied as usize] {
-                if !opts.lockstep {
-                    let start = t0 + a.k * (s.dt * 1e9).round() as u64;
-                    let _ = wake.record(a.t_wake_ns.saturating_sub(start));
-                }
-                if a.status == AppliedSample::STATUS_FAILSAFE_DEADLINE_MISS {
-                    misses += 1;
-                }
-            }
-            seen_applied += 1;
+    fn supervise(&mut self) -> Result<RunReport> {
+        let opts = self.opts;
+        let s = &opts.scenario;
+        let ticks = s.ticks();
+        let session = self.session;
+        // The recorder polls on its own timer: pollers, so the loop never pays a wake-up for it.
+        let rx_state = session.poller::<StateSample>(RECORDER_BUFFER)?;
+        let rx_ref = session.poller::<ReferenceSample>(RECORDER_BUFFER)?;
+        let rx_cmd = session.poller::<CommandSample>(RECORDER_BUFFER)?;
+        let rx_applied = session.poller::<AppliedSample>(RECORDER_BUFFER)?;
+
+        // Epoch 1, then one standby per scheduled swap; the plant knows the switch ticks.
+        let swaps = s.swaps_in_run();
+        self.spawn_controller(opts.controller, Origin::Initial, &[], None)?;
+        let mut plant_args = vec![
+            "--epoch".to_string(),
+            "1".into(),
+            "--kind".into(),
+            opts.controller.name().into(),
+        ];
+        for sw in &swaps {
+            let e = self.spawn_controller(
+                sw.kind,
+                Origin::Swap,
+                &["--activate-at".to_string(), sw.tick.to_string()],
+                None,
+            )?;
+            plant_args.extend(["--switch".to_string(), format!("{}={e}", sw.tick)]);
         }
-        if rec.complete() {
-            break;
+        let args = self.args(&plant_args);
+        self.guard
+            .children
+            .push(children::spawn(&opts.bin_dir, Role::Plant, 0, &args)?);
+        self.spawn_reference()?;
+        self.wait_ready()?;
+        self.guard.registry = registry::register(self.prefix, &opts.scenario, opts.controller).ok();
+
+        let t0 = monotonic_ns() + 20_000_000;
+        self.tx_control.send(ControlSample::start(t0))?;
+        tracing::info!(prefix = %self.prefix, ticks, lockstep = opts.lockstep, "tick 0 starts");
+        if opts.progress {
+            eprintln!(
+                "asv run: session {} (asv swap KIND --run {})",
+                self.prefix, self.prefix
+            );
         }
-        if termination_requested() {
-            failure = Some("interrupted (SIGINT/SIGTERM)".to_string());
-            break;
-        }
-        if let Some(f) = check_children(guard) {
-            // Collect what is still in flight before declaring the failure.
-            std::thread::sleep(Duration::from_millis(20));
+
+        let progress = opts.progress.then(|| {
+            let pb = indicatif::ProgressBar::new(ticks);
+            pb.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{elapsed_precise} [{bar:30}] {pos}/{len} ticks {msg}",
+                )
+                .expect("static template is valid")
+                .progress_chars("=> "),
+            );
+            pb
+        });
+
+        let mut rec = Recorder::new(ticks);
+        let mut wake = Histogram::<u64>::new(3).expect("3 significant digits is valid");
+        let mut misses = 0u64;
+        let mut failsafe_run = 0u64; // consecutive failsafe ticks of the active epoch
+        let mut failure = None;
+        let mut next_report = monotonic_ns() + 1_000_000_000;
+        let mut seen_applied = 0u64;
+        let mut last_progress_ns = monotonic_ns();
+        let mut active_epoch = 1u32;
+        let period_ns = (s.dt * 1e9).round() as u64;
+        // Drain often enough that the 4096-sample buffers never overflow (lockstep runs at
+        // >100k ticks/s) and faults are seen within a tick in realtime.
+        let poll = if opts.lockstep {
+            Duration::from_millis(2)
+        } else {
+            Duration::from_millis(10)
+        };
+        loop {
             rx_state.drain(&mut |v| rec.state(v))?;
             rx_ref.drain(&mut |v| rec.reference(v))?;
             rx_cmd.drain(&mut |v| rec.command(v))?;
             rx_applied.drain(&mut |v| rec.applied(v))?;
-            if !rec.complete() {
-                failure = Some(f);
+            while seen_applied < rec.applied_done {
+                if let Some(a) = rec.applied[seen_applied as usize] {
+                    if !opts.lockstep {
+                        let _ = wake.record(a.t_wake_ns.saturating_sub(t0 + a.k * period_ns));
+                    }
+                    if a.status == AppliedSample::STATUS_FAILSAFE_DEADLINE_MISS {
+                        misses += 1;
+                    }
+                    if a.status == AppliedSample::STATUS_APPLIED {
+                        failsafe_run = 0;
+                        active_epoch = active_epoch.max(a.epoch);
+                    } else {
+                        failsafe_run += 1;
+                    }
+                    last_progress_ns = monotonic_ns();
+                }
+                seen_applied += 1;
             }
-            break;
-        }
-        let now = monotonic_ns();
-        if now >= next_report {
-            next_report = now + 1_000_000_000;
-            for c in &mut guard.children {
-                c.sample_memory();
+            if rec.complete() {
+                break;
             }
-            if let Some(pb) = &progress {
-                pb.set_position(rec.applied_done);
-                let p99 = if wake.is_empty() {
-                    0.0
+            if termination_requested() {
+                failure = Some("interrupted (SIGINT/SIGTERM)".to_string());
+                break;
+            }
+            let tick = rec.applied_done;
+            self.collect_ready()?;
+            self.advance_pending(&rec, active_epoch)?;
+            self.serve_swap_requests(tick)?;
+            if let Some(f) = self.check_children(tick, active_epoch)? {
+                // Collect what is still in flight before declaring the failure.
+                std::thread::sleep(Duration::from_millis(20));
+                rx_state.drain(&mut |v| rec.state(v))?;
+                rx_ref.drain(&mut |v| rec.reference(v))?;
+                rx_cmd.drain(&mut |v| rec.command(v))?;
+                rx_applied.drain(&mut |v| rec.applied(v))?;
+                if !rec.complete() {
+                    failure = Some(f);
+                }
+                break;
+            }
+            // A live controller that no longer commands: hung, or emitting garbage.
+            let stalled = opts.lockstep
+                && self.pending.is_none()
+                && monotonic_ns().saturating_sub(last_progress_ns) > LOCKSTEP_HANG_NS;
+            if (failsafe_run >= FAILED_TICKS || stalled) && self.pending.is_none() {
+                let reason = if stalled {
+                    format!("no tick for {} ms (hung)", LOCKSTEP_HANG_NS / 1_000_000)
                 } else {
-                    wake.value_at_quantile(0.99) as f64 / 1e3
+                    let last = seen_applied.saturating_sub(1) as usize;
+                    match rec.applied.get(last).copied().flatten().map(|a| a.status) {
+                        Some(AppliedSample::STATUS_FAILSAFE_REJECTED) => {
+                            format!("{failsafe_run} commands in a row rejected (non-finite or out of range)")
+                        }
+                        _ => format!("{failsafe_run} deadline misses in a row (hung)"),
+                    }
                 };
-                pb.set_message(format!("wake p99 {p99:.0} µs, misses {misses}"));
+                if let Some(f) = self.replace_controller(active_epoch, tick, &reason, true)? {
+                    failure = Some(f);
+                    break;
+                }
+                failsafe_run = 0;
+                last_progress_ns = monotonic_ns();
+            }
+            let now = monotonic_ns();
+            if now >= next_report {
+                next_report = now + 1_000_000_000;
+                for c in &mut self.guard.children {
+                    c.sample_memory();
+                }
+                if let Some(pb) = &progress {
+                    pb.set_position(rec.applied_done);
+                    let p99 = if wake.is_empty() {
+                        0.0
+                    } else {
+                        wake.value_at_quantile(0.99) as f64 / 1e3
+                    };
+                    let label = self
+                        .epochs
+                        .iter()
+                        .find(|e| e.epoch == active_epoch)
+                        .map_or(String::new(), |e| format!("{}#{}", e.kind, e.epoch));
+                    pb.set_message(format!("{label}, wake p99 {p99:.0} µs, misses {misses}"));
+                }
+            }
+            std::thread::sleep(poll);
+        }
+        let t_end = monotonic_ns();
+        if let Some(pb) = progress {
+            pb.finish_and_clear();
+        }
+        // Ask everyone to stop; those still waiting for a tick exit at once.
+        let _ = self.tx_control.send(ControlSample::stop(u64::MAX));
+        self.guard.stop_all(Duration::from_secs(1));
+        for c in &mut self.guard.children {
+            if let (Some(exit), Role::Plant) = (c.exit, c.role) {
+                if failure.is_none() && exit != children::Exit::Code(0) {
+                    failure = Some(format!("the plant ended with {exit}"));
+                }
             }
         }
-        std::thread::sleep(poll);
+        Ok(assemble(self, &rec, t0, t_end, failure))
     }
-    let t_end = monotonic_ns();
-    if let Some(pb) = progress {
-        pb.finish_and_clear();
-    }
-    // Ask everyone to stop; those still waiting for a tick exit at once.
-    let _ = tx_control.send(ControlSample::stop(u64::MAX));
-    guard.stop_all(Duration::from_secs(1));
-    for c in &mut guard.children {
-        if let (Some(exit), Role::Plant) = (c.exit, c.role) {
-            if failure.is_none() && exit != children::Exit::Code(0) {
-                failure = Some(format!("the plant ended with {exit}"));
-            }
-        }
-    }
-    let report = assemble(opts, prefix, &rec, t0, t_end, guard, failure);
-    Ok(report)
-}
 
-/// Waits until plant, reference and the first controller have said "ready".
-fn wait_ready(guard: &mut RunGuard, rx_ready: &asv_ipc::Receiver<ReadySample>) -> Result<()> {
-    let give_up = monotonic_ns() + 20_000_000_000;
-    let mut ready = [false; 3];
-    while !ready.iter().all(|r| *r) {
-        if let Some(r) = rx_ready.recv_until_ns(monotonic_ns() + 20_000_000)? {
-            if let Some(slot) = ready.get_mut(r.process as usize) {
-                *slot = true;
+    /// Waits until plant, reference and every controller started so far have said "ready".
+    fn wait_ready(&mut self) -> Result<()> {
+        let give_up = monotonic_ns() + 20_000_000_000;
+        loop {
+            self.collect_ready()?;
+            let has = |p: u32, e: u32| self.ready.iter().any(|r| r.process == p && r.epoch == e);
+            if has(ReadySample::PLANT, 0)
+                && has(ReadySample::REFERENCE, 0)
+                && self
+                    .epochs
+                    .iter()
+                    .all(|e| has(ReadySample::CONTROLLER, e.epoch))
+            {
+                return Ok(());
             }
-        }
-        if let Some(f) = check_children(guard) {
-            return Err(anyhow!("before tick 0: {f}"));
-        }
-        if termination_requested() {
-            return Err(anyhow!("interrupted before tick 0"));
-        }
-        if monotonic_ns() > give_up {
-            return Err(anyhow!(
-                "the loop processes did not become ready within 20 s"
-            ));
-        }
-    }
-    Ok(())
-}
-
-/// A description of the first child that ended unexpectedly, if any.
-fn check_children(guard: &mut RunGuard) -> Option<String> {
-    for c in &mut guard.children {
-        if let Some(exit) = c.poll() {
-            if exit != children::Exit::Code(0) || c.role == Role::Plant {
-                return Some(format!(
-                    "{} (pid {}) ended with {exit}",
-                    c.role.name(),
-                    c.pid
+            if let Some(f) = self.check_children(0, 1)? {
+                return Err(anyhow!("before tick 0: {f}"));
+            }
+            if termination_requested() {
+                return Err(anyhow!("interrupted before tick 0"));
+            }
+            if monotonic_ns() > give_up {
+                return Err(anyhow!(
+                    "the loop processes did not become ready within 20 s"
                 ));
             }
+            if let Some(r) = self.rx_ready.recv_until_ns(monotonic_ns() + 20_000_000)? {
+                if !self.ready.contains(&r) {
+                    self.ready.push(r);
+                }
+            }
         }
     }
-    let _ = guard.child(Role::Plant);
-    None
+
+    fn collect_ready(&mut self) -> Result<()> {
+        let ready = &mut self.ready;
+        self.rx_ready.drain(&mut |r| {
+            if !ready.contains(&r) {
+                ready.push(r);
+            }
+        })?;
+        Ok(())
+    }
+
+    /// Activates a started controller once it is ready; answers its swap request once the
+    /// plant applies its commands (or gives up after 10 s).
+    fn advance_pending(&mut self, rec: &Recorder, active_epoch: u32) -> Result<()> {
+        let Some(p) = self.pending.clone() else {
+            return Ok(());
+        };
+        let ready = self
+            .ready
+            .iter()
+            .any(|r| r.process == ReadySample::CONTROLLER && r.epoch == p.epoch);
+        if ready && !p.activated {
+            self.tx_control
+                .send(ControlSample::activate_epoch(p.epoch, 0))?;
+            if let Some(pp) = &mut self.pending {
+                pp.activated = true;
+            }
+        }
+        if active_epoch >= p.epoch {
+            let tick = (0..rec.applied_done as usize)
+                .rev()
+                .take_while(|k| rec.applied[*k].is_none_or(|a| a.epoch >= p.epoch))
+                .last()
+                .unwrap_or(0) as u64;
+            if let Some(id) = p.request {
+                let kind = self
+                    .epochs
+                    .iter()
+                    .find(|e| e.epoch == p.epoch)
+                    .map(|e| e.kind);
+                let msg = format!(
+                    "{}#{} active from tick {tick}",
+                    kind.map_or("?", |k| k.name()),
+                    p.epoch
+                );
+                self.reply(id, 0, p.epoch, tick, &msg)?;
+                if let (Some(path), Some(kind)) = (&self.guard.registry, kind) {
+                    let _ = registry::update_controller(path, &format!("{kind}#{}", p.epoch));
+                }
+            }
+            self.pending = None;
+        } else if monotonic_ns() > p.started_ns + 10_000_000_000 {
+            if let Some(id) = p.request {
+                self.reply(
+                    id,
+                    1,
+                    p.epoch,
+                    0,
+                    "the new controller did not become ready within 10 s",
+                )?;
+            }
+            if let Some(c) = self
+                .guard
+                .children
+                .iter_mut()
+                .find(|c| c.role == Role::Controller && c.epoch == p.epoch)
+            {
+                c.signal(libc::SIGKILL);
+            }
+            self.pending = None;
+        }
+        Ok(())
+    }
+
+    fn reply(&self, id: u64, status: u32, epoch: u32, tick: u64, message: &str) -> Result<()> {
+        let mut r = SwapReply {
+            id,
+            status,
+            epoch,
+            tick,
+            ..SwapReply::default()
+        };
+        let bytes = message.as_bytes();
+        let n = bytes.len().min(r.message.len());
+        r.message[..n].copy_from_slice(&bytes[..n]);
+        r.message_len = n as u32;
+        self.tx_swap.send(r)?;
+        Ok(())
+    }
+
+    /// Starts a standby controller for each `asv swap` request.
+    fn serve_swap_requests(&mut self, tick: u64) -> Result<()> {
+        let mut requests = Vec::new();
+        self.rx_swap.drain(&mut |r| requests.push(r))?;
+        for r in requests {
+            if self.pending.is_some() {
+                self.reply(
+                    r.id,
+                    1,
+                    0,
+                    0,
+                    "another swap or restart is in progress; try again",
+                )?;
+                continue;
+            }
+            let Some(kind) = kind_from_wire(r.kind) else {
+                self.reply(r.id, 1, 0, 0, "unknown controller kind")?;
+                continue;
+            };
+            let text = |b: &[u8], n: u32| {
+                String::from_utf8_lossy(&b[..(n as usize).min(b.len())]).to_string()
+            };
+            let bin = text(&r.bin, r.bin_len);
+            let scenario = text(&r.scenario, r.scenario_len);
+            let bin_path = (!bin.is_empty()).then(|| PathBuf::from(&bin));
+            let saved = self.common.clone();
+            if !scenario.is_empty() {
+                // This controller takes its settings from another file.
+                if let Some(i) = self.common.iter().position(|a| a == "--scenario") {
+                    self.common[i + 1] = scenario;
+                }
+            }
+            let spawned = self.spawn_controller(kind, Origin::Swap, &[], bin_path.as_deref());
+            self.common = saved;
+            match spawned {
+                Ok(epoch) => {
+                    tracing::info!(tick, epoch, %kind, "swap requested");
+                    self.pending = Some(Pending {
+                        epoch,
+                        started_ns: monotonic_ns(),
+                        activated: false,
+                        request: Some(r.id),
+                    });
+                }
+                Err(e) => self.reply(r.id, 1, 0, 0, &format!("cannot start it: {e:#}"))?,
+            }
+        }
+        Ok(())
+    }
+
+    /// Kills (if `kill`) and replaces the controller of `epoch`: bounded retries with
+    /// back-off. Returns a failure when the retries are used up.
+    fn replace_controller(
+        &mut self,
+        epoch: u32,
+        tick: u64,
+        reason: &str,
+        kill: bool,
+    ) -> Result<Option<String>> {
+        if kill {
+            for c in self
+                .guard
+                .children
+                .iter_mut()
+                .filter(|c| c.role == Role::Controller && c.epoch == epoch)
+            {
+                c.signal(libc::SIGKILL);
+                c.stop(Duration::from_millis(500));
+            }
+        }
+        self.restarts.push(RestartRecord {
+            tick,
+            process: "controller".into(),
+            reason: reason.to_string(),
+        });
+        tracing::warn!(tick, epoch, "controller failed: {reason}; restarting");
+        if self.restart_count[0] >= MAX_RESTARTS {
+            return Ok(Some(format!(
+                "controller failed {} times; giving up (last: {reason})",
+                MAX_RESTARTS + 1
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(10 << self.restart_count[0].min(4)));
+        self.restart_count[0] += 1;
+        let _ = self.session.cleanup_dead_nodes();
+        let kind = self
+            .epochs
+            .iter()
+            .find(|e| e.epoch == epoch)
+            .map_or(self.opts.controller, |e| e.kind);
+        let new = self.spawn_controller(kind, Origin::Restart, &[], None)?;
+        self.pending = Some(Pending {
+            epoch: new,
+            started_ns: monotonic_ns(),
+            activated: false,
+            request: None,
+        });
+        Ok(None)
+    }
+
+    /// Reaps children; restarts a failed controller or reference; a description of the
+    /// failure if the run cannot go on.
+    fn check_children(&mut self, tick: u64, active_epoch: u32) -> Result<Option<String>> {
+        let mut dead_controller = None;
+        let mut dead_reference = None;
+        for c in &mut self.guard.children {
+            let was_running = c.exit.is_none();
+            let Some(exit) = c.poll() else { continue };
+            if !was_running {
+                continue; // reaped before
+            }
+            match c.role {
+                Role::Plant => {
+                    if exit != children::Exit::Code(0) {
+                        return Ok(Some(format!("plant (pid {}) ended with {exit}", c.pid)));
+                    }
+                }
+                Role::Reference => {
+                    if exit != children::Exit::Code(0) {
+                        dead_reference = Some(exit);
+                    }
+                }
+                Role::Controller => {
+                    // Exit code 0: superseded by a newer epoch, or the run is over. A live but
+                    // useless controller is caught by the failsafe count instead.
+                    let newest = self.epochs.iter().map(|e| e.epoch).max().unwrap_or(1);
+                    if exit != children::Exit::Code(0)
+                        && (c.epoch >= active_epoch || c.epoch == newest)
+                    {
+                        dead_controller = Some((c.epoch, exit));
+                    }
+                }
+            }
+        }
+        if let Some(exit) = dead_reference {
+            self.restarts.push(RestartRecord {
+                tick,
+                process: "reference".into(),
+                reason: format!("ended with {exit}"),
+            });
+            if self.restart_count[1] >= MAX_RESTARTS {
+                return Ok(Some("reference failed too often; giving up".into()));
+            }
+            self.restart_count[1] += 1;
+            let _ = self.session.cleanup_dead_nodes();
+            self.spawn_reference()?;
+        }
+        if let Some((epoch, exit)) = dead_controller {
+            if self.pending.as_ref().is_some_and(|p| p.epoch == epoch) {
+                let p = self.pending.take();
+                if let Some(id) = p.and_then(|p| p.request) {
+                    self.reply(
+                        id,
+                        1,
+                        epoch,
+                        0,
+                        &format!("the new controller ended with {exit}"),
+                    )?;
+                    return Ok(None);
+                }
+            }
+            if epoch >= active_epoch {
+                return self.replace_controller(epoch, tick, &format!("ended with {exit}"), false);
+            }
+        }
+        Ok(None)
+    }
 }
 
 /// Builds the records and the timing report from what was received.
 fn assemble(
-    opts: &RunOptions,
-    prefix: &str,
+    sup: &Supervisor<'_>,
     rec: &Recorder,
     t0: u64,
     t_end: u64,
-    guard: &RunGuard,
     failure: Option<String>,
 ) -> RunReport {
+    let opts = sup.opts;
     let s = &opts.scenario;
     let hist = || Histogram::<u64>::new(3).expect("3 significant digits is valid");
     let (mut wake, mut lat, mut s2c, mut comp, mut c2p) = (hist(), hist(), hist(), hist(), hist());
-    let mut records = Vec::with_capacity(rec.states.len());
+    let mut records: Vec<TickRecord> = Vec::with_capacity(rec.states.len());
     let mut lost = 0u64;
     let (mut misses, mut rejected) = (0u64, 0u64);
     let mut last_label = ControllerLabel {
@@ -530,6 +947,7 @@ fn assemble(
         epoch: 1,
     };
     let mut last_gains = [0.0; 9];
+    let mut swaps = Vec::new();
     let period_ns = (s.dt * 1e9).round() as u64;
     let recorded = rec.applied_done.min(rec.ticks()) as usize;
     for k in 0..recorded {
@@ -557,10 +975,29 @@ fn assemble(
             {
                 Some(c) => {
                     last_gains = c.gains;
-                    last_label = ControllerLabel {
+                    let label = ControllerLabel {
                         kind: kind_from_wire(c.kind).unwrap_or(last_label.kind),
                         epoch: c.epoch,
                     };
+                    let origin = sup
+                        .epochs
+                        .iter()
+                        .find(|e| e.epoch == c.epoch)
+                        .map(|e| e.origin);
+                    if label.epoch != last_label.epoch && origin == Some(Origin::Swap) {
+                        let jump = records.last().map_or(0.0, |p| {
+                            (0..3)
+                                .map(|i| (a.tau[i] - p.tau[i]).abs())
+                                .fold(0.0, f64::max)
+                        });
+                        swaps.push(SwapRecord {
+                            tick: k as u64,
+                            from: last_label.to_string(),
+                            to: label.to_string(),
+                            command_jump: jump,
+                        });
+                    }
+                    last_label = label;
                     let _ = s2c.record(c.t_receive_ns.saturating_sub(a.t_state_publish_ns));
                     let _ = comp.record(c.t_publish_ns.saturating_sub(c.t_receive_ns));
                     let _ = c2p.record(a.t_command_ns.saturating_sub(c.t_publish_ns));
@@ -587,7 +1024,7 @@ fn assemble(
         supervisor: children::peak_rss_kib(std::process::id() as i32).unwrap_or(0),
         ..Memory::default()
     };
-    for c in &guard.children {
+    for c in &sup.guard.children {
         let slot = match c.role {
             Role::Plant => &mut memory.plant,
             Role::Controller => &mut memory.controller,
@@ -608,8 +1045,8 @@ fn assemble(
         rejected_commands: rejected,
         wake_lateness_us: LatencyStats::from_ns(&wake),
         loop_latency_us: LatencyStats::from_ns(&lat),
-        swaps: Vec::new(),
-        restarts: Vec::new(),
+        swaps,
+        restarts: sup.restarts.clone(),
         breakdown_us: Breakdown {
             state_to_controller: LatencyStats::from_ns(&s2c),
             controller_compute: LatencyStats::from_ns(&comp),
@@ -625,7 +1062,7 @@ fn assemble(
         rt_priority: opts.rt_priority,
     };
     RunReport {
-        prefix: prefix.to_string(),
+        prefix: sup.prefix.to_string(),
         records,
         timing,
         failure,

@@ -50,6 +50,10 @@ struct SimulationFile {
     substeps: u32,
 }
 
+fn default_bumpless() -> f64 {
+    1.0
+}
+
 fn one() -> u32 {
     1
 }
@@ -69,6 +73,8 @@ struct ControllerFile {
     default: ControllerKind,
     tau_max: [f64; 3],
     derivative_bandwidth: f64,
+    #[serde(default = "default_bumpless")]
+    bumpless_time_constant: f64,
     gains: Gains,
     fuzzy: FuzzyConfig,
 }
@@ -112,6 +118,16 @@ struct ScenarioFile {
     controller: ControllerFile,
     #[serde(default)]
     realtime: RealtimeFile,
+    #[serde(default)]
+    swap: Vec<SwapFile>,
+}
+
+/// One `[[swap]]` entry: at `at` seconds, `controller` takes over.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SwapFile {
+    at: f64,
+    controller: ControllerKind,
 }
 
 /// Realtime settings of a multi-process run.
@@ -152,6 +168,8 @@ pub struct Scenario {
     pub controller: ControllerConfig,
     /// Realtime settings for `asv run`.
     pub realtime: RealtimeSettings,
+    /// Scheduled controller swaps, in tick order.
+    pub swaps: Vec<crate::sim::ScheduledSwap>,
     model: VesselModel,
 }
 
@@ -306,6 +324,10 @@ impl Scenario {
         let c = &f.controller;
         all_positive("controller.tau_max", &c.tau_max)?;
         positive("controller.derivative_bandwidth", c.derivative_bandwidth)?;
+        positive(
+            "controller.bumpless_time_constant",
+            c.bumpless_time_constant,
+        )?;
         non_negative("controller.gains.kp", &c.gains.kp)?;
         non_negative("controller.gains.ki", &c.gains.ki)?;
         non_negative("controller.gains.kd", &c.gains.kd)?;
@@ -327,6 +349,22 @@ impl Scenario {
                 ),
             ));
         }
+        let mut swaps = Vec::with_capacity(f.swap.len());
+        for (i, sw) in f.swap.iter().enumerate() {
+            let key = format!("swap[{i}].at");
+            positive(&key, sw.at)?;
+            let tick = (sw.at / f.simulation.dt).round() as u64;
+            swaps.push(crate::sim::ScheduledSwap {
+                tick,
+                kind: sw.controller,
+            });
+        }
+        let swaps = sorted_distinct_swaps(swaps).map_err(|t| {
+            err(
+                "swap",
+                format!("two swaps at the same tick {t}; give each its own time"),
+            )
+        })?;
         Ok(Scenario {
             name: f.name,
             description: f.description,
@@ -344,6 +382,7 @@ impl Scenario {
                     dt: f.simulation.dt,
                     tau_max: c.tau_max,
                     derivative_bandwidth: c.derivative_bandwidth,
+                    bumpless_time_constant: c.bumpless_time_constant,
                 },
                 gains: c.gains,
                 fuzzy: c.fuzzy,
@@ -352,8 +391,50 @@ impl Scenario {
                 command_deadline: rt.command_deadline,
                 failsafe: rt.failsafe,
             },
+            swaps,
             model,
         })
+    }
+
+    /// Adds swaps given as `S=KIND` on the command line (`--swap-at`), validated like the
+    /// file's.
+    pub fn with_swaps(mut self, specs: &[String]) -> Result<Scenario, ScenarioError> {
+        let err = |reason: String| ScenarioError {
+            file: self.source.clone(),
+            key: "--swap-at".into(),
+            reason,
+        };
+        for spec in specs {
+            let (at, kind) = spec
+                .split_once('=')
+                .ok_or_else(|| err(format!("expected SECONDS=KIND, got {spec:?}")))?;
+            let at: f64 = at
+                .trim()
+                .parse()
+                .map_err(|_| err(format!("{at:?} is not a number of seconds")))?;
+            if !(at.is_finite() && at > 0.0) {
+                return Err(err(format!("the time must be positive, got {at}")));
+            }
+            let kind = ControllerKind::from_name(kind.trim())
+                .ok_or_else(|| err(format!("unknown controller {kind:?} (pid or fuzzy-pid)")))?;
+            self.swaps.push(crate::sim::ScheduledSwap {
+                tick: (at / self.dt).round() as u64,
+                kind,
+            });
+        }
+        self.swaps = sorted_distinct_swaps(std::mem::take(&mut self.swaps))
+            .map_err(|t| err(format!("two swaps at the same tick {t}")))?;
+        Ok(self)
+    }
+
+    /// The swaps that fall inside the run (a swap at or after the last tick never happens).
+    pub fn swaps_in_run(&self) -> Vec<crate::sim::ScheduledSwap> {
+        let ticks = self.ticks();
+        self.swaps
+            .iter()
+            .copied()
+            .filter(|s| s.tick > 0 && s.tick < ticks)
+            .collect()
     }
 
     /// Overrides the run length (`--duration`), validated like the file's value.
@@ -409,6 +490,19 @@ impl Scenario {
     pub fn controller(&self, kind: ControllerKind) -> Controller {
         Controller::new(kind, &self.controller)
     }
+}
+
+/// Sorts swaps by tick; `Err(tick)` if two share one.
+fn sorted_distinct_swaps(
+    mut swaps: Vec<crate::sim::ScheduledSwap>,
+) -> Result<Vec<crate::sim::ScheduledSwap>, u64> {
+    swaps.sort_by_key(|s| s.tick);
+    for w in swaps.windows(2) {
+        if w[0].tick == w[1].tick {
+            return Err(w[0].tick);
+        }
+    }
+    Ok(swaps)
 }
 
 /// 1-based line and column of byte offset `pos`.

@@ -210,8 +210,8 @@ pub struct CommandGate {
     tau_max: [f64; 3],
     failsafe: Failsafe,
     active_epoch: u32,
-    /// A scheduled switch: `(epoch, from_tick)`.
-    switch: Option<(u32, u64)>,
+    /// Scheduled switches `(from_tick, epoch)`, sorted by tick.
+    switches: Vec<(u64, u32)>,
     last: AppliedCommand,
     deadline_misses: u64,
     rejected: u64,
@@ -224,7 +224,7 @@ impl CommandGate {
             tau_max,
             failsafe,
             active_epoch: epoch,
-            switch: None,
+            switches: Vec::new(),
             last: AppliedCommand {
                 k: 0,
                 tau: [0.0; 3],
@@ -240,15 +240,17 @@ impl CommandGate {
 
     /// From tick `from_tick` on, only `epoch` is accepted.
     pub fn schedule_switch(&mut self, epoch: u32, from_tick: u64) {
-        self.switch = Some((epoch, from_tick));
+        self.switches.push((from_tick, epoch));
+        self.switches.sort_by_key(|(tick, _)| *tick);
     }
 
     /// The epoch accepted at tick `k`.
     pub fn active_epoch(&self, k: u64) -> u32 {
-        match self.switch {
-            Some((epoch, from)) if k >= from => epoch,
-            _ => self.active_epoch,
-        }
+        self.switches
+            .iter()
+            .rev()
+            .find(|(from, _)| *from <= k)
+            .map_or(self.active_epoch, |(_, e)| *e)
     }
 
     /// Whether a received command is for tick `k` from the epoch active then (anything else is
@@ -259,12 +261,8 @@ impl CommandGate {
 
     /// The command applied over tick `k`, given what arrived by the deadline.
     pub fn decide(&mut self, k: u64, cmd: Option<&IncomingCommand>) -> AppliedCommand {
-        if let Some((epoch, from)) = self.switch {
-            if k >= from {
-                self.active_epoch = epoch;
-                self.switch = None;
-            }
-        }
+        self.active_epoch = self.active_epoch(k);
+        self.switches.retain(|(from, _)| *from > k);
         let verdict = match cmd {
             Some(c) if self.is_for(k, c) => {
                 let in_range = c

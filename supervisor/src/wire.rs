@@ -31,6 +31,7 @@ pub fn handover_to_wire(s: &PidState) -> HandoverState {
         previous_error: s.previous_error,
         has_previous: u32::from(s.has_previous),
         _pad: 0,
+        bias: s.bias,
     }
 }
 
@@ -41,6 +42,7 @@ pub fn handover_from_wire(h: &HandoverState) -> PidState {
         derivative: h.derivative_filtered,
         previous_error: h.previous_error,
         has_previous: h.has_previous != 0,
+        bias: h.bias,
     }
 }
 
@@ -92,6 +94,7 @@ mod tests {
             derivative: [0.1, 0.2, 0.3],
             previous_error: [-1.0, 1.0, 3.0],
             has_previous: true,
+            bias: [0.5, -0.25, 0.125],
         };
         assert_eq!(handover_from_wire(&handover_to_wire(&s)), s);
         assert_eq!(

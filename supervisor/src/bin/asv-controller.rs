@@ -1,6 +1,12 @@
 //! `asv-controller`: one controller instance (PID or Fuzzy-PID, with an epoch). Holding
 //! `state_k` and `ref_k` of the same tick it publishes `cmd_k`, with its gains and hand-over
 //! state. Started by `asv run`.
+//!
+//! Every `state_k` names the epoch the plant accepts. An instance of a later epoch waits in
+//! standby, watching the active instance's commands; at the first tick that names its epoch
+//! it takes over the previous instance's state from `cmd_{k−1}` (bumpless), or, when there is
+//! none (the previous one died), starts from the command last applied. An instance of an
+//! earlier epoch has been superseded and exits.
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -8,10 +14,10 @@ use std::time::Duration;
 use anyhow::{bail, Result};
 use asv::node::{apply_rt_priority, die_with_parent, Handshake, NodeArgs};
 use asv::tick::{Clock, MonotonicClock, TickSchedule};
-use asv::wire::command_to_wire;
-use asv_controller::ControllerKind;
-use asv_ipc::samples::{CommandSample, ReadySample, ReferenceSample, StateSample};
-use asv_ipc::{monotonic_ns, termination_requested, Receiver, Session};
+use asv::wire::{command_to_wire, handover_from_wire, kind_from_wire};
+use asv_controller::{Controller, ControllerKind};
+use asv_ipc::samples::{AppliedSample, CommandSample, ReadySample, ReferenceSample, StateSample};
+use asv_ipc::{monotonic_ns, termination_requested, Poller, Receiver, Session};
 use clap::Parser;
 
 /// Run control (stop) is looked at every this many ticks, not every tick: it is a port
@@ -21,6 +27,11 @@ const CONTROL_CHECK_TICKS: u64 = 16;
 /// References are kept in a ring of this many ticks (the reference runs at most
 /// `asv::node::REFERENCE_LOOKAHEAD` ticks ahead).
 const RING: usize = 4096;
+
+/// A standby instance of a scheduled swap polls at this period until this many ticks before
+/// its switch, instead of being woken by every state.
+const STANDBY_POLL: Duration = Duration::from_micros(200);
+const STANDBY_MARGIN_TICKS: u64 = 64;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -36,11 +47,42 @@ struct Args {
     /// Epoch of this instance (1 for the first; every swap or restart adds one).
     #[arg(long, default_value_t = 1)]
     epoch: u32,
+    /// Scheduled swap: the tick this instance becomes active at (it idles until shortly
+    /// before).
+    #[arg(long)]
+    activate_at: Option<u64>,
     /// Realtime: wake this many µs before each tick and poll for the state. More than the
     /// plant's own early wake-up plus the timer's usual lateness, so that the controller is
     /// already polling when the state comes (about 10 % of a core at 10 ms ticks).
     #[arg(long, default_value_t = 1000)]
     wake_early_us: u64,
+    /// Test-only misbehaviour: `crash-at=N`, `hang-at=N` or `nan-at=N` (tick N).
+    #[arg(long, hide = true, value_parser = parse_fault)]
+    fault: Option<Fault>,
+}
+
+/// Deliberate failures for the fault tests.
+#[derive(Debug, Clone, Copy)]
+enum Fault {
+    /// Abort the process at tick N.
+    CrashAt(u64),
+    /// Stop answering (but stay alive) at tick N.
+    HangAt(u64),
+    /// Publish non-finite commands from tick N on.
+    NanAt(u64),
+}
+
+fn parse_fault(s: &str) -> Result<Fault, String> {
+    let (what, n) = s
+        .split_once('=')
+        .ok_or("expected crash-at=N, hang-at=N or nan-at=N")?;
+    let n: u64 = n.parse().map_err(|e| format!("tick: {e}"))?;
+    match what {
+        "crash-at" => Ok(Fault::CrashAt(n)),
+        "hang-at" => Ok(Fault::HangAt(n)),
+        "nan-at" => Ok(Fault::NanAt(n)),
+        _ => Err(format!("unknown fault {what}")),
+    }
 }
 
 fn main() -> ExitCode {
@@ -77,42 +119,107 @@ impl RefRing {
     }
 }
 
+/// What a standby instance keeps of the running loop to take over from.
+#[derive(Default)]
+struct Watch {
+    /// The newest command of another epoch.
+    last_command: Option<CommandSample>,
+    /// The newest applied command.
+    last_applied: Option<AppliedSample>,
+}
+
+impl Watch {
+    fn update(
+        &mut self,
+        commands: &Receiver<CommandSample>,
+        applied: &Poller<AppliedSample>,
+        own: u32,
+    ) -> Result<()> {
+        commands.drain(&mut |c| {
+            if c.epoch != own && self.last_command.is_none_or(|l| c.k >= l.k) {
+                self.last_command = Some(c);
+            }
+        })?;
+        applied.drain(&mut |a| self.last_applied = Some(a))?;
+        Ok(())
+    }
+}
+
 fn run(args: &Args) -> Result<()> {
     let scenario = args.node.load_scenario()?;
     let kind = ControllerKind::from_name(&args.kind).ok_or_else(|| {
         asv::output::BadInput(format!("--kind: unknown controller {}", args.kind))
     })?;
-    let session = Session::open(&args.node.prefix, &format!("controller-{}", args.epoch))?;
-    let states = session.receiver::<StateSample>()?;
-    let references = session
-        .receiver_with_buffer::<ReferenceSample>(2 * asv::node::REFERENCE_LOOKAHEAD as usize)?;
+    let epoch = args.epoch;
+    let session = Session::open(&args.node.prefix, &format!("controller-{epoch}"))?;
+    let states = session.receiver_on::<StateSample>(
+        &asv_ipc::spec::STATE,
+        asv_ipc::ReceiverOptions {
+            buffer_size: None,
+            // A restarted instance must see the state the plant is waiting on.
+            history: 1,
+        },
+    )?;
+    // With history: a controller started mid-run needs the references already published.
+    let references = session.receiver_on::<ReferenceSample>(
+        &asv_ipc::spec::REFERENCE,
+        asv_ipc::ReceiverOptions {
+            buffer_size: Some(2 * asv_ipc::spec::REFERENCE_HISTORY),
+            history: asv_ipc::spec::REFERENCE_HISTORY,
+        },
+    )?;
+    // What a standby instance watches to take over; dropped once active, so that the active
+    // instance's own command notifications do not pile up in a listener nobody drains.
+    let mut watch_ports = Some((
+        session.receiver::<CommandSample>()?,
+        session.poller::<AppliedSample>(64)?,
+    ));
     let commands = session.sender::<CommandSample>()?;
-    let hs = Handshake::open(&session, ReadySample::CONTROLLER, args.epoch)?;
+    let hs = Handshake::open(&session, ReadySample::CONTROLLER, epoch)?;
     apply_rt_priority(args.node.rt_priority, "controller");
 
     let mut controller = scenario.controller(kind);
     let mut refs = RefRing::new();
+    let mut watch = Watch::default();
     let t0 = hs.wait_for_start(Duration::from_secs(30))?;
     let clock = MonotonicClock;
     let schedule = TickSchedule::new(t0, scenario.dt, scenario.realtime.command_deadline);
     let wake_early_ns = args.node.spin_ns(args.wake_early_us * 1_000);
     let watchdog_ns = args.node.watchdog_ns();
+    let mut active = false;
     let mut next_k = 0u64;
     loop {
-        if !args.node.lockstep {
+        if active && !args.node.lockstep {
             // Every process knows the schedule: wake just before t_k and poll, instead of
             // being woken from sleep by the plant's notification.
             clock.sleep_until_ns(schedule.tick_start_ns(next_k).saturating_sub(wake_early_ns));
         }
-        let state = wait_state(&states, args, &schedule, next_k, watchdog_ns)?;
+        let state = match (&watch_ports, active) {
+            (Some((commands_in, applied)), false) => {
+                standby_state(&states, commands_in, applied, &mut watch, args, &hs)?
+            }
+            _ => wait_state(&states, args, &schedule, next_k, watchdog_ns)?,
+        };
         let t_receive_state = monotonic_ns();
         if state.is_final() {
-            tracing::info!(epoch = args.epoch, "final state received; controller done");
+            tracing::info!(epoch, "final state received; controller done");
+            return Ok(());
+        }
+        if state.active_epoch > epoch {
+            tracing::info!(
+                epoch,
+                tick = state.k,
+                "superseded by epoch {}; exiting",
+                state.active_epoch
+            );
             return Ok(());
         }
         let k = state.k;
+        if state.active_epoch < epoch {
+            continue; // still in standby
+        }
         if k % CONTROL_CHECK_TICKS == 0 && hs.stop_requested(|_| {})? {
-            tracing::info!(epoch = args.epoch, "stopped by the supervisor");
+            tracing::info!(epoch, "stopped by the supervisor");
             return Ok(());
         }
         // The reference runs ahead in batches: look at the port only when the ring lacks ref_k.
@@ -126,17 +233,104 @@ fn run(args: &Args) -> Result<()> {
                 }
             }
         };
+        if !active {
+            if let Some((commands_in, applied)) = &watch_ports {
+                watch.update(commands_in, applied, epoch)?;
+            }
+            take_over(&mut controller, &scenario, &watch, k, &reference, &state);
+            watch_ports = None;
+            active = true;
+        }
+        let mut cmd = controller.step(&reference.eta_ref, &state.eta);
+        match args.fault {
+            Some(Fault::CrashAt(n)) if k >= n => {
+                eprintln!("asv-controller: injected crash at tick {k}");
+                std::process::abort();
+            }
+            Some(Fault::HangAt(n)) if k >= n => {
+                eprintln!("asv-controller: injected hang at tick {k}");
+                while !termination_requested() {
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                bail!("terminated while hanging");
+            }
+            Some(Fault::NanAt(n)) if k >= n => cmd.tau = [f64::NAN; 3],
+            _ => {}
+        }
         let t_receive = monotonic_ns().max(t_receive_state);
-        let cmd = controller.step(&reference.eta_ref, &state.eta);
-        let mut sample = command_to_wire(k, args.epoch, kind, &cmd, controller.state(), t_receive);
+        let mut sample = command_to_wire(k, epoch, kind, &cmd, controller.state(), t_receive);
         sample.t_publish_ns = monotonic_ns();
         commands.send(sample)?;
         next_k = k + 1;
     }
 }
 
+/// The first tick this instance commands: continue from the previous instance's state after
+/// `cmd_{k−1}` when it was received (swap), else from the command last applied (restart).
+fn take_over(
+    controller: &mut Controller,
+    scenario: &asv::scenario::Scenario,
+    watch: &Watch,
+    k: u64,
+    reference: &ReferenceSample,
+    state: &StateSample,
+) {
+    if k == 0 {
+        return;
+    }
+    if let Some(c) = watch.last_command.filter(|c| c.k + 1 == k) {
+        if let Some(old_kind) = kind_from_wire(c.kind) {
+            let mut old = scenario.controller(old_kind);
+            old.restore(handover_from_wire(&c.handover));
+            controller.take_over(&old, &reference.eta_ref, &state.eta);
+            tracing::info!(tick = k, "took over from epoch {} ({old_kind})", c.epoch);
+            return;
+        }
+    }
+    let last = watch.last_applied.map_or([0.0; 3], |a| a.tau);
+    controller.start_bumpless(&reference.eta_ref, &state.eta, &last);
+    tracing::info!(
+        tick = k,
+        "started from the last applied command {last:?} (no hand-over state)"
+    );
+}
+
+/// Standby: the newest state, keeping an eye on the active instance's commands. A scheduled
+/// standby polls slowly until shortly before its tick.
+fn standby_state(
+    states: &Receiver<StateSample>,
+    commands_in: &Receiver<CommandSample>,
+    applied: &Poller<AppliedSample>,
+    watch: &mut Watch,
+    args: &Args,
+    hs: &Handshake,
+) -> Result<StateSample> {
+    loop {
+        let mut newest: Option<StateSample> = None;
+        states.drain(&mut |s| newest = Some(s))?;
+        watch.update(commands_in, applied, args.epoch)?;
+        if let Some(s) = newest {
+            return Ok(s);
+        }
+        if termination_requested() || hs.stop_requested(|_| {})? {
+            bail!("stopped while in standby");
+        }
+        let far = args
+            .activate_at
+            .is_some_and(|at| newest.is_none_or(|s| s.k + STANDBY_MARGIN_TICKS < at));
+        if args.node.lockstep && far {
+            std::thread::sleep(STANDBY_POLL);
+        } else if let Some(s) = states.recv_until_ns(monotonic_ns() + 20_000_000)? {
+            let mut newest = s;
+            states.drain(&mut |s| newest = s)?;
+            watch.update(commands_in, applied, args.epoch)?;
+            return Ok(newest);
+        }
+    }
+}
+
 /// Waits for the next state: lockstep spins 50 µs then blocks; realtime polls from just
-/// before `t_k` for up to a tick, then blocks. Gives up after the watchdog's silence.
+/// before `t_k` for up to half a tick, then blocks. Gives up after the watchdog's silence.
 fn wait_state(
     states: &Receiver<StateSample>,
     args: &Args,
@@ -156,7 +350,13 @@ fn wait_state(
     loop {
         let slice = give_up.min(monotonic_ns() + 50_000_000);
         if let Some(s) = states.recv_spin_until_ns(spin_until, slice)? {
-            return Ok(s);
+            // A state re-published for the same tick (the plant switched epochs while
+            // waiting) or an old one: take the newest.
+            let mut newest = s;
+            if s.k < k {
+                states.drain(&mut |s| newest = s)?;
+            }
+            return Ok(newest);
         }
         if termination_requested() {
             bail!("terminated while waiting for state_{k}");
@@ -190,7 +390,18 @@ fn wait_reference(
             bail!("terminated while waiting for ref_{k}");
         }
         if monotonic_ns() >= give_up {
-            bail!("watchdog: no reference for tick {k}; the reference generator is gone");
+            let have: Vec<u64> = refs
+                .slots
+                .iter()
+                .map(|r| r.k)
+                .filter(|k| *k != u64::MAX)
+                .collect();
+            bail!(
+                "watchdog: no reference for tick {k} (have {} between {:?} and {:?}); the reference generator is gone",
+                have.len(),
+                have.iter().min(),
+                have.iter().max()
+            );
         }
     }
 }

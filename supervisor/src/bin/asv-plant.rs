@@ -1,18 +1,29 @@
-//! `asv-plant`: the vessel process. Publishes `state_k`, waits for `cmd_k` (lockstep: however
-//! long it takes, with a watchdog; realtime: until the command deadline, then the failsafe),
-//! applies it over the tick and integrates. Started by `asv run`.
+//! `asv-plant`: the vessel process. Publishes `state_k` (naming the controller epoch whose
+//! command it accepts), waits for `cmd_k` (lockstep: however long it takes, with a watchdog;
+//! realtime: until the command deadline, then the failsafe), applies it over the tick and
+//! integrates. Started by `asv run`.
 
 use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::{bail, Result};
 use asv::node::{apply_rt_priority, die_with_parent, Handshake, NodeArgs};
-use asv::tick::{Clock, CommandGate, MonotonicClock, Pacer, TickSchedule, Verdict};
+use asv::tick::{
+    Clock, CommandGate, IncomingCommand, MonotonicClock, Pacer, TickSchedule, Verdict,
+};
 use asv::wire::command_from_wire;
 use asv_controller::ControllerKind;
 use asv_ipc::samples::{AppliedSample, CommandSample, ControlSample, ReadySample, StateSample};
-use asv_ipc::{monotonic_ns, termination_requested, Session};
+use asv_ipc::{monotonic_ns, termination_requested, Receiver, Sender, Session};
 use clap::Parser;
+
+/// Lockstep: run control is looked at every this many ticks (a port access the tick path can
+/// spare) and whenever a wait for a command takes long. Realtime looks every tick.
+const LOCKSTEP_CONTROL_CHECK_TICKS: u64 = 8;
+
+/// Lockstep: busy-poll this long for `cmd_k` before blocking (the controller answers in a few
+/// µs when it is spinning itself).
+const LOCKSTEP_SPIN_NS: u64 = 50_000;
 
 #[derive(Debug, Parser)]
 #[command(name = "asv-plant", about = "ASV plant process (started by `asv run`)")]
@@ -25,6 +36,9 @@ struct Args {
     /// Kind of that controller (logged until its first command arrives).
     #[arg(long, default_value = "pid")]
     kind: String,
+    /// Scheduled switch: from tick K on, accept epoch E (`K=E`; repeatable).
+    #[arg(long = "switch", value_parser = parse_switch)]
+    switches: Vec<(u64, u32)>,
     /// Realtime: how long to busy-poll for `cmd_k` after publishing `state_k`, µs.
     #[arg(long, default_value_t = 1000)]
     spin_us: u64,
@@ -33,18 +47,29 @@ struct Args {
     wake_early_us: u64,
 }
 
-/// Run control is looked at every this many ticks (a port access the tick path can spare).
-const CONTROL_CHECK_TICKS: u64 = 8;
-
-/// Lockstep: busy-poll this long for `cmd_k` before blocking (the controller answers in a few
-/// µs when it is spinning itself).
-const LOCKSTEP_SPIN_NS: u64 = 50_000;
+fn parse_switch(s: &str) -> Result<(u64, u32), String> {
+    let (k, e) = s.split_once('=').ok_or("expected TICK=EPOCH")?;
+    Ok((
+        k.parse().map_err(|e| format!("tick: {e}"))?,
+        e.parse().map_err(|e| format!("epoch: {e}"))?,
+    ))
+}
 
 fn main() -> ExitCode {
     asv::node::init_process_tracing();
     die_with_parent();
     let args = Args::parse();
-    asv::node::exit_code(run(&args), "asv-plant")
+    let result = run(&args);
+    asv::node::clean_up_if_orphaned(&args.node.prefix);
+    asv::node::exit_code(result, "asv-plant")
+}
+
+/// The plant's ports.
+struct Ports {
+    states: Sender<StateSample>,
+    applied: Sender<AppliedSample>,
+    commands: Receiver<CommandSample>,
+    hs: Handshake,
 }
 
 fn run(args: &Args) -> Result<()> {
@@ -53,10 +78,12 @@ fn run(args: &Args) -> Result<()> {
         asv::output::BadInput(format!("--kind: unknown controller {}", args.kind))
     })?;
     let session = Session::open(&args.node.prefix, "plant")?;
-    let states = session.sender::<StateSample>()?;
-    let applied_tx = session.sender::<AppliedSample>()?;
-    let commands = session.receiver::<CommandSample>()?;
-    let hs = Handshake::open(&session, ReadySample::PLANT, 0)?;
+    let ports = Ports {
+        states: session.sender::<StateSample>()?,
+        applied: session.sender::<AppliedSample>()?,
+        commands: session.receiver::<CommandSample>()?,
+        hs: Handshake::open(&session, ReadySample::PLANT, 0)?,
+    };
     apply_rt_priority(args.node.rt_priority, "plant");
 
     let mut plant = scenario.plant();
@@ -67,7 +94,10 @@ fn run(args: &Args) -> Result<()> {
         args.epoch,
         kind,
     );
-    let t0 = hs.wait_for_start(Duration::from_secs(30))?;
+    for (k, e) in &args.switches {
+        gate.schedule_switch(*e, *k);
+    }
+    let t0 = ports.hs.wait_for_start(Duration::from_secs(30))?;
     let clock = MonotonicClock;
     let schedule = TickSchedule::new(t0, scenario.dt, scenario.realtime.command_deadline);
     let pacer = Pacer::with_early_wake(
@@ -77,39 +107,34 @@ fn run(args: &Args) -> Result<()> {
     );
     let spin_ns = args.node.spin_ns(args.spin_us * 1_000);
     let watchdog_ns = args.node.watchdog_ns();
+    let lockstep = args.node.lockstep;
 
     for k in 0..ticks {
-        let t_wake = if args.node.lockstep {
+        let t_wake = if lockstep {
             clock.now_ns()
         } else {
             pacer.wait_for_tick(k)
         };
-        // Run control every CONTROL_CHECK_TICKS ticks: a switch is named at least that far
-        // ahead (see `asv::node::SWITCH_LEAD_TICKS`), and a stop can wait that long.
-        if k % CONTROL_CHECK_TICKS == 0 {
-            let stop = hs.stop_requested(|c| {
-                if c.kind == ControlSample::ACTIVATE_EPOCH {
-                    gate.schedule_switch(c.epoch, c.tick);
-                }
-            })?;
-            if stop || termination_requested() {
-                bail!("stopped at tick {k}");
-            }
+        if !lockstep || k % LOCKSTEP_CONTROL_CHECK_TICKS == 0 {
+            check_control(&ports.hs, &mut gate, k)?;
         }
         let s = *plant.state();
-        let t_state = monotonic_ns();
-        states.send(StateSample {
+        let mut state = StateSample {
             k,
             eta: s.eta.into(),
             nu: s.nu.into(),
             t_wake_ns: t_wake,
-            t_publish_ns: t_state,
+            t_publish_ns: 0,
             flags: 0,
-        })?;
-        let cmd = if args.node.lockstep {
-            wait_lockstep(&commands, &gate, k, t_state, spin_ns, watchdog_ns)?
+            active_epoch: gate.active_epoch(k),
+        };
+        let t_state = monotonic_ns();
+        state.t_publish_ns = t_state;
+        ports.states.send(state)?;
+        let cmd = if lockstep {
+            wait_lockstep(&ports, &mut gate, &mut state, spin_ns, watchdog_ns)?
         } else {
-            wait_realtime(&commands, &gate, k, &schedule, t_state, spin_ns)?
+            wait_realtime(&ports.commands, &gate, k, &schedule, t_state, spin_ns)?
         };
         let t_command = if cmd.is_some() { monotonic_ns() } else { 0 };
         let a = gate.decide(k, cmd.as_ref());
@@ -120,7 +145,7 @@ fn run(args: &Args) -> Result<()> {
             );
         }
         // Only the recorder reads this, by polling: no wake-up needed.
-        applied_tx.send_without_notify(AppliedSample {
+        ports.applied.send_without_notify(AppliedSample {
             k,
             epoch: a.epoch,
             status: match a.verdict {
@@ -130,7 +155,7 @@ fn run(args: &Args) -> Result<()> {
             },
             tau: a.tau,
             t_wake_ns: t_wake,
-            t_state_publish_ns: t_state,
+            t_state_publish_ns: state.t_publish_ns,
             t_command_ns: t_command,
         })?;
         plant.step(a.tau);
@@ -138,13 +163,14 @@ fn run(args: &Args) -> Result<()> {
     // The state after the last tick, flagged final: peers finish and exit.
     let s = *plant.state();
     let now = monotonic_ns();
-    states.send(StateSample {
+    ports.states.send(StateSample {
         k: ticks,
         eta: s.eta.into(),
         nu: s.nu.into(),
         t_wake_ns: now,
         t_publish_ns: now,
         flags: StateSample::FLAG_FINAL,
+        active_epoch: gate.active_epoch(ticks),
     })?;
     tracing::info!(
         ticks,
@@ -155,20 +181,40 @@ fn run(args: &Args) -> Result<()> {
     Ok(())
 }
 
+/// Applies run control: a STOP (or SIGTERM) ends the run; ACTIVATE_EPOCH switches the accepted
+/// controller from its tick, or from tick `k` when that has passed (or is 0: "as soon as
+/// possible"). Returns whether the epoch accepted at `k` changed.
+fn check_control(hs: &Handshake, gate: &mut CommandGate, k: u64) -> Result<bool> {
+    let before = gate.active_epoch(k);
+    let stop = hs.stop_requested(|c| {
+        if c.kind == ControlSample::ACTIVATE_EPOCH {
+            gate.schedule_switch(c.epoch, c.tick.max(k));
+        }
+    })?;
+    if stop || termination_requested() {
+        bail!("stopped at tick {k}");
+    }
+    Ok(gate.active_epoch(k) != before)
+}
+
 /// Lockstep: waits for `cmd_k` of the active epoch however long it takes, spinning briefly
-/// first; gives up after the watchdog's silence.
+/// first. While it waits it watches run control, so a restarted controller can be activated
+/// for this very tick (then `state_k` is published again, naming the new epoch). Gives up
+/// after the watchdog's silence.
 fn wait_lockstep(
-    commands: &asv_ipc::Receiver<CommandSample>,
-    gate: &CommandGate,
-    k: u64,
-    t_state: u64,
+    ports: &Ports,
+    gate: &mut CommandGate,
+    state: &mut StateSample,
     spin_ns: u64,
     watchdog_ns: u64,
-) -> Result<Option<asv::tick::IncomingCommand>> {
+) -> Result<Option<IncomingCommand>> {
+    let k = state.k;
+    let t_state = state.t_publish_ns;
     let spin_until = t_state + spin_ns.min(LOCKSTEP_SPIN_NS);
-    let give_up = t_state + watchdog_ns;
+    let mut give_up = t_state + watchdog_ns;
     loop {
-        match commands.recv_spin_until_ns(spin_until, give_up.min(monotonic_ns() + 50_000_000))? {
+        let slice_end = give_up.min(monotonic_ns() + 20_000_000);
+        match ports.commands.recv_spin_until_ns(spin_until, slice_end)? {
             Some(c) => {
                 let c = command_from_wire(&c);
                 if gate.is_for(k, &c) {
@@ -176,8 +222,11 @@ fn wait_lockstep(
                 }
             }
             None => {
-                if termination_requested() {
-                    bail!("terminated while waiting for cmd_{k}");
+                if check_control(&ports.hs, gate, k)? {
+                    state.active_epoch = gate.active_epoch(k);
+                    state.t_publish_ns = monotonic_ns();
+                    ports.states.send(*state)?;
+                    give_up = state.t_publish_ns + watchdog_ns;
                 }
                 if monotonic_ns() >= give_up {
                     bail!(
@@ -193,13 +242,13 @@ fn wait_lockstep(
 /// Realtime: busy-polls for `cmd_k` for `spin_ns` (it normally arrives within tens of µs),
 /// then sleeps on the event until the command deadline; `None` means the deadline passed.
 fn wait_realtime(
-    commands: &asv_ipc::Receiver<CommandSample>,
+    commands: &Receiver<CommandSample>,
     gate: &CommandGate,
     k: u64,
     schedule: &TickSchedule,
     t_state: u64,
     spin_ns: u64,
-) -> Result<Option<asv::tick::IncomingCommand>> {
+) -> Result<Option<IncomingCommand>> {
     let deadline = schedule.command_deadline_ns(k);
     let spin_until = (t_state + spin_ns).min(deadline);
     while let Some(c) = commands.recv_spin_until_ns(spin_until, deadline)? {
