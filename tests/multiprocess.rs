@@ -9,7 +9,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use support::{repo, repo_file};
+use support::{alive, children_of, repo, repo_file, run_files, timing, KillOnDrop};
 
 /// `asv simulate` into a fresh folder; returns the folder.
 fn simulate(scenario: &str, controller: &str, duration: Option<&str>) -> tempfile::TempDir {
@@ -40,11 +40,6 @@ fn run_command(scenario: &str, controller: &str, out: &Path, extra: &[&str]) -> 
         .current_dir(repo())
         .stdin(Stdio::null());
     c
-}
-
-fn timing(dir: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(dir.join("timing.json")).expect("timing.json written");
-    serde_json::from_str(&text).expect("timing.json is JSON")
 }
 
 fn assert_same_file(a: &Path, b: &Path) {
@@ -150,83 +145,6 @@ fn realtime_run_keeps_every_tick() {
     if misses == 0 {
         let sim = simulate("config/lemniscate.toml", "fuzzy-pid", Some("2"));
         assert_same_file(&sim.path().join("log.csv"), &out.path().join("log.csv"));
-    }
-}
-
-/// Processes whose parent is `ppid`, with their command lines.
-fn children_of(ppid: u32) -> Vec<(u32, String)> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
-            continue;
-        };
-        // Field 4 (after the parenthesised name) is the parent pid.
-        let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r.to_string()) else {
-            continue;
-        };
-        let parent: u32 = rest
-            .split_whitespace()
-            .nth(1)
-            .and_then(|p| p.parse().ok())
-            .unwrap_or(0);
-        if parent == ppid {
-            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-            out.push((pid, String::from_utf8_lossy(&cmd).replace('\0', " ")));
-        }
-    }
-    out
-}
-
-fn alive(pid: u32) -> bool {
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        // A zombie is dead; only its entry remains until it is reaped.
-        Ok(stat) => !stat
-            .rsplit_once(')')
-            .is_some_and(|(_, r)| r.trim_start().starts_with('Z')),
-        Err(_) => false,
-    }
-}
-
-/// Every file of the run `prefix` under /dev/shm and /tmp/iceoryx2.
-fn run_files(prefix: &str) -> Vec<String> {
-    let mut found = Vec::new();
-    let mut stack = vec![
-        Path::new("/dev/shm").to_path_buf(),
-        Path::new("/tmp/iceoryx2").to_path_buf(),
-    ];
-    while let Some(dir) = stack.pop() {
-        let Ok(entries) = std::fs::read_dir(&dir) else {
-            continue;
-        };
-        for e in entries.flatten() {
-            let path = e.path();
-            if e.file_name().to_string_lossy().starts_with(prefix) {
-                found.push(path.display().to_string());
-            }
-            if path.is_dir() {
-                stack.push(path);
-            }
-        }
-    }
-    found
-}
-
-/// Kills the supervisor and its children if a test fails half-way.
-struct KillOnDrop(Option<Child>, Vec<u32>);
-
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        for pid in &self.1 {
-            // SAFETY: kill has no memory preconditions.
-            unsafe { libc::kill(*pid as i32, libc::SIGKILL) };
-        }
-        if let Some(c) = &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
     }
 }
 

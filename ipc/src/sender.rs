@@ -2,6 +2,7 @@
 
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
@@ -83,6 +84,18 @@ impl<T: Payload> Sender<T> {
                 reason: format!("{e:?}"),
             })?;
         Ok(())
+    }
+
+    /// Connects receivers that joined since the last send and hands them the history they
+    /// asked for. iceoryx2 does this only on a send, so a publisher that has nothing new to
+    /// say (a reference generator that is done) calls this to serve late joiners.
+    pub fn update_connections(&self) -> Result<()> {
+        self.publisher
+            .update_connections()
+            .map_err(|e| IpcError::Send {
+                service: self.service,
+                reason: format!("update connections: {e:?}"),
+            })
     }
 
     /// Wakes every receiver of the service.

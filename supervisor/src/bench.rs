@@ -266,6 +266,7 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
         bin_dir: opts.bin_dir.clone(),
         progress: false,
         no_spin,
+        fault: None,
     };
 
     progress("realtime loop");

@@ -87,6 +87,9 @@ enum Command {
         /// Never busy-poll: every wait blocks on its event (a baseline for benchmarks).
         #[arg(long)]
         no_spin: bool,
+        /// Test-only: make the first controller fail (`crash-at=N`, `hang-at=N`, `nan-at=N`).
+        #[arg(long, hide = true)]
+        inject_fault: Option<String>,
         /// Folder of asv-plant, asv-controller and asv-reference (default: beside asv).
         #[arg(long, hide = true)]
         bin_dir: Option<PathBuf>,
@@ -186,6 +189,7 @@ fn dispatch(cli: Cli) -> Result<()> {
             swap_at,
             rt_priority,
             no_spin,
+            inject_fault,
             bin_dir,
             quiet,
         } => {
@@ -205,6 +209,7 @@ fn dispatch(cli: Cli) -> Result<()> {
                 bin_dir,
                 progress: !quiet,
                 no_spin,
+                fault: inject_fault,
             };
             cmd_run(&opts, out, quiet)
         }

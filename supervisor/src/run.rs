@@ -39,6 +39,9 @@ pub struct RunOptions {
     pub progress: bool,
     /// Never busy-poll (the blocking baseline).
     pub no_spin: bool,
+    /// Test-only: a deliberate failure of the first controller (`crash-at=N`, `hang-at=N`,
+    /// `nan-at=N`).
+    pub fault: Option<String>,
 }
 
 /// Latency percentiles in µs (`timing.json`).
@@ -463,7 +466,12 @@ impl<'a> Supervisor<'a> {
 
         // Epoch 1, then one standby per scheduled swap; the plant knows the switch ticks.
         let swaps = s.swaps_in_run();
-        self.spawn_controller(opts.controller, Origin::Initial, &[], None)?;
+        let fault: Vec<String> = opts
+            .fault
+            .iter()
+            .flat_map(|f| ["--fault".to_string(), f.clone()])
+            .collect();
+        self.spawn_controller(opts.controller, Origin::Initial, &fault, None)?;
         let mut plant_args = vec![
             "--epoch".to_string(),
             "1".into(),
@@ -557,6 +565,8 @@ impl<'a> Supervisor<'a> {
                 break;
             }
             let tick = rec.applied_done;
+            // Late joiners (swap, restart) get START from the control history.
+            self.tx_control.update_connections()?;
             self.collect_ready()?;
             self.advance_pending(&rec, active_epoch)?;
             self.serve_swap_requests(tick)?;

@@ -2,7 +2,8 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+
+use std::process::{Child, Command, Output};
 
 /// The repository root.
 pub fn repo() -> PathBuf {
@@ -77,4 +78,137 @@ pub fn read_log(path: &Path) -> Log {
         })
         .collect();
     Log { header, rows }
+}
+
+/// Processes whose parent is `ppid`, with their command lines.
+pub fn children_of(ppid: u32) -> Vec<(u32, String)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        // Field 4 (after the parenthesised name) is the parent pid.
+        let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r.to_string()) else {
+            continue;
+        };
+        let parent: u32 = rest
+            .split_whitespace()
+            .nth(1)
+            .and_then(|p| p.parse().ok())
+            .unwrap_or(0);
+        if parent == ppid {
+            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            out.push((pid, String::from_utf8_lossy(&cmd).replace('\0', " ")));
+        }
+    }
+    out
+}
+
+pub fn alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // A zombie is dead; only its entry remains until it is reaped.
+        Ok(stat) => !stat
+            .rsplit_once(')')
+            .is_some_and(|(_, r)| r.trim_start().starts_with('Z')),
+        Err(_) => false,
+    }
+}
+
+/// Every file of the run `prefix` under /dev/shm and /tmp/iceoryx2.
+pub fn run_files(prefix: &str) -> Vec<String> {
+    let mut found = Vec::new();
+    let mut stack = vec![
+        Path::new("/dev/shm").to_path_buf(),
+        Path::new("/tmp/iceoryx2").to_path_buf(),
+    ];
+    while let Some(dir) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let path = e.path();
+            if e.file_name().to_string_lossy().starts_with(prefix) {
+                found.push(path.display().to_string());
+            }
+            if path.is_dir() {
+                stack.push(path);
+            }
+        }
+    }
+    found
+}
+
+/// Kills the supervisor and its children if a test fails half-way.
+pub struct KillOnDrop(pub Option<Child>, pub Vec<u32>);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        for pid in &self.1 {
+            // SAFETY: kill has no memory preconditions.
+            unsafe { libc::kill(*pid as i32, libc::SIGKILL) };
+        }
+        if let Some(c) = &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// `asv run …` (quiet) from the repository root, stdin closed, stderr captured.
+pub fn asv_run(args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_asv"));
+    c.arg("run")
+        .args(args)
+        .arg("-q")
+        .current_dir(repo())
+        .stdin(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped());
+    c
+}
+
+/// `timing.json` of a run folder.
+pub fn timing(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("timing.json")).expect("timing.json written");
+    serde_json::from_str(&text).expect("timing.json is JSON")
+}
+
+/// Waits until the supervisor `sup` has its three loop processes (and `extra` more
+/// controllers); returns them and the run's prefix.
+pub fn wait_for_loop(sup: u32, at_least: usize) -> (Vec<(u32, String)>, String) {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    loop {
+        let kids = children_of(sup);
+        if kids.len() >= at_least {
+            let prefix = kids[0]
+                .1
+                .split_whitespace()
+                .skip_while(|a| *a != "--prefix")
+                .nth(1)
+                .expect("children get --prefix")
+                .to_string();
+            return (kids, prefix);
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the loop processes did not start: {kids:?}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// The pid of the child of `sup` whose command line contains `needle`.
+pub fn child_pid(sup: u32, needle: &str) -> Option<u32> {
+    children_of(sup)
+        .into_iter()
+        .find(|(_, c)| c.contains(needle))
+        .map(|(p, _)| p)
+}
+
+/// Sends `signal` to `pid`.
+pub fn kill(pid: u32, signal: i32) {
+    // SAFETY: kill has no memory preconditions.
+    unsafe { libc::kill(pid as i32, signal) };
 }

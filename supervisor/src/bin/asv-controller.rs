@@ -65,11 +65,11 @@ struct Args {
 #[derive(Debug, Clone, Copy)]
 enum Fault {
     /// Abort the process at tick N.
-    CrashAt(u64),
+    Crash(u64),
     /// Stop answering (but stay alive) at tick N.
-    HangAt(u64),
+    Hang(u64),
     /// Publish non-finite commands from tick N on.
-    NanAt(u64),
+    Nan(u64),
 }
 
 fn parse_fault(s: &str) -> Result<Fault, String> {
@@ -78,9 +78,9 @@ fn parse_fault(s: &str) -> Result<Fault, String> {
         .ok_or("expected crash-at=N, hang-at=N or nan-at=N")?;
     let n: u64 = n.parse().map_err(|e| format!("tick: {e}"))?;
     match what {
-        "crash-at" => Ok(Fault::CrashAt(n)),
-        "hang-at" => Ok(Fault::HangAt(n)),
-        "nan-at" => Ok(Fault::NanAt(n)),
+        "crash-at" => Ok(Fault::Crash(n)),
+        "hang-at" => Ok(Fault::Hang(n)),
+        "nan-at" => Ok(Fault::Nan(n)),
         _ => Err(format!("unknown fault {what}")),
     }
 }
@@ -243,18 +243,18 @@ fn run(args: &Args) -> Result<()> {
         }
         let mut cmd = controller.step(&reference.eta_ref, &state.eta);
         match args.fault {
-            Some(Fault::CrashAt(n)) if k >= n => {
+            Some(Fault::Crash(n)) if k >= n => {
                 eprintln!("asv-controller: injected crash at tick {k}");
                 std::process::abort();
             }
-            Some(Fault::HangAt(n)) if k >= n => {
+            Some(Fault::Hang(n)) if k >= n => {
                 eprintln!("asv-controller: injected hang at tick {k}");
                 while !termination_requested() {
                     std::thread::sleep(Duration::from_millis(10));
                 }
                 bail!("terminated while hanging");
             }
-            Some(Fault::NanAt(n)) if k >= n => cmd.tau = [f64::NAN; 3],
+            Some(Fault::Nan(n)) if k >= n => cmd.tau = [f64::NAN; 3],
             _ => {}
         }
         let t_receive = monotonic_ns().max(t_receive_state);

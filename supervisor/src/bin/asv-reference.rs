@@ -66,6 +66,11 @@ fn run(args: &Args) -> Result<()> {
         }
         if published {
             out.notify()?;
+        } else {
+            // A controller started late (swap, restart) gets its history on a send; there may
+            // be none coming, so serve it now.
+            out.update_connections()?;
+            out.notify()?;
         }
         if done {
             return Ok(());
