@@ -46,7 +46,7 @@ pub struct ServiceSpec {
 /// (the supervisor's recorder): 40 s of 10 ms ticks.
 pub const RECORDER_BUFFER: usize = 4096;
 
-const DATA_NODES: usize = 16;
+const DATA_NODES: usize = 64;
 
 /// References kept for late subscribers: the reference generator runs up to 512 ticks
 /// ahead, so a controller that starts mid-run (swap, restart) asks for this much history to
@@ -61,7 +61,7 @@ pub const STATE: ServiceSpec = ServiceSpec {
     default_buffer_size: 64,
     history_size: 1,
     max_publishers: 2,
-    max_subscribers: 8,
+    max_subscribers: 16,
     max_nodes: DATA_NODES,
 };
 
@@ -75,7 +75,7 @@ pub const REFERENCE: ServiceSpec = ServiceSpec {
     default_buffer_size: 64,
     history_size: REFERENCE_HISTORY,
     max_publishers: 2,
-    max_subscribers: 8,
+    max_subscribers: 16,
     max_nodes: DATA_NODES,
 };
 
@@ -88,8 +88,8 @@ pub const COMMAND: ServiceSpec = ServiceSpec {
     subscriber_max_buffer_size: RECORDER_BUFFER,
     default_buffer_size: 64,
     history_size: 1,
-    max_publishers: 4,
-    max_subscribers: 8,
+    max_publishers: 8,
+    max_subscribers: 16,
     max_nodes: DATA_NODES,
 };
 
@@ -101,7 +101,7 @@ pub const APPLIED: ServiceSpec = ServiceSpec {
     default_buffer_size: 64,
     history_size: 1,
     max_publishers: 2,
-    max_subscribers: 8,
+    max_subscribers: 16,
     max_nodes: DATA_NODES,
 };
 
@@ -126,7 +126,7 @@ pub const READY: ServiceSpec = ServiceSpec {
     subscriber_max_buffer_size: 256,
     default_buffer_size: 256,
     history_size: 0,
-    max_publishers: 12,
+    max_publishers: 32,
     max_subscribers: 4,
     max_nodes: DATA_NODES,
 };
@@ -151,7 +151,7 @@ pub const SWAP_REPLY: ServiceSpec = ServiceSpec {
     default_buffer_size: 16,
     history_size: 0,
     max_publishers: 2,
-    max_subscribers: 8,
+    max_subscribers: 16,
     max_nodes: DATA_NODES,
 };
 

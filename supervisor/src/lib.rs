@@ -3,11 +3,13 @@
 
 pub mod bench;
 pub mod children;
+pub mod compare;
 pub mod metrics;
 pub mod node;
 pub mod output;
 pub mod record;
 pub mod registry;
+pub mod report;
 pub mod run;
 pub mod scenario;
 pub mod sim;

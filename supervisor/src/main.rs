@@ -57,6 +57,9 @@ enum Command {
         /// scenario's `[[swap]]` list).
         #[arg(long = "swap-at", value_name = "S=KIND")]
         swap_at: Vec<String>,
+        /// Also draw the plots (SVG and PNG) into DIR/plots.
+        #[arg(long)]
+        plots: bool,
         /// Do not print the metrics table.
         #[arg(long, short)]
         quiet: bool,
@@ -93,9 +96,32 @@ enum Command {
         /// Folder of asv-plant, asv-controller and asv-reference (default: beside asv).
         #[arg(long, hide = true)]
         bin_dir: Option<PathBuf>,
+        /// Also draw the plots (SVG and PNG) into DIR/plots.
+        #[arg(long)]
+        plots: bool,
         /// Do not print the tables or show progress.
         #[arg(long, short)]
         quiet: bool,
+    },
+    /// Plots of one or more run folders (several are overlaid, one colour per run).
+    Report {
+        /// Run folders (each with log.csv, metrics.json, optionally timing.json).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output folder (default: DIR/plots for one folder, runs/report-<n> for several).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// PID against Fuzzy-PID in process, in the form of the paper's Tables 8 and 9.
+    Compare {
+        /// Scenario file.
+        scenario: PathBuf,
+        /// Run length in seconds (default: the scenario's).
+        #[arg(long, allow_negative_numbers = true)]
+        duration: Option<f64>,
+        /// Output folder (default: runs/compare-<scenario>-<n>).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Hot-swap the controller of a running `asv run` session.
     Swap {
@@ -175,10 +201,38 @@ fn dispatch(cli: Cli) -> Result<()> {
             duration,
             out,
             swap_at,
+            plots,
             quiet,
         } => {
             let scenario = load_scenario(&scenario, duration, &swap_at)?;
-            cmd_simulate(&scenario, controller.map(Into::into), out, quiet)
+            let dir = cmd_simulate(&scenario, controller.map(Into::into), out, quiet)?;
+            if plots {
+                draw_plots(std::slice::from_ref(&dir), &dir.join("plots"), quiet)?;
+            }
+            Ok(())
+        }
+        Command::Report { dirs, out } => {
+            let out = match out {
+                Some(o) => o,
+                None if dirs.len() == 1 => dirs[0].join("plots"),
+                None => output::prepare_named_dir("report")?,
+            };
+            draw_plots(&dirs, &out, false)
+        }
+        Command::Compare {
+            scenario,
+            duration,
+            out,
+        } => {
+            let scenario = load_scenario(&scenario, duration, &[])?;
+            let out = match out {
+                Some(o) => o,
+                None => output::prepare_named_dir(&format!("compare-{}", scenario.name))?,
+            };
+            let c = asv::compare::compare(&scenario, &out)?;
+            print!("{}", asv::compare::compare_table(&c));
+            println!("wrote {}", out.display());
+            Ok(())
         }
         Command::Run {
             scenario,
@@ -191,6 +245,7 @@ fn dispatch(cli: Cli) -> Result<()> {
             no_spin,
             inject_fault,
             bin_dir,
+            plots,
             quiet,
         } => {
             let scenario = load_scenario(&scenario, duration, &swap_at)?;
@@ -211,7 +266,7 @@ fn dispatch(cli: Cli) -> Result<()> {
                 no_spin,
                 fault: inject_fault,
             };
-            cmd_run(&opts, out, quiet)
+            cmd_run(&opts, out, plots, quiet)
         }
         Command::Swap {
             kind,
@@ -320,12 +375,26 @@ fn controllers_label(first: ControllerKind, scenario: &Scenario) -> String {
     label
 }
 
+/// Draws the report plots; bad run folders are bad input (exit 2).
+fn draw_plots(dirs: &[PathBuf], out: &Path, quiet: bool) -> Result<()> {
+    match asv::report::report(dirs, out) {
+        Ok(files) => {
+            if !quiet {
+                println!("wrote {} plot files to {}", files.len(), out.display());
+            }
+            Ok(())
+        }
+        Err(e) if e.is_bad_input() => Err(BadInput(e.to_string()).into()),
+        Err(e) => Err(e.into()),
+    }
+}
+
 fn cmd_simulate(
     scenario: &Scenario,
     controller: Option<ControllerKind>,
     out: Option<PathBuf>,
     quiet: bool,
-) -> Result<()> {
+) -> Result<PathBuf> {
     let scenario = scenario.clone();
     let kind = controller.unwrap_or(scenario.default_controller);
     tracing::info!(scenario = %scenario.name, controller = %kind, ticks = scenario.ticks(), "simulating in process");
@@ -349,10 +418,10 @@ fn cmd_simulate(
         print!("{}", metrics::table(&m));
         println!("wrote {}", dir.display());
     }
-    Ok(())
+    Ok(dir)
 }
 
-fn cmd_run(opts: &RunOptions, out: Option<PathBuf>, quiet: bool) -> Result<()> {
+fn cmd_run(opts: &RunOptions, out: Option<PathBuf>, plots: bool, quiet: bool) -> Result<()> {
     let s = &opts.scenario;
     let dir = output::prepare_dir(out, &s.name, opts.controller)?;
     let report = run(opts)?;
@@ -369,6 +438,9 @@ fn cmd_run(opts: &RunOptions, out: Option<PathBuf>, quiet: bool) -> Result<()> {
         print!("{}", metrics::table(&m));
         print!("{}", timing_table(&report.timing));
         println!("wrote {} (run {})", dir.display(), report.prefix);
+    }
+    if plots && !report.records.is_empty() {
+        draw_plots(std::slice::from_ref(&dir), &dir.join("plots"), quiet)?;
     }
     match report.failure {
         None => Ok(()),

@@ -47,6 +47,20 @@ pub fn prepare_dir(out: Option<PathBuf>, scenario: &str, kind: ControllerKind) -
     Ok(dir)
 }
 
+/// Creates a new folder `runs/<name>-<n>`.
+pub fn prepare_named_dir(name: &str) -> Result<PathBuf> {
+    let mut n = 1;
+    loop {
+        let dir = PathBuf::from("runs").join(format!("{name}-{n}"));
+        if !dir.exists() {
+            fs::create_dir_all(&dir)
+                .with_context(|| format!("creating output folder {}", dir.display()))?;
+            return Ok(dir);
+        }
+        n += 1;
+    }
+}
+
 /// Writes `log.csv` into `dir`.
 pub fn write_log_file(dir: &Path, records: &[TickRecord]) -> Result<()> {
     let path = dir.join("log.csv");

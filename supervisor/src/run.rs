@@ -366,6 +366,8 @@ struct Supervisor<'a> {
     rx_ready: asv_ipc::Receiver<ReadySample>,
     rx_swap: asv_ipc::Poller<SwapRequest>,
     tx_swap: asv_ipc::Sender<SwapReply>,
+    /// Tick 0's absolute time, once started.
+    t0: Option<u64>,
 }
 
 impl<'a> Supervisor<'a> {
@@ -408,6 +410,7 @@ impl<'a> Supervisor<'a> {
             rx_ready: session.receiver::<ReadySample>()?,
             rx_swap: session.poller::<SwapRequest>(16)?,
             tx_swap: session.sender::<SwapReply>()?,
+            t0: None,
         })
     }
 
@@ -443,6 +446,11 @@ impl<'a> Supervisor<'a> {
             kind,
             origin,
         });
+        // A controller started mid-run learns tick 0's time from the control history: say
+        // START again, so it is among the newest samples however many swaps came before.
+        if let Some(t0) = self.t0 {
+            self.tx_control.send(ControlSample::start(t0))?;
+        }
         Ok(epoch)
     }
 
@@ -497,6 +505,7 @@ impl<'a> Supervisor<'a> {
 
         let t0 = monotonic_ns() + 20_000_000;
         self.tx_control.send(ControlSample::start(t0))?;
+        self.t0 = Some(t0);
         tracing::info!(prefix = %self.prefix, ticks, lockstep = opts.lockstep, "tick 0 starts");
         if opts.progress {
             eprintln!(

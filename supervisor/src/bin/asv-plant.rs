@@ -188,7 +188,14 @@ fn check_control(hs: &Handshake, gate: &mut CommandGate, k: u64) -> Result<bool>
     let before = gate.active_epoch(k);
     let stop = hs.stop_requested(|c| {
         if c.kind == ControlSample::ACTIVATE_EPOCH {
-            gate.schedule_switch(c.epoch, c.tick.max(k));
+            // tick 0: as soon as possible, `arg` ticks from now (a swap gives the outgoing
+            // controller the ticks it has already begun; a restart after a death needs none).
+            let from = if c.tick == 0 {
+                k + c.arg
+            } else {
+                c.tick.max(k)
+            };
+            gate.schedule_switch(c.epoch, from);
         }
     })?;
     if stop || termination_requested() {
@@ -251,11 +258,18 @@ fn wait_realtime(
 ) -> Result<Option<IncomingCommand>> {
     let deadline = schedule.command_deadline_ns(k);
     let spin_until = (t_state + spin_ns).min(deadline);
+    let mut dropped: Option<(u64, u32)> = None;
     while let Some(c) = commands.recv_spin_until_ns(spin_until, deadline)? {
         let c = command_from_wire(&c);
         if gate.is_for(k, &c) {
             return Ok(Some(c));
         }
+        dropped = Some((c.k, c.epoch));
     }
+    tracing::debug!(
+        tick = k,
+        epoch = gate.active_epoch(k),
+        "deadline miss; last command seen (tick, epoch): {dropped:?}"
+    );
     Ok(None)
 }
