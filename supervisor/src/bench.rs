@@ -258,11 +258,13 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
     let period_us = (s.dt * 1e6).round() as u64;
     let mut notes = Vec::new();
     let mut rows = Vec::new();
+    // SCHED_FIFO only where ticks are paced: spinning FIFO processes in lockstep would
+    // starve everyone else on a 2-core machine.
     let run_opts = |scenario: Scenario, lockstep: bool, no_spin: bool| RunOptions {
         scenario,
         controller: ControllerKind::Pid,
         lockstep,
-        rt_priority: opts.rt_priority,
+        rt_priority: if lockstep { None } else { opts.rt_priority },
         bin_dir: opts.bin_dir.clone(),
         progress: false,
         no_spin,
@@ -320,7 +322,7 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
             });
         }
         for (i, t) in [(2, "iox-block"), (3, "iox-spin"), (4, "uds")] {
-            reps[i].push(pingpong(&opts.bin_dir, t, &back_to_back, opts.rt_priority)?);
+            reps[i].push(pingpong(&opts.bin_dir, t, &back_to_back, None)?);
         }
     }
     let [ls_spin, ls_block, iox_block, iox_spin, uds] = reps.map(median_by_rate);
@@ -415,7 +417,9 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
         ));
     }
     let policy = match opts.rt_priority {
-        Some(p) => format!("SCHED_FIFO {p} (where permitted)"),
+        Some(p) => format!(
+            "SCHED_FIFO {p} (where permitted) for the paced measurements; lockstep and back-to-back runs use SCHED_OTHER"
+        ),
         None => "SCHED_OTHER".into(),
     };
     notes.push(format!(

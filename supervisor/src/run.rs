@@ -392,8 +392,12 @@ impl<'a> Supervisor<'a> {
         if opts.no_spin {
             common.push("--no-spin".into());
         }
-        if let Some(p) = opts.rt_priority {
-            common.extend(["--rt-priority".into(), p.to_string()]);
+        match (opts.rt_priority, opts.lockstep) {
+            (Some(_), true) => tracing::warn!(
+                "--rt-priority is ignored in lockstep: processes that spin under SCHED_FIFO starve their peers"
+            ),
+            (Some(p), false) => common.extend(["--rt-priority".into(), p.to_string()]),
+            (None, _) => {}
         }
         Ok(Self {
             opts,
