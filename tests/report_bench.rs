@@ -115,4 +115,9 @@ fn bench_measures_the_loop_and_its_baselines() {
         assert!(p50 <= p99 && p99 <= max, "{r}");
     }
     assert!(b["ratios"].as_array().expect("ratios").len() >= 5);
+    // The percentile plot lands beside the JSON.
+    let svg = std::fs::read_to_string(out.path().join("bench.svg")).expect("bench.svg");
+    assert!(svg.contains("unix-socket"), "the plot names its rows");
+    let png = std::fs::read(out.path().join("bench.png")).expect("bench.png");
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
 }

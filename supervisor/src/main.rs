@@ -348,9 +348,24 @@ fn dispatch(cli: Cli) -> Result<()> {
             };
             let report = asv::bench::bench(&opts, |stage| eprintln!("asv bench: {stage}…"))?;
             print!("{}", asv::bench::table(&report));
-            if let Some(path) = json {
-                output::write_json(&path, &report)?;
+            if let Some(path) = &json {
+                output::write_json(path, &report)?;
             }
+            // The percentile plot beside the JSON (or under runs/ without --json).
+            let plot_dir = match json.as_ref().and_then(|p| p.parent()) {
+                Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+                Some(_) => PathBuf::from("."),
+                None => output::prepare_named_dir("bench")?,
+            };
+            let files = asv::report::bench_plot(&report, &plot_dir)?;
+            println!(
+                "wrote {}",
+                files
+                    .iter()
+                    .map(|f| f.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
             Ok(())
         }
     }

@@ -1131,6 +1131,196 @@ fn decades(lo: f64, hi: f64, mantissas: &[f64]) -> Vec<f64> {
     out
 }
 
+/// Stem of the benchmark figure's files.
+const BENCH_STEM: &str = "bench";
+/// Longest machine description kept in the benchmark figure's title (chars).
+const BENCH_TITLE_CHARS: usize = 90;
+/// Height of one row group of the benchmark figure (px).
+const BENCH_ROW_H: u32 = 80;
+
+/// Draws the rows of `asv bench` (those with samples) as horizontal grouped bars, one group
+/// per row, p50/p90/p99/p99.9/max on a log latency axis, into `out/bench.svg` and
+/// `out/bench.png` (`out` is created if missing). Returns the files written.
+pub fn bench_plot(
+    report: &crate::bench::BenchReport,
+    out: &Path,
+) -> Result<Vec<PathBuf>, ReportError> {
+    let started = std::time::Instant::now();
+    register_font()?;
+    fs::create_dir_all(out).map_err(|e| write_err(out, e))?;
+    let rows: Vec<&crate::bench::BenchRow> = report
+        .rows
+        .iter()
+        .filter(|r| r.latency.samples > 0)
+        .collect();
+    let size = bench_size(rows.len());
+    let title = format!(
+        "asv bench — {}",
+        truncated(report.machine.trim(), BENCH_TITLE_CHARS)
+    );
+    let mut written = Vec::new();
+    let svg = out.join(format!("{BENCH_STEM}.svg"));
+    {
+        let root = SVGBackend::new(&svg, size).into_drawing_area();
+        draw_bench(&root, &title, &rows)
+            .and_then(|()| root.present())
+            .map_err(|e| write_err(&svg, e))?;
+    }
+    written.push(svg);
+    let png = out.join(format!("{BENCH_STEM}.png"));
+    let mut pixels = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut pixels, size).into_drawing_area();
+        draw_bench(&root, &title, &rows)
+            .and_then(|()| root.present())
+            .map_err(|e| write_err(&png, e))?;
+    }
+    write_png(&png, size, &pixels).map_err(|e| write_err(&png, e))?;
+    written.push(png);
+    tracing::debug!(
+        figure = BENCH_STEM,
+        ms = started.elapsed().as_secs_f64() * 1e3,
+        "drew SVG and PNG"
+    );
+    Ok(written)
+}
+
+/// Size of the benchmark figure with `rows` row groups.
+fn bench_size(rows: usize) -> (u32, u32) {
+    (1200, 150 + BENCH_ROW_H * rows.max(2) as u32)
+}
+
+/// `s` cut to `max` chars, the last of them `…`.
+fn truncated(s: &str, max: usize) -> String {
+    if s.chars().count() <= max {
+        s.to_string()
+    } else {
+        let mut t: String = s.chars().take(max.saturating_sub(1)).collect();
+        t.push('…');
+        t
+    }
+}
+
+/// The benchmark figure: title and legend on top, then one bar group per row, top to bottom
+/// in the report's order, names left of the axis.
+fn draw_bench<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    rows: &[&crate::bench::BenchRow],
+) -> DrawResult<(), DB> {
+    const NAMES: [&str; 5] = ["p50", "p90", "p99", "p99.9", "max"];
+    root.fill(&WHITE)?;
+    let entries: Vec<Entry> = NAMES
+        .iter()
+        .zip(PALETTE)
+        .map(|(n, color)| Entry {
+            label: (*n).to_string(),
+            color,
+            dashed: false,
+        })
+        .collect();
+    let body = header(root, title, &entries)?;
+    let values = |r: &crate::bench::BenchRow| {
+        let l = r.latency;
+        [l.p50, l.p90, l.p99, l.p999, l.max]
+    };
+    let (lo, hi) = rows
+        .iter()
+        .flat_map(|r| values(r))
+        .filter(|v| *v > 0.0 && v.is_finite())
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    if !lo.is_finite() {
+        let (w, h) = body.dim_in_pixel();
+        body.draw(&Text::new(
+            "no samples",
+            (w as i32 / 2, h as i32 / 2),
+            text_style(15).pos(Pos::new(HPos::Center, VPos::Center)),
+        ))?;
+        return Ok(());
+    }
+    // Names left of the axis: as wide as the widest, at most 45 % of the figure; longer
+    // names are cut with `…`.
+    let label_font = text_style(13);
+    let (w, _) = body.dim_in_pixel();
+    let max_label = (w as f64 * 0.45) as u32;
+    let mut labels = Vec::with_capacity(rows.len());
+    let mut label_w = 0;
+    for r in rows {
+        let mut name = r.name.clone();
+        let mut keep = name.chars().count();
+        while keep > 4 && body.estimate_text_size(&name, &label_font)?.0 > max_label {
+            keep -= 1;
+            name = truncated(&r.name, keep);
+        }
+        label_w = label_w.max(body.estimate_text_size(&name, &label_font)?.0);
+        labels.push(name);
+    }
+    let n = rows.len();
+    // Row i is drawn at y = n − 1 − i, so the first row is on top.
+    let y_of = |i: usize| (n - 1 - i) as f64;
+    let floor = lo / 2.0;
+    let top = hi * 3.0;
+    let mut chart = ChartBuilder::on(&body)
+        .margin(10)
+        .margin_right(30)
+        .x_label_area_size(44)
+        .y_label_area_size(label_w + 16)
+        .build_cartesian_2d(
+            (floor..top)
+                .log_scale()
+                .with_key_points(decades(floor, top, &[1.0, 2.0, 5.0]))
+                .with_light_points(decades(
+                    floor,
+                    top,
+                    &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0],
+                )),
+            -0.5f64..n as f64 - 0.5,
+        )?;
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .label_style(text_style(13))
+        .axis_desc_style(text_style(14))
+        .x_desc("latency [µs] (log scale)")
+        .x_label_formatter(&tick_label)
+        .y_labels(0)
+        .draw()?;
+    // The names, drawn by hand: a plain f64 axis cannot be told to tick at the groups only.
+    for (i, name) in labels.into_iter().enumerate() {
+        let (x, y) = chart.backend_coord(&(floor, y_of(i)));
+        root.draw(&Text::new(
+            name,
+            (x - 8, y),
+            label_font.clone().pos(Pos::new(HPos::Right, VPos::Center)),
+        ))?;
+    }
+    let height = 0.8 / NAMES.len() as f64;
+    for (i, r) in rows.iter().enumerate() {
+        for (c, v) in values(r).into_iter().enumerate() {
+            if !(v > 0.0 && v.is_finite()) {
+                continue;
+            }
+            // p50 on top of its group, max at the bottom.
+            let y1 = y_of(i) + 0.4 - c as f64 * height;
+            let y0 = y1 - height * 0.9;
+            chart.draw_series(std::iter::once(Rectangle::new(
+                [(floor, y0), (v, y1)],
+                PALETTE[c].filled(),
+            )))?;
+            chart.draw_series(std::iter::once(Text::new(
+                format!(" {}", bar_label(v)),
+                (v, 0.5 * (y0 + y1)),
+                text_style(11).pos(Pos::new(HPos::Left, VPos::Center)),
+            )))?;
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1512,5 +1702,78 @@ mod tests {
             decades(3.0, 120.0, &[1.0, 2.0, 5.0]),
             [5.0, 10.0, 20.0, 50.0, 100.0]
         );
+    }
+
+    fn bench_row(name: &str, samples: u64, p50: f64) -> crate::bench::BenchRow {
+        crate::bench::BenchRow {
+            name: name.to_string(),
+            latency: crate::run::LatencyStats {
+                samples,
+                p50,
+                p90: p50 * 1.5,
+                p99: p50 * 4.0,
+                p999: p50 * 9.0,
+                max: p50 * 30.0,
+            },
+            rate_per_s: None,
+        }
+    }
+
+    #[test]
+    fn bench_plot_draws_the_rows_with_samples() {
+        let tmp = tempfile::tempdir().expect("temp dir");
+        let report = crate::bench::BenchReport {
+            machine: "Test CPU @ 3.0 GHz, 8 cores, Linux 6.1 ".repeat(5),
+            policy: "SCHED_OTHER".into(),
+            period_us: 10_000.0,
+            rows: vec![
+                bench_row(
+                    "iceoryx2 ping-pong, blocking, every 10000 µs: RTT",
+                    1000,
+                    12.5,
+                ),
+                bench_row("cyclictest wake-up lateness", 0, 0.0),
+                bench_row("asv tick loop: state → command", 500, 3.2),
+            ],
+            ratios: Vec::new(),
+            notes: Vec::new(),
+        };
+        let out = tmp.path().join("plots");
+        let files = bench_plot(&report, &out).expect("bench_plot");
+        assert_eq!(files, [out.join("bench.svg"), out.join("bench.png")]);
+        assert!(files.iter().all(|f| f.is_file()));
+        let texts = svg_texts(&files[0]);
+        for t in [
+            "iceoryx2 ping-pong, blocking, every 10000 µs: RTT",
+            "asv tick loop: state → command",
+            "p50",
+            "p99.9",
+            "max",
+        ] {
+            assert!(
+                texts.iter().any(|x| x == t),
+                "bench.svg lacks `{t}`: {texts:?}"
+            );
+        }
+        assert!(
+            !texts.iter().any(|x| x.contains("cyclictest")),
+            "a row without samples is drawn"
+        );
+        let title = texts
+            .iter()
+            .find(|t| t.starts_with("asv bench — Test CPU"))
+            .expect("title");
+        assert!(
+            title.ends_with('…') && title.chars().count() < 120,
+            "{title}"
+        );
+        let (size, colours) = png_colours(&files[1]);
+        assert_eq!(size, bench_size(2));
+        for c in &PALETTE[..5] {
+            assert!(
+                colours.contains(&[c.0, c.1, c.2]),
+                "a percentile is missing"
+            );
+        }
     }
 }

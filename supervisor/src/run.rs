@@ -647,7 +647,14 @@ impl<'a> Supervisor<'a> {
         }
         // Ask everyone to stop; those still waiting for a tick exit at once.
         let _ = self.tx_control.send(ControlSample::stop(u64::MAX));
-        self.guard.stop_all(Duration::from_secs(1));
+        // After a complete run the children are already leaving (they saw the final state);
+        // after Ctrl-C or a failure, those blocked on a peer get SIGTERM soon.
+        let grace = if failure.is_some() {
+            Duration::from_millis(150)
+        } else {
+            Duration::from_secs(1)
+        };
+        self.guard.stop_all(grace);
         for c in &mut self.guard.children {
             if let (Some(exit), Role::Plant) = (c.exit, c.role) {
                 if failure.is_none() && exit != children::Exit::Code(0) {
