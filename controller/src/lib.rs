@@ -204,6 +204,8 @@ impl Controller {
         let gains = self.scheduled_gains(&e, &de);
         self.pid
             .back_calculate(&e, &de, eta[2], &gains, tau_applied);
+        // Whatever offset this instance carried (e.g. from shadowing) is replaced, not added to.
+        self.pid.set_bias([0.0; 3]);
         let have = self.preview_unsaturated(eta_ref, eta);
         let mut bias = [0.0; 3];
         for i in AXES {
@@ -301,6 +303,21 @@ mod tests {
         let cfg = config();
         let mut c = Controller::new(ControllerKind::Pid, &cfg);
         let (r, x) = ([0.01, -0.02, 0.3], [0.0, 0.0, 0.1]);
+        let last = [1.5, -0.5, 0.8];
+        c.start_bumpless(&r, &x, &last);
+        let cmd = c.step(&r, &x);
+        for i in AXES {
+            assert!((cmd.tau[i] - last[i]).abs() < 1e-12, "{:?}", cmd.tau);
+        }
+    }
+
+    #[test]
+    fn bumpless_start_ignores_an_earlier_offset() {
+        let cfg = config();
+        let mut c = Controller::new(ControllerKind::Pid, &cfg);
+        let (r, x) = ([0.3, -0.2, 0.3], [0.0, 0.0, 0.1]);
+        c.start_bumpless(&r, &x, &[5.0, -3.0, 1.0]);
+        c.step(&r, &x);
         let last = [1.5, -0.5, 0.8];
         c.start_bumpless(&r, &x, &last);
         let cmd = c.step(&r, &x);

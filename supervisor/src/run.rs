@@ -191,6 +191,8 @@ struct Recorder {
     commands: Vec<[Option<CommandSlot>; 2]>,
     final_seen: bool,
     applied_done: u64,
+    /// Commands received per epoch (a standby's shadow commands count too).
+    commands_by_epoch: std::collections::HashMap<u32, u64>,
 }
 
 impl Recorder {
@@ -203,6 +205,7 @@ impl Recorder {
             commands: vec![[None, None]; n],
             final_seen: false,
             applied_done: 0,
+            commands_by_epoch: std::collections::HashMap::new(),
         }
     }
 
@@ -232,6 +235,7 @@ impl Recorder {
     }
 
     fn command(&mut self, c: CommandSample) {
+        *self.commands_by_epoch.entry(c.epoch).or_insert(0) += 1;
         let Some(slots) = self.commands.get_mut(c.k as usize) else {
             return;
         };
@@ -287,6 +291,9 @@ struct Pending {
     /// The `asv swap` request to answer, if any.
     request: Option<u64>,
 }
+
+/// Shadow commands a swapped-in controller must have sent before it is activated.
+const SHADOW_TICKS_BEFORE_SWAP: u64 = 20;
 
 /// Limits of the fault handling.
 const MAX_RESTARTS: usize = 5;
@@ -719,7 +726,14 @@ impl<'a> Supervisor<'a> {
             .ready
             .iter()
             .any(|r| r.process == ReadySample::CONTROLLER && r.epoch == p.epoch);
-        if ready && !p.activated {
+        // A swapped-in controller shadows the active one first (realtime): activate it once
+        // its commands have been arriving for a while, so every connection to it is up and
+        // warm when it takes over. A restart (nobody is commanding) goes at once.
+        let warm = self.opts.lockstep
+            || p.request.is_none()
+            || rec.commands_by_epoch.get(&p.epoch).copied().unwrap_or(0)
+                >= SHADOW_TICKS_BEFORE_SWAP;
+        if ready && warm && !p.activated {
             self.tx_control
                 .send(ControlSample::activate_epoch(p.epoch, 0))?;
             if let Some(pp) = &mut self.pending {

@@ -216,7 +216,25 @@ fn run(args: &Args) -> Result<()> {
         }
         let k = state.k;
         if state.active_epoch < epoch {
-            continue; // still in standby
+            // Standby. In realtime, shadow the active controller: take over its state and
+            // publish what we would command (the plant drops other epochs' commands unseen),
+            // so that connections, pages and caches are warm when our first real tick comes;
+            // the supervisor activates us only after it has seen these.
+            if !args.node.lockstep {
+                references.drain(&mut |r| refs.insert(r))?;
+                if let (Some(r), Some((commands_in, applied))) =
+                    (refs.get(k).copied(), &watch_ports)
+                {
+                    watch.update(commands_in, applied, epoch)?;
+                    take_over(&mut controller, &scenario, &watch, k, &r, &state, true);
+                    let cmd = controller.step(&r.eta_ref, &state.eta);
+                    let mut sample =
+                        command_to_wire(k, epoch, kind, &cmd, controller.state(), monotonic_ns());
+                    sample.t_publish_ns = monotonic_ns();
+                    commands.send(sample)?;
+                }
+            }
+            continue;
         }
         if k % CONTROL_CHECK_TICKS == 0 && hs.stop_requested(|_| {})? {
             tracing::info!(epoch, "stopped by the supervisor");
@@ -237,7 +255,15 @@ fn run(args: &Args) -> Result<()> {
             if let Some((commands_in, applied)) = &watch_ports {
                 watch.update(commands_in, applied, epoch)?;
             }
-            take_over(&mut controller, &scenario, &watch, k, &reference, &state);
+            take_over(
+                &mut controller,
+                &scenario,
+                &watch,
+                k,
+                &reference,
+                &state,
+                false,
+            );
             watch_ports = None;
             active = true;
         }
@@ -274,6 +300,7 @@ fn take_over(
     k: u64,
     reference: &ReferenceSample,
     state: &StateSample,
+    shadow: bool,
 ) {
     if k == 0 {
         return;
@@ -283,16 +310,20 @@ fn take_over(
             let mut old = scenario.controller(old_kind);
             old.restore(handover_from_wire(&c.handover));
             controller.take_over(&old, &reference.eta_ref, &state.eta);
-            tracing::info!(tick = k, "took over from epoch {} ({old_kind})", c.epoch);
+            if !shadow {
+                tracing::info!(tick = k, "took over from epoch {} ({old_kind})", c.epoch);
+            }
             return;
         }
     }
     let last = watch.last_applied.map_or([0.0; 3], |a| a.tau);
     controller.start_bumpless(&reference.eta_ref, &state.eta, &last);
-    tracing::info!(
-        tick = k,
-        "started from the last applied command {last:?} (no hand-over state)"
-    );
+    if !shadow {
+        tracing::info!(
+            tick = k,
+            "started from the last applied command {last:?} (no hand-over state)"
+        );
+    }
 }
 
 /// Standby: the newest state, keeping an eye on the active instance's commands. A scheduled
