@@ -102,24 +102,12 @@ impl<T: Payload> Receiver<T> {
 
     /// The oldest buffered sample, if any; never blocks.
     pub fn try_recv(&self) -> Result<Option<T>> {
-        match self.subscriber.receive() {
-            Ok(Some(sample)) => Ok(Some(*sample.payload())),
-            Ok(None) => Ok(None),
-            Err(e) => Err(IpcError::Receive {
-                service: self.service,
-                reason: format!("{e:?}"),
-            }),
-        }
+        receive_one(&self.subscriber, self.service)
     }
 
     /// Hands every buffered sample, oldest first, to `f`; returns how many. Never blocks.
     pub fn drain(&self, f: &mut impl FnMut(T)) -> Result<usize> {
-        let mut n = 0;
-        while let Some(v) = self.try_recv()? {
-            f(v);
-            n += 1;
-        }
-        Ok(n)
+        drain_all(&self.subscriber, self.service, f)
     }
 
     /// Whether a sample is buffered, without taking it.
@@ -236,6 +224,35 @@ impl<T: Payload> Receiver<T> {
     }
 }
 
+/// The oldest buffered sample of `subscriber`, if any (shared by [`Receiver`] and [`Poller`]).
+fn receive_one<T: Payload>(
+    subscriber: &Subscriber<ipc::Service, T, ()>,
+    service: &'static str,
+) -> Result<Option<T>> {
+    match subscriber.receive() {
+        Ok(Some(sample)) => Ok(Some(*sample.payload())),
+        Ok(None) => Ok(None),
+        Err(e) => Err(IpcError::Receive {
+            service,
+            reason: format!("{e:?}"),
+        }),
+    }
+}
+
+/// Hands every buffered sample of `subscriber`, oldest first, to `f`; returns how many.
+fn drain_all<T: Payload>(
+    subscriber: &Subscriber<ipc::Service, T, ()>,
+    service: &'static str,
+    f: &mut impl FnMut(T),
+) -> Result<usize> {
+    let mut n = 0;
+    while let Some(v) = receive_one(subscriber, service)? {
+        f(v);
+        n += 1;
+    }
+    Ok(n)
+}
+
 /// Creates the subscriber of a [`Receiver`] or [`Poller`].
 fn create_subscriber<T: Payload>(
     spec: &ServiceSpec,
@@ -295,24 +312,12 @@ impl<T: Payload> Poller<T> {
 
     /// The oldest buffered sample, if any; never blocks.
     pub fn try_recv(&self) -> Result<Option<T>> {
-        match self.subscriber.receive() {
-            Ok(Some(sample)) => Ok(Some(*sample.payload())),
-            Ok(None) => Ok(None),
-            Err(e) => Err(IpcError::Receive {
-                service: self.service,
-                reason: format!("{e:?}"),
-            }),
-        }
+        receive_one(&self.subscriber, self.service)
     }
 
     /// Hands every buffered sample, oldest first, to `f`; returns how many. Never blocks.
     pub fn drain(&self, f: &mut impl FnMut(T)) -> Result<usize> {
-        let mut n = 0;
-        while let Some(v) = self.try_recv()? {
-            f(v);
-            n += 1;
-        }
-        Ok(n)
+        drain_all(&self.subscriber, self.service, f)
     }
 }
 
