@@ -4,6 +4,13 @@
 //! No I/O, no clock: the in-process simulation and the `asv-plant` process call the same
 //! [`Plant::step`], which is what makes their logs byte-identical.
 
+// Lets unit tests share tests/support/paper.rs, which names the crate as its users do.
+#[cfg(test)]
+extern crate self as asv_plant;
+#[cfg(test)]
+#[path = "../tests/support/paper.rs"]
+mod paper;
+
 pub mod disturbance;
 pub mod model;
 
