@@ -1,7 +1,8 @@
 //! One controller tick: PID and Fuzzy-PID (three Mamdani inferences per axis).
 
 use asv_controller::{
-    Controller, ControllerConfig, ControllerKind, FuzzyConfig, Gains, PidConfig, RuleBases,
+    ControlInput, Controller, ControllerConfig, ControllerKind, FuzzyConfig, Gains,
+    PaperController, PidConfig, RuleBases,
 };
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 
@@ -31,7 +32,7 @@ fn config() -> ControllerConfig {
 
 fn controller_step(c: &mut Criterion) {
     for kind in [ControllerKind::Pid, ControllerKind::FuzzyPid] {
-        let mut ctl = Controller::new(kind, &config());
+        let mut ctl = PaperController::new(kind, &config());
         let mut k = 0u64;
         c.bench_function(&format!("controller_step/{kind}"), |b| {
             b.iter(|| {
@@ -39,7 +40,13 @@ fn controller_step(c: &mut Criterion) {
                 let t = (k % 10_000) as f64 * 0.01;
                 let r = [t.sin(), t.cos(), 0.3 * t];
                 let x = [0.9 * t.sin(), 1.1 * t.cos(), 0.29 * t];
-                ctl.step(black_box(&r), black_box(&x))
+                ctl.step(black_box(&ControlInput {
+                    k,
+                    dt: 0.01,
+                    eta: x,
+                    eta_ref: r,
+                    ..Default::default()
+                }))
             })
         });
     }

@@ -5,7 +5,8 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use asv_controller::{
-    Controller, ControllerConfig, ControllerKind, FuzzyConfig, Gains, PidConfig, RuleBases,
+    ControlInput, Controller, ControllerConfig, ControllerKind, FuzzyConfig, Gains,
+    PaperController, PidConfig, Predecessor, RuleBases,
 };
 
 struct Counting;
@@ -55,19 +56,35 @@ fn controller_steps_do_not_allocate() {
             rules: RuleBases::default(),
         },
     };
-    let mut pid = Controller::new(ControllerKind::Pid, &config);
-    let mut fuzzy = Controller::new(ControllerKind::FuzzyPid, &config);
+    let mut pid = PaperController::new(ControllerKind::Pid, &config);
+    let mut fuzzy = PaperController::new(ControllerKind::FuzzyPid, &config);
     let before = ALLOCATIONS.with(Cell::get);
     let mut sum = 0.0;
-    for k in 0..5000 {
+    for k in 0..5000u64 {
         let t = k as f64 * 0.01;
         let r = [t.sin(), t.cos(), 0.3 * t];
         let x = [0.9 * t.sin(), 1.1 * t.cos(), 0.29 * t];
-        sum += pid.step(&r, &x).tau[0];
-        sum += fuzzy.step(&r, &x).tau[2];
+        let input = ControlInput {
+            k,
+            dt: 0.01,
+            eta: x,
+            eta_ref: r,
+            ..Default::default()
+        };
+        sum += pid.step(&input).tau[0];
+        sum += fuzzy.step(&input).tau[2];
+        // What a standby and a taking-over instance do per tick allocates nothing either.
+        fuzzy.observe(&input);
+        let previous = Predecessor {
+            name: pid.name(),
+            handover: pid.handover(),
+            tau: [1.0; 3],
+        };
+        fuzzy.take_over(&previous, &input);
+        fuzzy.resume(&input, &[0.5; 3]);
     }
-    fuzzy.restore(*pid.state());
-    sum += fuzzy.step(&[0.1; 3], &[0.0; 3]).tau[1];
+    fuzzy.restore(&pid.handover());
+    sum += fuzzy.step(&ControlInput::default()).tau[1];
     let after = ALLOCATIONS.with(Cell::get);
     assert!(sum.is_finite());
     assert_eq!(after - before, 0, "allocations in the tick path");
