@@ -609,3 +609,37 @@ mod tests {
         }
     }
 }
+
+/// A controller name that is neither `pid` nor `fuzzy-pid`: what the command line refuses.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown controller `{0}` (expected pid or fuzzy-pid)")]
+pub struct UnknownController(pub String);
+
+/// Parses [`ControllerKind::name`], so that command-line parsers (clap) take the kind as a
+/// typed argument and refuse anything else with [`UnknownController`].
+impl std::str::FromStr for ControllerKind {
+    type Err = UnknownController;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        ControllerKind::from_name(s).ok_or_else(|| UnknownController(s.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod from_str_tests {
+    use super::ControllerKind;
+
+    #[test]
+    fn parses_each_name_and_refuses_others_in_words() {
+        for kind in [ControllerKind::Pid, ControllerKind::FuzzyPid] {
+            assert_eq!(kind.name().parse::<ControllerKind>(), Ok(kind));
+        }
+        for bad in ["lqr", "", "PID", " pid", "fuzzy_pid"] {
+            let e = bad.parse::<ControllerKind>().expect_err(bad);
+            assert_eq!(
+                e.to_string(),
+                format!("unknown controller `{bad}` (expected pid or fuzzy-pid)")
+            );
+        }
+    }
+}
