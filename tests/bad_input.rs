@@ -9,7 +9,7 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use asv::scenario::{Scenario, MAX_FILE_BYTES, MAX_SCHEDULED_SWAPS, MAX_TICKS_PER_RUN};
-use support::{asv, repo, repo_file};
+use support::{asv, read_log, repo, repo_file};
 
 /// A regression that blocks or reads forever must fail the test, not hang it: `asv` with a
 /// time-out, killed when it passes.
@@ -39,9 +39,23 @@ fn asv_within(args: &[&str], limit: Duration) -> Output {
 
 /// Asserts exit 2 and exactly `error: <message>` on stderr, nothing on stdout.
 fn assert_refused(o: &Output, message: &str) {
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
-    assert_eq!(stderr, format!("error: {message}\n"));
+    assert_exit_2_saying(o, &format!("error: {message}\n"));
+}
+
+/// Asserts a usage error from the command-line parser: exit 2, exactly `error: <message>`
+/// and clap's pointer to the help on stderr, nothing on stdout.
+fn assert_usage_error(o: &Output, message: &str) {
+    assert_exit_2_saying(
+        o,
+        &format!("error: {message}\n\nFor more information, try '--help'.\n"),
+    );
+}
+
+/// Asserts exit 2, exactly `stderr` on stderr and nothing on stdout.
+fn assert_exit_2_saying(o: &Output, stderr: &str) {
+    let got = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{got}");
+    assert_eq!(got, stderr);
     assert!(
         o.stdout.is_empty(),
         "{}",
@@ -335,12 +349,11 @@ fn swap_at_closer_than_the_lead_time_is_refused() {
 }
 
 #[test]
-fn swap_at_syntax_errors_are_refused() {
+fn swap_at_syntax_errors_are_usage_errors() {
+    // The form is checked by the command line, before the scenario is read; what depends on
+    // the run (its end, the lead time, other swaps) is the scenario's, in the tests above.
     let cases = [
-        (
-            "30",
-            "expected SECONDS=KIND (e.g. 30=fuzzy-pid), got \"30\"",
-        ),
+        ("30", "expected SECONDS=KIND (e.g. 30=fuzzy-pid)"),
         (
             "soon=pid",
             "expected a number of seconds before '=', got \"soon\"",
@@ -356,19 +369,69 @@ fn swap_at_syntax_errors_are_refused() {
         ),
         (
             "30=lqr",
-            "expected one of \"pid\", \"fuzzy-pid\" after '=', got \"lqr\"",
+            "unknown controller `lqr` (expected pid or fuzzy-pid)",
         ),
-        (
-            "30=",
-            "expected one of \"pid\", \"fuzzy-pid\" after '=', got \"\"",
-        ),
+        ("30=", "expected pid or fuzzy-pid after '='"),
     ];
     for (spec, reason) in cases {
         // `--swap-at=SPEC`, so that "-5=pid" is not taken for an option.
         let arg = format!("--swap-at={spec}");
-        let o = asv(&["simulate", "config/circular.toml", &arg]);
-        assert_refused(&o, &format!("config/circular.toml: --swap-at: {reason}"));
+        for command in ["simulate", "run"] {
+            let o = asv(&[command, "config/circular.toml", &arg]);
+            assert_usage_error(
+                &o,
+                &format!("invalid value '{spec}' for '--swap-at <S=KIND>': {reason}"),
+            );
+        }
     }
+}
+
+#[test]
+fn an_unknown_controller_is_a_usage_error() {
+    let reason = "unknown controller `lqr` (expected pid or fuzzy-pid)";
+    for command in ["simulate", "run"] {
+        let o = asv(&[command, "config/circular.toml", "--controller", "lqr"]);
+        assert_usage_error(
+            &o,
+            &format!("invalid value 'lqr' for '--controller <CONTROLLER>': {reason}"),
+        );
+    }
+    // Refused before any session is looked for.
+    let o = asv(&["swap", "lqr"]);
+    assert_usage_error(&o, &format!("invalid value 'lqr' for '<KIND>': {reason}"));
+    // The names are exact, as in scenario files and log.csv.
+    let o = asv(&["swap", "PID"]);
+    assert_usage_error(
+        &o,
+        "invalid value 'PID' for '<KIND>': unknown controller `PID` (expected pid or fuzzy-pid)",
+    );
+}
+
+#[test]
+fn swap_at_with_spaces_around_its_parts_is_accepted() {
+    // The scenario reads `S=KIND` trimmed; the command line's check must not be stricter.
+    let out = tempfile::tempdir().expect("temp dir");
+    let dir = out.path().join("run");
+    let o = asv(&[
+        "simulate",
+        "config/circular.toml",
+        "--duration",
+        "1",
+        "--swap-at",
+        " 0.5 = fuzzy-pid ",
+        "-q",
+        "--out",
+        utf8(&dir),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let log = read_log(&dir.join("log.csv"));
+    assert_eq!(log.rows[49].controller, "pid#1");
+    assert_eq!(log.rows[50].controller, "fuzzy-pid#2", "swapped at tick 50");
 }
 
 #[test]

@@ -1,0 +1,80 @@
+//! `asv bench`: the loop's latency and jitter against baselines.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use asv::output::{self, BadInput};
+
+use super::{bin_dir_or_default, load_scenario};
+
+/// Fewest round trips of a back-to-back ping-pong, whatever --round-trips says.
+const MIN_ROUND_TRIPS: u64 = 100;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Scenario whose loop is measured.
+    #[arg(default_value = "config/circular.toml")]
+    scenario: PathBuf,
+    /// Seconds of realtime loop (and of each paced baseline and of cyclictest).
+    #[arg(long, default_value_t = 20.0)]
+    duration: f64,
+    /// SCHED_FIFO priority for everything measured, where permitted.
+    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
+    rt_priority: Option<i32>,
+    /// Round trips of each back-to-back ping-pong.
+    #[arg(long, default_value_t = 20_000)]
+    round_trips: u64,
+    /// Repetitions of each lockstep run and back-to-back ping-pong (median reported).
+    #[arg(long, default_value_t = 5)]
+    repetitions: usize,
+    /// Also write the report as JSON to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Folder of the asv binaries (default: beside asv).
+    #[arg(long, hide = true)]
+    bin_dir: Option<PathBuf>,
+}
+
+/// Measures, prints the table, and writes the JSON and the percentile plot.
+pub fn run(args: Args) -> Result<()> {
+    let scenario = load_scenario(&args.scenario, None, &[])?;
+    let bin_dir = bin_dir_or_default(args.bin_dir)?;
+    let duration = args.duration;
+    if !(duration.is_finite() && duration >= 1.0) {
+        return Err(BadInput(format!("--duration: must be at least 1 s, got {duration}")).into());
+    }
+    // The run limits (ticks per run, scheduled swaps inside the run) hold here too.
+    scenario
+        .clone()
+        .with_duration(duration)
+        .map_err(BadInput::from)?;
+    let opts = asv::bench::BenchOptions {
+        scenario,
+        duration,
+        rt_priority: args.rt_priority,
+        bin_dir,
+        round_trips: args.round_trips.max(MIN_ROUND_TRIPS),
+        repetitions: args.repetitions,
+    };
+    let report = asv::bench::bench(&opts, |stage| eprintln!("asv bench: {stage}…"))?;
+    print!("{}", asv::bench::table(&report));
+    if let Some(path) = &args.json {
+        output::write_json(path, &report)?;
+    }
+    // The percentile plot beside the JSON (or under runs/ without --json).
+    let plot_dir = match args.json.as_ref().and_then(|p| p.parent()) {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        Some(_) => PathBuf::from("."),
+        None => output::prepare_named_dir("bench")?,
+    };
+    let files = asv::report::bench_plot(&report, &plot_dir)?;
+    println!(
+        "wrote {}",
+        files
+            .iter()
+            .map(|f| f.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(())
+}

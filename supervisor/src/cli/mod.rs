@@ -1,0 +1,254 @@
+//! The `asv` command line: the top-level command, what the subcommands share (scenario
+//! arguments, the controller kind, plots, exit codes) and one module per subcommand.
+
+mod bench;
+mod compare;
+mod report;
+mod run;
+mod simulate;
+mod status;
+mod swap;
+
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Result;
+use asv::output::{BadInput, Interrupted, OutPlan, RunOutput};
+use asv::record::TickRecord;
+use asv::scenario::Scenario;
+use asv_controller::{ControllerKind, UnknownController};
+use clap::builder::{PossibleValue, TypedValueParser};
+use clap::{Parser, Subcommand};
+
+/// Real-time ASV trajectory tracking: the paper's vessel, PID and Fuzzy-PID controllers.
+#[derive(Debug, Parser)]
+#[command(name = "asv", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the whole loop in one process and write log.csv and metrics.json.
+    Simulate(simulate::Args),
+    /// Run the loop as three processes (plant, controller, reference) over iceoryx2.
+    Run(run::Args),
+    /// Plots of one or more run folders (several are overlaid, one colour per run).
+    Report(report::Args),
+    /// PID against Fuzzy-PID in process, in the form of the paper's Tables 8 and 9.
+    Compare(compare::Args),
+    /// Hot-swap the controller of a running `asv run` session.
+    Swap(swap::Args),
+    /// List running `asv run` sessions and their active controllers.
+    Status(status::Args),
+    /// Measure the loop's latency and jitter against ping-pong and cyclictest baselines.
+    Bench(bench::Args),
+}
+
+impl Cli {
+    /// Runs the chosen subcommand.
+    pub fn run(self) -> Result<()> {
+        match self.command {
+            Command::Simulate(a) => simulate::run(a),
+            Command::Run(a) => run::run(a),
+            Command::Report(a) => report::run(a),
+            Command::Compare(a) => compare::run(a),
+            Command::Swap(a) => swap::run(a),
+            Command::Status(a) => status::run(a),
+            Command::Bench(a) => bench::run(a),
+        }
+    }
+}
+
+/// Exit code after SIGINT or SIGTERM: 128 + SIGINT, what shells report for Ctrl-C. The two
+/// signals cannot be told apart (iceoryx2 keeps only "termination requested"), so SIGTERM
+/// gives 130 too.
+const EXIT_INTERRUPTED: u8 = 130;
+
+/// Exit code for input the user must fix; clap's usage errors exit with it too.
+const EXIT_BAD_INPUT: u8 = 2;
+
+/// Prints a subcommand's error and gives its exit code: 2 for bad input, 130 after a
+/// signal, 1 for anything else.
+pub fn exit_code(result: Result<()>) -> ExitCode {
+    let Err(e) = result else {
+        return ExitCode::SUCCESS;
+    };
+    if let Some(bad) = e.downcast_ref::<BadInput>() {
+        eprintln!("error: {bad}");
+        ExitCode::from(EXIT_BAD_INPUT)
+    } else if e.downcast_ref::<Interrupted>().is_some() {
+        eprintln!("error: {e:#}");
+        ExitCode::from(EXIT_INTERRUPTED)
+    } else {
+        eprintln!("error: {e:#}");
+        ExitCode::from(1)
+    }
+}
+
+/// Logs to stderr, warnings and up unless `RUST_LOG` says otherwise.
+pub fn init_tracing() {
+    use tracing_subscriber::EnvFilter;
+    let filter =
+        EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn,iceoryx2=error"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+}
+
+/// What `asv simulate` and `asv run` both take: the scenario, the controller, the run
+/// length, the output folder and scheduled swaps.
+#[derive(Debug, clap::Args)]
+struct ScenarioArgs {
+    /// Scenario file (TOML), e.g. config/circular.toml.
+    scenario: PathBuf,
+    /// Controller to run (default: the scenario's `controller.default`).
+    #[arg(long, value_parser = KindParser)]
+    controller: Option<ControllerKind>,
+    /// Run length in seconds (default: the scenario's `simulation.duration`).
+    #[arg(long, allow_negative_numbers = true)]
+    duration: Option<f64>,
+    /// Output folder (default: a new folder under runs/). It must be missing or empty.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Reuse a non-empty --out that holds only a run's files: they are deleted first.
+    #[arg(long)]
+    force: bool,
+    /// Swap the controller at S seconds to KIND (`S=KIND`, repeatable; adds to the
+    /// scenario's `[[swap]]` list).
+    #[arg(long = "swap-at", value_name = "S=KIND", value_parser = swap_at)]
+    swap_at: Vec<String>,
+}
+
+impl ScenarioArgs {
+    /// The scenario with `--duration` and `--swap-at` applied; any refusal is bad input.
+    fn load(&self) -> Result<Scenario> {
+        load_scenario(&self.scenario, self.duration, &self.swap_at)
+    }
+
+    /// `--controller`, else the scenario's default.
+    fn kind(&self, scenario: &Scenario) -> ControllerKind {
+        self.controller.unwrap_or(scenario.default_controller)
+    }
+
+    /// Checks `--out`/`--force` (exit 2 if unusable); the default folder is named after the
+    /// scenario and the controller.
+    fn out_plan(self, scenario: &Scenario, kind: ControllerKind) -> Result<OutPlan> {
+        OutPlan::check(self.out, self.force, format!("{}-{kind}", scenario.name))
+    }
+}
+
+/// `ControllerKind` as clap parses it: through its `FromStr`, so a bad name is a usage error
+/// (exit 2) in the controller crate's words, with the kinds listed in the help.
+#[derive(Debug, Clone, Copy)]
+struct KindParser;
+
+impl TypedValueParser for KindParser {
+    type Value = ControllerKind;
+
+    fn parse_ref(
+        &self,
+        cmd: &clap::Command,
+        arg: Option<&clap::Arg>,
+        value: &OsStr,
+    ) -> Result<ControllerKind, clap::Error> {
+        let from_str: fn(&str) -> Result<ControllerKind, UnknownController> = str::parse;
+        from_str.parse_ref(cmd, arg, value)
+    }
+
+    fn possible_values(&self) -> Option<Box<dyn Iterator<Item = PossibleValue> + '_>> {
+        let kinds = [
+            (ControllerKind::Pid, "Fixed-gain PID (paper eq. 15)"),
+            (
+                ControllerKind::FuzzyPid,
+                "PID with Mamdani gain scheduling (paper eq. 14)",
+            ),
+        ];
+        Some(Box::new(kinds.into_iter().map(|(kind, help)| {
+            PossibleValue::new(kind.name()).help(help)
+        })))
+    }
+}
+
+/// Checks the form of one `--swap-at S=KIND` (a positive number of seconds, a controller
+/// kind) and keeps the text as typed: the scenario checks it against the run (lead time,
+/// end, other swaps) and names it so in its messages.
+fn swap_at(spec: &str) -> Result<String, String> {
+    let (at, kind) = spec
+        .split_once('=')
+        .ok_or("expected SECONDS=KIND (e.g. 30=fuzzy-pid)")?;
+    let at: f64 = at
+        .trim()
+        .parse()
+        .map_err(|_| format!("expected a number of seconds before '=', got {at:?}"))?;
+    if !(at.is_finite() && at > 0.0) {
+        return Err(format!(
+            "the time must be a positive number of seconds, got {at}"
+        ));
+    }
+    match kind.trim() {
+        "" => Err("expected pid or fuzzy-pid after '='".into()),
+        kind => kind
+            .parse::<ControllerKind>()
+            .map(|_| spec.to_string())
+            .map_err(|e| e.to_string()),
+    }
+}
+
+/// Loads a scenario, applying `--duration` and `--swap-at`; any refusal is bad input (exit 2).
+fn load_scenario(path: &Path, duration: Option<f64>, swaps: &[String]) -> Result<Scenario> {
+    with_overrides(
+        Scenario::load(path).map_err(BadInput::from)?,
+        duration,
+        swaps,
+    )
+}
+
+/// Applies `--duration`, then `--swap-at` (checked against the run as shortened or
+/// lengthened); any refusal is bad input (exit 2).
+fn with_overrides(mut s: Scenario, duration: Option<f64>, swaps: &[String]) -> Result<Scenario> {
+    if let Some(d) = duration {
+        s = s.with_duration(d).map_err(BadInput::from)?;
+    }
+    Ok(s.with_swaps(swaps).map_err(BadInput::from)?)
+}
+
+/// `--bin-dir`, else the folder beside the running `asv`.
+fn bin_dir_or_default(bin_dir: Option<PathBuf>) -> Result<PathBuf> {
+    match bin_dir {
+        Some(d) => Ok(d),
+        None => asv::children::default_bin_dir(),
+    }
+}
+
+/// Draws the report plots; bad run folders are bad input (exit 2).
+fn draw_plots(dirs: &[PathBuf], out: &Path, quiet: bool) -> Result<()> {
+    match asv::report::report(dirs, out) {
+        Ok(files) => {
+            if !quiet {
+                println!("wrote {} plot files to {}", files.len(), out.display());
+            }
+            Ok(())
+        }
+        Err(e) if e.is_bad_input() => Err(BadInput(e.to_string()).into()),
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Appends a row to the run's output, creating the folder at the first row (so a run that
+/// never reaches tick 0 leaves nothing behind).
+fn push_row(
+    output: &mut Option<RunOutput>,
+    plan: &OutPlan,
+    scenario: &Scenario,
+    r: &TickRecord,
+) -> Result<()> {
+    let out = match output {
+        Some(o) => o,
+        None => output.insert(RunOutput::create(plan, scenario.dt, scenario.ticks())?),
+    };
+    Ok(out.push(r)?)
+}

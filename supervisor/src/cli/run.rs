@@ -1,0 +1,109 @@
+//! `asv run`: the loop as three processes over iceoryx2, supervised.
+
+use anyhow::Result;
+use asv::metrics;
+use asv::output::{Interrupted, OutPlan, RunOutput};
+use asv::run::{run_into, timing_table, RunOptions};
+
+use super::{bin_dir_or_default, draw_plots, push_row, ScenarioArgs};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Lockstep: no sleeping, as fast as the machine allows (default: realtime).
+    // Before the shared arguments, so that the help lists it first.
+    #[arg(long)]
+    lockstep: bool,
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// SCHED_FIFO priority (1–99) and mlockall for the loop processes, where permitted.
+    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
+    rt_priority: Option<i32>,
+    /// Never busy-poll: every wait blocks on its event (a baseline for benchmarks).
+    #[arg(long)]
+    no_spin: bool,
+    /// Test-only: make the first controller fail (`crash-at=N`, `hang-at=N`, `nan-at=N`).
+    #[arg(long, hide = true)]
+    inject_fault: Option<String>,
+    /// Folder of asv-plant, asv-controller and asv-reference (default: beside asv).
+    #[arg(long, hide = true)]
+    bin_dir: Option<std::path::PathBuf>,
+    /// Also draw the plots (SVG and PNG) into DIR/plots.
+    #[arg(long)]
+    plots: bool,
+    /// Do not print the tables or show progress.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// What a run stopped by a signal before its first tick says (it leaves no folder).
+const INTERRUPTED_BEFORE_TICK_0: &str =
+    "interrupted (SIGINT/SIGTERM) before tick 0; nothing written";
+
+/// Starts and supervises the processes, then writes the run folder (partial if the run
+/// failed or was interrupted).
+pub fn run(args: Args) -> Result<()> {
+    let scenario = args.scenario.load()?;
+    let kind = args.scenario.kind(&scenario);
+    let bin_dir = bin_dir_or_default(args.bin_dir)?;
+    let plan = args.scenario.out_plan(&scenario, kind)?;
+    let opts = RunOptions {
+        scenario,
+        controller: kind,
+        lockstep: args.lockstep,
+        rt_priority: args.rt_priority,
+        bin_dir,
+        progress: !args.quiet,
+        no_spin: args.no_spin,
+        fault: args.inject_fault,
+    };
+    supervise(&opts, &plan, args.plots, args.quiet)
+}
+
+fn supervise(opts: &RunOptions, plan: &OutPlan, plots: bool, quiet: bool) -> Result<()> {
+    let s = &opts.scenario;
+    let mut output: Option<RunOutput> = None;
+    let result = run_into(opts, &mut |r| push_row(&mut output, plan, s, r));
+    let interrupted = asv_ipc::termination_requested();
+    let report = match result {
+        Ok(r) => r,
+        Err(e) if interrupted && output.is_none() => {
+            tracing::debug!("run ended by the signal: {e:#}");
+            return Err(Interrupted(INTERRUPTED_BEFORE_TICK_0.into()).into());
+        }
+        Err(e) => return Err(e),
+    };
+    let Some(output) = output else {
+        let why = report.failure.as_deref().unwrap_or("the run has no ticks");
+        return Err(match interrupted {
+            true => Interrupted(INTERRUPTED_BEFORE_TICK_0.into()).into(),
+            false => anyhow::anyhow!("{why}; no tick ran, nothing written"),
+        });
+    };
+    let dir = output.dir().to_path_buf();
+    let complete = report.failure.is_none();
+    let m = output.finish(&s.name, complete, Some(&report.timing))?;
+    if !quiet {
+        if let Some(m) = &m {
+            print!("{}", metrics::table(m));
+        }
+        print!("{}", timing_table(&report.timing));
+        println!("wrote {} (run {})", dir.display(), report.prefix);
+    }
+    if plots {
+        draw_plots(std::slice::from_ref(&dir), &dir.join("plots"), quiet)?;
+    }
+    match report.failure {
+        None => Ok(()),
+        Some(f) => {
+            let msg = format!(
+                "{f}; partial log of {} ticks in {}",
+                report.ticks,
+                dir.display()
+            );
+            Err(match interrupted {
+                true => Interrupted(msg).into(),
+                false => anyhow::anyhow!(msg),
+            })
+        }
+    }
+}

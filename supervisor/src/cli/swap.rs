@@ -1,0 +1,42 @@
+//! `asv swap`: hot-swap the controller of a running session.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Result;
+use asv_controller::ControllerKind;
+
+use super::KindParser;
+
+/// How long `asv swap` waits for the session to confirm (or refuse) the swap.
+const SWAP_TIMEOUT: Duration = Duration::from_secs(15);
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The new controller's kind.
+    #[arg(value_parser = KindParser)]
+    kind: ControllerKind,
+    /// The session (its run id, from `asv status`); default: the only running one.
+    #[arg(long)]
+    run: Option<String>,
+    /// Another controller binary to start (it must take asv-controller's arguments).
+    #[arg(long)]
+    bin: Option<PathBuf>,
+    /// Take the new controller's settings from this scenario file.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+}
+
+/// Asks the session to swap and prints its answer.
+pub fn run(args: Args) -> Result<()> {
+    let session = asv::swap::find_session(args.run.as_deref())?;
+    let done = asv::swap::request_swap(
+        &session,
+        args.kind,
+        args.bin.as_deref(),
+        args.scenario.as_deref(),
+        SWAP_TIMEOUT,
+    )?;
+    println!("{}: {}", session.run, done.message);
+    Ok(())
+}
