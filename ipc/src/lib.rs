@@ -75,4 +75,4 @@ pub use time::{instant_to_monotonic_ns, monotonic_ns, sleep_until_ns};
 /// attribute and opened only by peers with the same value, so a binary built against other
 /// layouts fails at `Session::sender`/`receiver` instead of misreading shared memory.
 /// Bump it with every layout change.
-pub const PAYLOAD_VERSION: u32 = 3;
+pub const PAYLOAD_VERSION: u32 = 4;

@@ -88,6 +88,47 @@ pub struct HandoverState {
     pub bias: [f64; 3],
 }
 
+/// The name of a control law (`pid`, `fuzzy-pid`, or a user's, e.g. `feedback-linearization`)
+/// as it travels in every command: ASCII, NUL-padded, so the sample stays fixed-size.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("asv::ControllerName")]
+pub struct ControllerName {
+    /// The name's bytes, then NULs.
+    pub bytes: [u8; ControllerName::CAPACITY],
+}
+
+impl ControllerName {
+    /// Longest name, bytes.
+    pub const CAPACITY: usize = 32;
+
+    /// `name` on the wire; `None` when it is longer than [`ControllerName::CAPACITY`] bytes,
+    /// empty, or holds a NUL.
+    pub fn new(name: &str) -> Option<Self> {
+        let b = name.as_bytes();
+        if b.is_empty() || b.len() > Self::CAPACITY || b.contains(&0) {
+            return None;
+        }
+        let mut bytes = [0; Self::CAPACITY];
+        bytes[..b.len()].copy_from_slice(b);
+        Some(Self { bytes })
+    }
+
+    /// The name back; `None` when the bytes are not a name [`ControllerName::new`] makes
+    /// (not UTF-8, or empty): a receiver treats such a command as malformed.
+    pub fn as_str(&self) -> Option<&str> {
+        let len = self
+            .bytes
+            .iter()
+            .position(|b| *b == 0)
+            .unwrap_or(Self::CAPACITY);
+        if len == 0 || self.bytes[len..].iter().any(|b| *b != 0) {
+            return None;
+        }
+        std::str::from_utf8(&self.bytes[..len]).ok()
+    }
+}
+
 /// Controller -> plant/supervisor: the command for tick `k`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -97,8 +138,10 @@ pub struct CommandSample {
     pub k: u64,
     /// Epoch of the controller instance; the plant accepts only the active epoch.
     pub epoch: u32,
-    /// Controller kind, [`CommandSample::KIND_PID`] or [`CommandSample::KIND_FUZZY_PID`].
-    pub kind: u32,
+    /// Explicit padding so the struct has no uninitialised bytes; always 0.
+    pub _pad: u32,
+    /// The law that computed it, as named in `log.csv`'s `controller` column.
+    pub name: ControllerName,
     /// Generalised force `[tau_x, tau_y, tau_psi]` in the body frame (N, N, N m).
     pub tau: [f64; 3],
     /// Gains used for this command:
@@ -110,13 +153,6 @@ pub struct CommandSample {
     pub t_receive_ns: u64,
     /// CLOCK_MONOTONIC ns just before publishing.
     pub t_publish_ns: u64,
-}
-
-impl CommandSample {
-    /// `kind`: classical PID.
-    pub const KIND_PID: u32 = 0;
-    /// `kind`: Mamdani fuzzy-PID.
-    pub const KIND_FUZZY_PID: u32 = 1;
 }
 
 /// Plant -> supervisor: what the plant actually applied over tick `k`, for recording and timing.
@@ -319,6 +355,33 @@ mod tests {
     use core::mem::{align_of, offset_of, size_of};
 
     #[test]
+    fn controller_names_round_trip_and_malformed_ones_are_refused() {
+        for name in [
+            "pid",
+            "fuzzy-pid",
+            "feedback-linearization",
+            &"a".repeat(32),
+        ] {
+            assert_eq!(
+                ControllerName::new(name)
+                    .and_then(|n| n.as_str().map(String::from))
+                    .as_deref(),
+                Some(name)
+            );
+        }
+        assert_eq!(ControllerName::new(""), None);
+        assert_eq!(ControllerName::new(&"a".repeat(33)), None);
+        assert_eq!(ControllerName::new("a\0b"), None);
+        assert_eq!(ControllerName::default().as_str(), None);
+        let mut gap = ControllerName::new("pid").expect("valid");
+        gap.bytes[5] = b'x';
+        assert_eq!(gap.as_str(), None, "bytes after the NUL");
+        let mut bad = ControllerName::new("pid").expect("valid");
+        bad.bytes[0] = 0xff;
+        assert_eq!(bad.as_str(), None, "not UTF-8");
+    }
+
+    #[test]
     fn sizes_and_alignment_are_pinned() {
         assert_eq!(
             (size_of::<StateSample>(), align_of::<StateSample>()),
@@ -336,12 +399,13 @@ mod tests {
         );
         assert_eq!(
             (size_of::<CommandSample>(), align_of::<CommandSample>()),
-            (232, 8)
+            (264, 8)
         );
-        assert_eq!(offset_of!(CommandSample, tau), 16);
-        assert_eq!(offset_of!(CommandSample, gains), 40);
-        assert_eq!(offset_of!(CommandSample, handover), 112);
-        assert_eq!(offset_of!(CommandSample, t_publish_ns), 224);
+        assert_eq!(offset_of!(CommandSample, name), 16);
+        assert_eq!(offset_of!(CommandSample, tau), 48);
+        assert_eq!(offset_of!(CommandSample, gains), 72);
+        assert_eq!(offset_of!(CommandSample, handover), 144);
+        assert_eq!(offset_of!(CommandSample, t_publish_ns), 256);
         assert_eq!(
             (size_of::<AppliedSample>(), align_of::<AppliedSample>()),
             (176, 8)

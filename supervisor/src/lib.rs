@@ -5,15 +5,16 @@ pub mod bench;
 pub mod children;
 pub mod compare;
 pub mod metrics;
-pub mod node;
 pub mod output;
 pub mod record;
 pub mod registry;
 pub mod report;
 pub mod restart;
 pub mod run;
-pub mod scenario;
 pub mod sim;
 pub mod swap;
-pub mod tick;
-pub mod wire;
+
+// The scenario, the tick and the wire belong to the node runtime, which the processes share.
+/// The node runtime (`asv_node`), under the name the supervisor's modules use for it.
+pub use asv_node as node;
+pub use asv_node::{scenario, tick, wire};

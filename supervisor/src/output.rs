@@ -25,18 +25,9 @@ use serde::Serialize;
 
 use crate::metrics::{Accumulator, Metrics};
 use crate::record::{read_rows, write_log, LogWriter, TickRecord};
-use crate::scenario::ScenarioError;
 
-/// Input the user must fix (a bad scenario or argument): the binaries exit with code 2.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct BadInput(pub String);
-
-impl From<ScenarioError> for BadInput {
-    fn from(e: ScenarioError) -> Self {
-        BadInput(e.to_string())
-    }
-}
+/// Input the user must fix (a bad scenario or argument): `asv` exits with code 2.
+pub use asv_node::BadInput;
 
 /// The run was stopped by SIGINT or SIGTERM: `asv` exits with 130, as shells expect.
 #[derive(Debug, thiserror::Error)]

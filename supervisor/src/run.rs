@@ -21,7 +21,6 @@ use crate::record::{ControllerLabel, TickRecord};
 use crate::registry;
 use crate::restart::Restarts;
 use crate::scenario::Scenario;
-use crate::wire::kind_from_wire;
 
 /// Options of a multi-process run.
 #[derive(Debug, Clone)]
@@ -185,7 +184,7 @@ pub struct RunReport {
 #[derive(Debug, Clone, Copy)]
 struct CommandSlot {
     epoch: u32,
-    kind: u32,
+    name: asv_ipc::samples::ControllerName,
     gains: [f64; 9],
     t_receive_ns: u64,
     t_publish_ns: u64,
@@ -381,7 +380,7 @@ impl Recorder {
         let slots = &mut slot.commands;
         let cmd = CommandSlot {
             epoch: c.epoch,
-            kind: c.kind,
+            name: c.name,
             gains: c.gains,
             t_receive_ns: c.t_receive_ns,
             t_publish_ns: c.t_publish_ns,
@@ -476,7 +475,11 @@ impl Tally {
                 Some(c) => {
                     self.last_gains = c.gains;
                     let label = ControllerLabel {
-                        kind: kind_from_wire(c.kind).unwrap_or(self.last_label.kind),
+                        kind: c
+                            .name
+                            .as_str()
+                            .and_then(ControllerKind::from_name)
+                            .unwrap_or(self.last_label.kind),
                         epoch: c.epoch,
                     };
                     let origin = ctx
@@ -835,12 +838,7 @@ impl<'a> Supervisor<'a> {
             .flat_map(|f| ["--fault".to_string(), f.clone()])
             .collect();
         self.spawn_controller(opts.controller, Origin::Initial, &fault, Launch::default())?;
-        let mut plant_args = vec![
-            "--epoch".to_string(),
-            "1".into(),
-            "--kind".into(),
-            opts.controller.name().into(),
-        ];
+        let mut plant_args = vec!["--epoch".to_string(), "1".into()];
         for sw in &swaps {
             let e = self.spawn_controller(
                 sw.kind,

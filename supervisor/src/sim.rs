@@ -1,19 +1,12 @@
 //! The whole loop in one process, from the same libraries the processes use: the determinism
 //! reference every multi-process run is compared against byte for byte.
 
-use asv_controller::ControllerKind;
+use asv_controller::{ControlInput, Controller, ControllerKind, Predecessor};
 
 use crate::record::{ControllerLabel, TickRecord};
 use crate::scenario::Scenario;
 
-/// A controller swap at a tick.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ScheduledSwap {
-    /// First tick of the new controller.
-    pub tick: u64,
-    /// Its kind.
-    pub kind: ControllerKind,
-}
+pub use crate::scenario::ScheduledSwap;
 
 /// Options of an in-process run.
 #[derive(Debug, Clone, PartialEq)]
@@ -53,7 +46,7 @@ pub fn simulate(scenario: &Scenario, options: &SimOptions) -> Vec<TickRecord> {
 ///
 /// Per tick `k`: the plant's state at `t_k`, the reference at `t_k = k·dt`, the controller's
 /// command `cmd_k`, then one RK4 step under `cmd_k`, exactly the order of SPEC §5. At a swap
-/// tick the new instance takes over the old one's state ([`asv_controller::Controller::take_over`]),
+/// tick the new instance takes over the old one's state ([`asv_controller::Controller::take_over`], from the hand-over state and command of `cmd_{k−1}`),
 /// exactly as a standby controller process does from the hand-over state in `cmd_{k−1}`.
 pub fn simulate_into<E>(
     scenario: &Scenario,
@@ -69,31 +62,46 @@ pub fn simulate_into<E>(
         epoch: 1,
     };
     let mut swaps = options.swaps.iter().peekable();
+    let mut last_tau = [0.0; 3];
     for k in 0..ticks {
         let t = scenario.time_of(k);
         let state = *plant.state();
-        let eta: [f64; 3] = state.eta.into();
         let reference = reference.at(t);
+        let input = ControlInput {
+            k,
+            dt: scenario.dt,
+            eta: state.eta.into(),
+            nu: state.nu.into(),
+            eta_ref: reference.eta,
+            eta_ref_dot: reference.eta_dot,
+            eta_ref_ddot: reference.eta_ddot,
+        };
         while let Some(swap) = swaps.next_if(|s| s.tick <= k) {
             let mut next = scenario.controller(swap.kind);
-            next.take_over(&controller, &reference.eta, &eta);
+            let previous = Predecessor {
+                name: controller.name(),
+                handover: controller.handover(),
+                tau: last_tau,
+            };
+            next.take_over(&previous, &input);
             controller = next;
             label = ControllerLabel {
                 kind: swap.kind,
                 epoch: label.epoch + 1,
             };
         }
-        let cmd = controller.step(&reference.eta, &eta);
+        let cmd = controller.step(&input);
         sink(&TickRecord::new(
             k,
             t,
-            eta,
-            state.nu.into(),
+            input.eta,
+            input.nu,
             reference.eta,
             cmd.tau,
             cmd.gains.as_log_order(),
             label,
         ))?;
+        last_tau = cmd.tau;
         plant.step(cmd.tau);
     }
     Ok(())

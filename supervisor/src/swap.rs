@@ -14,7 +14,6 @@ use asv_ipc::{monotonic_ns, Session};
 
 use crate::output::BadInput;
 use crate::registry::{self, SessionInfo};
-use crate::wire::{kind_from_wire, kind_to_wire};
 
 /// The tag of the run ids `asv run` makes (`asv_<16 hex>_`, see [`asv_ipc::unique_prefix`]).
 pub const RUN_TAG: &str = "asv";
@@ -101,6 +100,23 @@ pub fn check_scenario(path: &Path) -> Result<(), String> {
         .map_err(|e| format!("{what}: {e}"))?;
     crate::scenario::Scenario::parse(path, &text).map_err(|e| e.to_string())?;
     Ok(())
+}
+
+/// `SwapRequest::kind` for a controller kind (0 is reserved for "none").
+fn kind_to_wire(kind: ControllerKind) -> u32 {
+    match kind {
+        ControllerKind::Pid => 1,
+        ControllerKind::FuzzyPid => 2,
+    }
+}
+
+/// The kind of a request back; `None` for a value no client of ours sends.
+fn kind_from_wire(kind: u32) -> Option<ControllerKind> {
+    match kind {
+        1 => Some(ControllerKind::Pid),
+        2 => Some(ControllerKind::FuzzyPid),
+        _ => None,
+    }
 }
 
 /// A swap request as the supervisor acts on it.

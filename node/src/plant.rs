@@ -1,4 +1,4 @@
-//! `asv-plant`: the vessel process. Publishes `state_k` (naming the controller epoch whose
+//! The plant process (`asv-plant`, built in `plant/node/`). Publishes `state_k` (naming the controller epoch whose
 //! command it accepts), waits for `cmd_k` (lockstep: however long it takes, with a watchdog;
 //! realtime: until the command deadline, then the failsafe), applies it over the tick and
 //! integrates. Started by `asv run`.
@@ -6,13 +6,12 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::{bail, Result};
-use asv::node::{apply_rt_priority, die_with_parent, Handshake, NodeArgs};
-use asv::tick::{
+use crate::tick::{
     Clock, CommandGate, IncomingCommand, MonotonicClock, Pacer, TickSchedule, Verdict,
 };
-use asv::wire::{command_from_wire, handover_to_wire};
-use asv_controller::ControllerKind;
+use crate::wire::{command_from_wire, handover_to_wire};
+use crate::{apply_rt_priority, die_with_parent, Handshake, NodeArgs};
+use anyhow::{bail, Result};
 use asv_ipc::samples::{AppliedSample, CommandSample, ControlSample, ReadySample, StateSample};
 use asv_ipc::{monotonic_ns, termination_requested, Receiver, Sender, Session};
 use clap::Parser;
@@ -33,9 +32,6 @@ struct Args {
     /// Epoch of the controller whose commands are accepted first.
     #[arg(long, default_value_t = 1)]
     epoch: u32,
-    /// Kind of that controller (logged until its first command arrives).
-    #[arg(long, default_value = "pid")]
-    kind: String,
     /// Scheduled switch: from tick K on, accept epoch E (`K=E`; repeatable).
     #[arg(long = "switch", value_parser = parse_switch)]
     switches: Vec<(u64, u32)>,
@@ -55,14 +51,15 @@ fn parse_switch(s: &str) -> Result<(u64, u32), String> {
     ))
 }
 
-fn main() -> ExitCode {
+/// The whole process: arguments, loop, exit code.
+pub fn main() -> ExitCode {
     asv_ipc::owner_only_umask();
-    asv::node::init_process_tracing();
+    crate::init_process_tracing();
     die_with_parent();
     let args = Args::parse();
     let result = run(&args);
-    asv::node::clean_up_if_orphaned(&args.node.prefix);
-    asv::node::exit_code(result, "asv-plant")
+    crate::clean_up_if_orphaned(&args.node.prefix);
+    crate::exit_code(result, "asv-plant")
 }
 
 /// The plant's ports.
@@ -75,9 +72,6 @@ struct Ports {
 
 fn run(args: &Args) -> Result<()> {
     let scenario = args.node.load_scenario()?;
-    let kind = ControllerKind::from_name(&args.kind).ok_or_else(|| {
-        asv::output::BadInput(format!("--kind: unknown controller {}", args.kind))
-    })?;
     let session = Session::open(&args.node.prefix, "plant")?;
     let ports = Ports {
         states: session.sender::<StateSample>()?,
@@ -93,7 +87,6 @@ fn run(args: &Args) -> Result<()> {
         scenario.controller.pid.tau_max,
         scenario.realtime.failsafe,
         args.epoch,
-        kind,
     );
     for (k, e) in &args.switches {
         gate.schedule_switch(*e, *k);

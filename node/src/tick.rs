@@ -6,7 +6,7 @@
 
 use std::cell::Cell;
 
-use asv_controller::{ControllerKind, PidState};
+use asv_controller::PidState;
 
 use crate::scenario::Failsafe;
 
@@ -166,8 +166,6 @@ pub struct IncomingCommand {
     pub k: u64,
     /// Epoch of the controller instance.
     pub epoch: u32,
-    /// Its kind.
-    pub kind: ControllerKind,
     /// Body-frame command (N, N, N·m).
     pub tau: [f64; 3],
     /// Gains it used, log order.
@@ -200,8 +198,6 @@ pub struct AppliedCommand {
     pub tau: [f64; 3],
     /// Epoch of the command applied (of the last accepted one under a failsafe).
     pub epoch: u32,
-    /// Kind of the command's producer.
-    pub kind: ControllerKind,
     /// Gains logged with the row.
     pub gains: [f64; 9],
     /// Why.
@@ -230,7 +226,7 @@ pub struct CommandGate {
 
 impl CommandGate {
     /// A gate accepting `epoch` first; before any command, the failsafe holds zero.
-    pub fn new(tau_max: [f64; 3], failsafe: Failsafe, epoch: u32, kind: ControllerKind) -> Self {
+    pub fn new(tau_max: [f64; 3], failsafe: Failsafe, epoch: u32) -> Self {
         Self {
             tau_max,
             failsafe,
@@ -240,7 +236,6 @@ impl CommandGate {
                 k: 0,
                 tau: [0.0; 3],
                 epoch,
-                kind,
                 gains: [0.0; 9],
                 verdict: Verdict::DeadlineMiss,
                 source_tick: None,
@@ -288,7 +283,6 @@ impl CommandGate {
                         k,
                         tau: c.tau,
                         epoch: c.epoch,
-                        kind: c.kind,
                         gains: c.gains,
                         verdict: Verdict::Applied,
                         source_tick: Some(k),
@@ -404,7 +398,6 @@ mod tests {
         IncomingCommand {
             k,
             epoch,
-            kind: ControllerKind::Pid,
             tau,
             gains: [1.0; 9],
             handover: PidState::default(),
@@ -413,7 +406,7 @@ mod tests {
 
     #[test]
     fn gate_applies_holds_and_rejects() {
-        let mut g = CommandGate::new([10.0, 10.0, 2.0], Failsafe::Hold, 1, ControllerKind::Pid);
+        let mut g = CommandGate::new([10.0, 10.0, 2.0], Failsafe::Hold, 1);
         let a = g.decide(0, Some(&cmd(0, 1, [1.0, 2.0, 0.5])));
         assert_eq!((a.verdict, a.tau), (Verdict::Applied, [1.0, 2.0, 0.5]));
         // Missing: hold the last accepted.
@@ -437,7 +430,7 @@ mod tests {
 
     #[test]
     fn gate_remembers_the_source_of_a_held_command() {
-        let mut g = CommandGate::new([10.0; 3], Failsafe::Hold, 1, ControllerKind::Pid);
+        let mut g = CommandGate::new([10.0; 3], Failsafe::Hold, 1);
         assert_eq!(g.decide(0, None).source_tick, None);
         let mut c = cmd(1, 1, [1.0, 2.0, 3.0]);
         c.handover.integral = [0.5, 0.25, 0.125];
@@ -457,14 +450,14 @@ mod tests {
 
     #[test]
     fn gate_with_zero_failsafe_applies_zero() {
-        let mut g = CommandGate::new([10.0; 3], Failsafe::Zero, 1, ControllerKind::Pid);
+        let mut g = CommandGate::new([10.0; 3], Failsafe::Zero, 1);
         g.decide(0, Some(&cmd(0, 1, [1.0, 1.0, 1.0])));
         assert_eq!(g.decide(1, None).tau, [0.0; 3]);
     }
 
     #[test]
     fn gate_accepts_only_the_active_epoch() {
-        let mut g = CommandGate::new([10.0; 3], Failsafe::Hold, 1, ControllerKind::Pid);
+        let mut g = CommandGate::new([10.0; 3], Failsafe::Hold, 1);
         g.schedule_switch(2, 5);
         assert!(g.is_for(4, &cmd(4, 1, [0.0; 3])));
         assert!(!g.is_for(4, &cmd(4, 2, [0.0; 3])));

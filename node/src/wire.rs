@@ -1,27 +1,10 @@
 //! Conversions between the domain types of the pure libraries and the wire samples of
 //! `asv-ipc`, in one place so every process encodes and decodes identically.
 
-use asv_controller::{Command, ControllerKind, PidState};
-use asv_ipc::samples::{CommandSample, HandoverState};
+use asv_controller::{Command, PidState};
+use asv_ipc::samples::{CommandSample, ControllerName, HandoverState};
 
 use crate::tick::IncomingCommand;
-
-/// `ControllerKind` as the `kind` field of a command.
-pub fn kind_to_wire(kind: ControllerKind) -> u32 {
-    match kind {
-        ControllerKind::Pid => CommandSample::KIND_PID,
-        ControllerKind::FuzzyPid => CommandSample::KIND_FUZZY_PID,
-    }
-}
-
-/// The `kind` field back; `None` for a value no controller of ours sends.
-pub fn kind_from_wire(kind: u32) -> Option<ControllerKind> {
-    match kind {
-        CommandSample::KIND_PID => Some(ControllerKind::Pid),
-        CommandSample::KIND_FUZZY_PID => Some(ControllerKind::FuzzyPid),
-        _ => None,
-    }
-}
 
 /// The controller's hand-over state on the wire.
 pub fn handover_to_wire(s: &PidState) -> HandoverState {
@@ -46,11 +29,12 @@ pub fn handover_from_wire(h: &HandoverState) -> PidState {
     }
 }
 
-/// A command sample for tick `k` from controller `epoch`.
+/// A command sample for tick `k` from controller `epoch`, whose law is `name` (a name
+/// [`asv_controller::is_valid_name`] accepts, so it fits).
 pub fn command_to_wire(
     k: u64,
     epoch: u32,
-    kind: ControllerKind,
+    name: ControllerName,
     cmd: &Command,
     state: &PidState,
     t_receive_ns: u64,
@@ -58,7 +42,8 @@ pub fn command_to_wire(
     CommandSample {
         k,
         epoch,
-        kind: kind_to_wire(kind),
+        _pad: 0,
+        name,
         tau: cmd.tau,
         gains: cmd.gains.as_log_order(),
         handover: handover_to_wire(state),
@@ -67,18 +52,14 @@ pub fn command_to_wire(
     }
 }
 
-/// A received command as the plant's gate sees it. A kind no controller of ours sends makes
-/// the command non-finite, so the gate rejects (and counts) it.
+/// A received command as the plant's gate sees it. A command without a valid controller name
+/// is malformed: its force is made non-finite, so the gate rejects (and counts) it.
 pub fn command_from_wire(c: &CommandSample) -> IncomingCommand {
-    let (kind, tau) = match kind_from_wire(c.kind) {
-        Some(k) => (k, c.tau),
-        None => (ControllerKind::Pid, [f64::NAN; 3]),
-    };
+    let named = c.name.as_str().is_some_and(asv_controller::is_valid_name);
     IncomingCommand {
         k: c.k,
         epoch: c.epoch,
-        kind,
-        tau,
+        tau: if named { c.tau } else { [f64::NAN; 3] },
         gains: c.gains,
         handover: handover_from_wire(&c.handover),
     }
@@ -105,15 +86,24 @@ mod tests {
     }
 
     #[test]
-    fn kinds_round_trip_and_unknown_is_rejected() {
-        for k in [ControllerKind::Pid, ControllerKind::FuzzyPid] {
-            assert_eq!(kind_from_wire(kind_to_wire(k)), Some(k));
-        }
-        let c = CommandSample {
-            kind: 77,
+    fn a_command_without_a_valid_name_is_rejected() {
+        let named = |name: &str| CommandSample {
+            name: ControllerName::new(name).expect("fits"),
             tau: [1.0; 3],
             ..Default::default()
         };
-        assert!(command_from_wire(&c).tau.iter().all(|t| t.is_nan()));
+        assert_eq!(
+            command_from_wire(&named("feedback-linearization")).tau,
+            [1.0; 3]
+        );
+        assert!(command_from_wire(&named("Not A Name"))
+            .tau
+            .iter()
+            .all(|t| t.is_nan()));
+        let unnamed = CommandSample {
+            tau: [1.0; 3],
+            ..Default::default()
+        };
+        assert!(command_from_wire(&unnamed).tau.iter().all(|t| t.is_nan()));
     }
 }

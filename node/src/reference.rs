@@ -1,12 +1,12 @@
-//! `asv-reference`: the reference generator process. References are pure functions of time,
+//! The reference generator process (`asv-reference`, built in `reference/node/`). References are pure functions of time,
 //! so it runs ahead of the loop by `REFERENCE_LOOKAHEAD` ticks, publishing in batches paced by
 //! the plant's progress (it never needs a wake-up per tick). Started by `asv run`.
 
 use std::process::ExitCode;
 use std::time::Duration;
 
+use crate::{apply_rt_priority, die_with_parent, Handshake, NodeArgs, REFERENCE_LOOKAHEAD};
 use anyhow::{bail, Result};
-use asv::node::{apply_rt_priority, die_with_parent, Handshake, NodeArgs, REFERENCE_LOOKAHEAD};
 use asv_ipc::samples::{ReadySample, ReferenceSample, StateSample};
 use asv_ipc::{monotonic_ns, termination_requested, Session};
 use clap::Parser;
@@ -25,12 +25,13 @@ struct Args {
     poll_us: Option<u64>,
 }
 
-fn main() -> ExitCode {
+/// The whole process: arguments, loop, exit code.
+pub fn main() -> ExitCode {
     asv_ipc::owner_only_umask();
-    asv::node::init_process_tracing();
+    crate::init_process_tracing();
     die_with_parent();
     let args = Args::parse();
-    asv::node::exit_code(run(&args), "asv-reference")
+    crate::exit_code(run(&args), "asv-reference")
 }
 
 fn run(args: &Args) -> Result<()> {

@@ -1,0 +1,84 @@
+//! What a loop process does for itself at start-up: logging, the parent-death guard,
+//! real-time scheduling where permitted, and clean-up when orphaned.
+
+use std::time::Duration;
+
+/// Logs to stderr at `warn` unless `RUST_LOG` says otherwise.
+pub fn init_process_tracing() {
+    use tracing_subscriber::EnvFilter;
+    let filter =
+        EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn,iceoryx2=error"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// The supervisor's pid, as it was when this process started.
+static PARENT: std::sync::OnceLock<i32> = std::sync::OnceLock::new();
+
+/// Exits this process (SIGTERM, which iceoryx2 turns into a termination request) when the
+/// supervisor that started it dies, so a killed supervisor leaves no orphans.
+pub fn die_with_parent() {
+    // SAFETY: getppid has no preconditions.
+    let _ = PARENT.set(unsafe { libc::getppid() });
+    // SAFETY: prctl(PR_SET_PDEATHSIG) only sets a flag of the calling process.
+    unsafe {
+        libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            libc::SIGTERM as libc::c_ulong,
+            0,
+            0,
+            0,
+        );
+    }
+    // Timer wake-ups as precise as the kernel allows (the default slack is 50 µs).
+    // SAFETY: prctl(PR_SET_TIMERSLACK) only sets a value of the calling thread.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0);
+    }
+    // The parent may have died before the call: then we were re-parented already.
+    // SAFETY: getppid has no preconditions.
+    if unsafe { libc::getppid() } == 1 {
+        std::process::exit(1);
+    }
+}
+
+/// When the supervisor died (this process was re-parented), nobody else will remove the
+/// run's iceoryx2 files: the plant does, once its peers have had a moment to exit.
+pub fn clean_up_if_orphaned(prefix: &str) {
+    // SAFETY: getppid has no preconditions.
+    let now = unsafe { libc::getppid() };
+    if PARENT.get().is_none_or(|p| *p == now) {
+        return;
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let _ = asv_ipc::cleanup_dead_nodes(prefix);
+    let _ = asv_ipc::remove_prefix_files(prefix);
+}
+
+/// Applies SCHED_FIFO at `priority` and locks memory, warning (not failing) where the
+/// system does not permit it.
+pub fn apply_rt_priority(priority: Option<i32>, who: &str) {
+    let Some(priority) = priority else { return };
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: valid pointer to a sched_param; pid 0 is the calling thread.
+    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    if rc != 0 {
+        tracing::warn!(
+            "{who}: SCHED_FIFO priority {priority} not permitted ({}); running with normal scheduling",
+            std::io::Error::last_os_error()
+        );
+    } else {
+        tracing::info!("{who}: SCHED_FIFO priority {priority}");
+    }
+    // SAFETY: mlockall takes flags only.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+        tracing::warn!(
+            "{who}: mlockall not permitted ({}); pages may fault",
+            std::io::Error::last_os_error()
+        );
+    }
+}
