@@ -10,7 +10,6 @@ pub mod output;
 pub mod record;
 pub mod registry;
 pub mod report;
-pub mod restart;
 pub mod run;
 pub mod scenario;
 pub mod sim;

@@ -6,15 +6,28 @@
 //! apart. Each restart waits a back-off that doubles with the failures already in the window
 //! (10, 20, 40, 80, 160 ms), so a process that dies at once is not restarted in a hot loop.
 //!
-//! Pure: time comes in as `now_ns`, so the policy is tested without sleeping.
+//! The policy is pure: time comes in as `now_ns`, so it is tested without sleeping. The
+//! supervisor's side (replacing a failed controller, restarting the reference) is below it.
 
 use std::collections::VecDeque;
 use std::time::Duration;
+
+use anyhow::Result;
+use asv_ipc::monotonic_ns;
+
+use super::processes::{Launch, Origin};
+use super::swap_server::Pending;
+use super::timing::RestartRecord;
+use super::Supervisor;
+use crate::children::{Exit, Role};
 
 /// First back-off; doubled per recent failure up to [`MAX_BACKOFF_DOUBLINGS`] times.
 pub const BASE_BACKOFF: Duration = Duration::from_millis(10);
 /// The back-off stops growing after this many doublings (160 ms).
 pub const MAX_BACKOFF_DOUBLINGS: u32 = 4;
+/// How long a killed controller has to be reaped before its replacement starts: SIGKILL
+/// cannot be caught, so this only bounds the wait for the kernel.
+const KILLED_GRACE: Duration = Duration::from_millis(500);
 
 /// The restart limit was reached: `restarts` restarts within `window` already.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -90,6 +103,78 @@ impl Restarts {
             controller: RestartPolicy::new(max_restarts, window),
             reference: RestartPolicy::new(max_restarts, window),
         }
+    }
+}
+
+impl Supervisor<'_> {
+    /// Kills (if `kill`) and replaces the controller of `epoch`: bounded retries with
+    /// back-off. Returns a failure when the retries are used up.
+    pub(super) fn replace_controller(
+        &mut self,
+        epoch: u32,
+        tick: u64,
+        reason: &str,
+        kill: bool,
+    ) -> Result<Option<String>> {
+        if kill {
+            for c in self
+                .guard
+                .children
+                .iter_mut()
+                .filter(|c| c.role == Role::Controller && c.epoch == epoch)
+            {
+                c.signal(libc::SIGKILL);
+                c.stop(KILLED_GRACE);
+            }
+        }
+        self.restarts.push(RestartRecord {
+            tick,
+            process: "controller".into(),
+            reason: reason.to_string(),
+        });
+        let backoff = match self.policy.controller.on_failure(monotonic_ns()) {
+            Ok(b) => b,
+            Err(limit) => {
+                return Ok(Some(format!(
+                    "controller failed at tick {tick} ({reason}); not restarted: {limit}"
+                )))
+            }
+        };
+        tracing::warn!(tick, epoch, "controller failed: {reason}; restarting");
+        std::thread::sleep(backoff);
+        let _ = self.session.cleanup_dead_nodes();
+        // The replacement is started exactly as the failed instance was.
+        let (kind, launch) = self
+            .epochs
+            .iter()
+            .find(|e| e.epoch == epoch)
+            .map_or((self.opts.controller, Launch::default()), |e| {
+                (e.kind, e.launch.clone())
+            });
+        let new = self.spawn_controller(kind, Origin::Restart, &[], launch)?;
+        self.pending = Some(Pending::new(new, None));
+        Ok(None)
+    }
+
+    /// Restarts the reference generator after it ended with `exit`, or the failure when the
+    /// restart limit is reached.
+    pub(super) fn restart_reference(&mut self, tick: u64, exit: Exit) -> Result<Option<String>> {
+        self.restarts.push(RestartRecord {
+            tick,
+            process: "reference".into(),
+            reason: format!("ended with {exit}"),
+        });
+        match self.policy.reference.on_failure(monotonic_ns()) {
+            Ok(backoff) => std::thread::sleep(backoff),
+            Err(limit) => {
+                return Ok(Some(format!(
+                    "reference generator ended with {exit}; not restarted: {limit}"
+                )))
+            }
+        }
+        let _ = self.session.cleanup_dead_nodes();
+        self.spawn_reference()?;
+        Ok(None)
     }
 }
 

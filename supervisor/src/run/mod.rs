@@ -1,0 +1,307 @@
+//! `asv run`: the multi-process loop. Starts plant, reference and controller under a fresh
+//! iceoryx2 prefix, waits until all are ready, starts tick 0, records every tick (state,
+//! reference, applied command) without losing one, collects the timing, and stops and cleans
+//! up everything on completion, failure or Ctrl-C.
+//!
+//! This file is the supervision loop; each concern it polls lives in its own module.
+
+mod liveness;
+mod processes;
+mod progress;
+mod recorder;
+pub mod restart;
+mod swap_server;
+mod tally;
+mod timing;
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use asv_controller::ControllerKind;
+use asv_ipc::samples::{ControlSample, ReadySample, SwapReply, SwapRequest};
+use asv_ipc::{monotonic_ns, termination_requested, Session};
+
+use crate::record::TickRecord;
+use crate::scenario::Scenario;
+use liveness::{Health, Liveness};
+use processes::{Epoch, RunGuard};
+use progress::Progress;
+use recorder::{Inputs, Recorder};
+use restart::Restarts;
+use swap_server::{Pending, SWAP_REQUEST_BUFFER};
+use tally::RecordContext;
+pub use timing::{
+    timing_table, Breakdown, LatencyStats, Memory, RestartRecord, SwapRecord, Timing,
+};
+
+/// How far ahead of the START sample tick 0 is set, so that every process has read START
+/// before tick 0 is due (they all wait on the control service already).
+const START_LEAD: Duration = Duration::from_millis(20);
+/// How often the supervisor drains the recorder in lockstep: the loop runs at >100k ticks/s,
+/// and the 4096-sample buffers must never overflow between two drains.
+const LOCKSTEP_POLL: Duration = Duration::from_millis(2);
+/// How often it drains in realtime: once a 10 ms tick, so a fault is seen within a tick.
+const REALTIME_POLL: Duration = Duration::from_millis(10);
+/// How long samples still in flight get to arrive after a failure, before it is declared.
+const IN_FLIGHT_GRACE: Duration = Duration::from_millis(20);
+/// How long children have to leave after a failure or Ctrl-C before SIGTERM: those blocked
+/// on a dead peer never leave by themselves.
+const FAILURE_GRACE: Duration = Duration::from_millis(150);
+/// How long children have to leave after a complete run: they saw the final state and are
+/// already leaving.
+const COMPLETE_GRACE: Duration = Duration::from_secs(1);
+
+/// Options of a multi-process run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// The validated scenario.
+    pub scenario: Scenario,
+    /// Controller of epoch 1.
+    pub controller: ControllerKind,
+    /// Lockstep (as fast as possible) instead of realtime.
+    pub lockstep: bool,
+    /// SCHED_FIFO priority for the loop processes, where permitted.
+    pub rt_priority: Option<i32>,
+    /// Where `asv-plant`, `asv-controller` and `asv-reference` are.
+    pub bin_dir: PathBuf,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+    /// Never busy-poll (the blocking baseline).
+    pub no_spin: bool,
+    /// Test-only: a deliberate failure of the first controller (`crash-at=N`, `hang-at=N`,
+    /// `nan-at=N`).
+    pub fault: Option<String>,
+}
+
+/// What a run produced; `failure` is set (and the log partial) when it did not complete.
+#[derive(Debug)]
+pub struct RunReport {
+    /// The run's iceoryx2 prefix (its id).
+    pub prefix: String,
+    /// Rows handed to the sink: one per complete tick, in order.
+    pub ticks: u64,
+    /// Timing and incident counts.
+    pub timing: Timing,
+    /// Why the run ended early, if it did.
+    pub failure: Option<String>,
+}
+
+/// Runs the loop across processes, keeping no rows (benchmarks want only the timing).
+pub fn run(opts: &RunOptions) -> Result<RunReport> {
+    run_into(opts, &mut |_| Ok(()))
+}
+
+/// Runs the loop across processes and hands every complete tick's row to `sink` as it is
+/// recorded (in tick order, a bounded window behind the loop). An error of `sink` ends the run.
+pub fn run_into(
+    opts: &RunOptions,
+    sink: &mut dyn FnMut(&TickRecord) -> Result<()>,
+) -> Result<RunReport> {
+    let prefix = asv_ipc::unique_prefix("asv");
+    let mut guard = RunGuard::new(&prefix);
+    let report = {
+        let session = Session::open(&prefix, "supervisor").context("joining the run")?;
+        let mut sup = Supervisor::new(opts, &prefix, &session, &mut guard)?;
+        sup.supervise(sink)
+    };
+    drop(guard);
+    report
+}
+
+/// The supervisor of one run.
+struct Supervisor<'a> {
+    opts: &'a RunOptions,
+    prefix: &'a str,
+    session: &'a Session,
+    guard: &'a mut RunGuard,
+    /// The arguments every loop process gets.
+    common: Vec<String>,
+    epochs: Vec<Epoch>,
+    pending: Option<Pending>,
+    restarts: Vec<RestartRecord>,
+    policy: Restarts,
+    ready: Vec<ReadySample>,
+    /// When each process last showed it is alive (a command, a tick or a heartbeat).
+    alive: Liveness,
+    tx_control: asv_ipc::Sender<ControlSample>,
+    rx_ready: asv_ipc::Receiver<ReadySample>,
+    rx_swap: asv_ipc::Poller<SwapRequest>,
+    tx_swap: asv_ipc::Sender<SwapReply>,
+    /// Tick 0's absolute time, once started.
+    t0: Option<u64>,
+}
+
+impl<'a> Supervisor<'a> {
+    fn new(
+        opts: &'a RunOptions,
+        prefix: &'a str,
+        session: &'a Session,
+        guard: &'a mut RunGuard,
+    ) -> Result<Self> {
+        let rt = &opts.scenario.realtime;
+        Ok(Self {
+            opts,
+            prefix,
+            session,
+            guard,
+            common: processes::common_args(opts, prefix),
+            epochs: Vec::new(),
+            pending: None,
+            restarts: Vec::new(),
+            policy: Restarts::new(rt.max_restarts, Duration::from_secs_f64(rt.restart_window)),
+            ready: Vec::new(),
+            alive: Liveness::default(),
+            tx_control: session.sender::<ControlSample>()?,
+            rx_ready: session.receiver::<ReadySample>()?,
+            rx_swap: session.poller::<SwapRequest>(SWAP_REQUEST_BUFFER)?,
+            tx_swap: session.sender::<SwapReply>()?,
+            t0: None,
+        })
+    }
+
+    fn supervise(&mut self, sink: &mut dyn FnMut(&TickRecord) -> Result<()>) -> Result<RunReport> {
+        let opts = self.opts;
+        let s = &opts.scenario;
+        let inputs = Inputs::open(self.session)?;
+        self.launch_all()?;
+        let t0 = self.start()?;
+        let mut progress = Progress::new(opts.progress, s.ticks());
+        let mut rec = Recorder::new(s.ticks(), opts.controller);
+        let schedule = (!opts.lockstep).then(|| (t0, (s.dt * 1e9).round() as u64));
+        let mut health = Health::new(schedule, s.realtime.hang_timeout);
+        let poll = if opts.lockstep {
+            LOCKSTEP_POLL
+        } else {
+            REALTIME_POLL
+        };
+        let failure = loop {
+            self.receive(&inputs, &mut rec, &mut health)?;
+            health.catch_up(&rec);
+            rec.flush(&self.record_context(t0), sink)?;
+            if rec.complete() {
+                break None;
+            }
+            if termination_requested() {
+                break Some("interrupted (SIGINT/SIGTERM)".to_string());
+            }
+            let tick = rec.applied_done();
+            // Late joiners (swap, restart) get START from the control history.
+            self.tx_control.update_connections()?;
+            // Heartbeats too: read before the active controller is judged below.
+            self.collect_ready()?;
+            self.advance_pending(&rec, health.active_epoch())?;
+            self.serve_swap_requests(tick)?;
+            if let Some(f) = self.check_children(tick, health.active_epoch())? {
+                std::thread::sleep(IN_FLIGHT_GRACE);
+                inputs.drain_into(&mut rec)?;
+                break (!rec.complete()).then_some(f);
+            }
+            // A live controller that no longer commands: hung, or emitting garbage.
+            if self.pending.is_none() {
+                if let Some(reason) = health.failing(&self.alive, monotonic_ns()) {
+                    let epoch = health.active_epoch();
+                    if let Some(f) = self.replace_controller(epoch, tick, &reason, true)? {
+                        break Some(f);
+                    }
+                    health.replaced();
+                }
+            }
+            self.report_status(&mut progress, &mut health, rec.applied_done());
+            std::thread::sleep(poll);
+        };
+        let t_end = monotonic_ns();
+        progress.finish();
+        self.finish(&mut rec, sink, t_end, failure)
+    }
+
+    /// Tick 0, a moment from now: the START sample every process waits for.
+    fn start(&mut self) -> Result<u64> {
+        let t0 = monotonic_ns() + START_LEAD.as_nanos() as u64;
+        self.tx_control.send(ControlSample::start(t0))?;
+        self.t0 = Some(t0);
+        self.alive.start_at(t0);
+        let (prefix, ticks) = (self.prefix, self.opts.scenario.ticks());
+        tracing::info!(prefix = %prefix, ticks, lockstep = self.opts.lockstep, "tick 0 starts");
+        if self.opts.progress {
+            eprintln!("asv run: session {prefix} (asv swap KIND --run {prefix})");
+        }
+        Ok(t0)
+    }
+
+    /// Hands every sample received to the recorder, noting who showed life.
+    fn receive(&mut self, inputs: &Inputs, rec: &mut Recorder, health: &mut Health) -> Result<()> {
+        inputs.state.drain(&mut |v| {
+            health.state(&v);
+            rec.state(v)
+        })?;
+        inputs.reference.drain(&mut |v| rec.reference(v))?;
+        let now = monotonic_ns();
+        let alive = &mut self.alive;
+        inputs.command.drain(&mut |v| {
+            alive.controller(v.epoch, now);
+            rec.command(v)
+        })?;
+        let mut plant_ticked = false;
+        inputs.applied.drain(&mut |v| {
+            plant_ticked = true;
+            rec.applied(v)
+        })?;
+        if plant_ticked {
+            self.alive.plant(now);
+        }
+        Ok(())
+    }
+
+    fn record_context(&self, t0: u64) -> RecordContext<'_> {
+        RecordContext {
+            scenario: &self.opts.scenario,
+            epochs: &self.epochs,
+            lockstep: self.opts.lockstep,
+            t0,
+        }
+    }
+
+    /// Stops every process, writes the ticks still held and builds the report.
+    fn finish(
+        &mut self,
+        rec: &mut Recorder,
+        sink: &mut dyn FnMut(&TickRecord) -> Result<()>,
+        t_end: u64,
+        mut failure: Option<String>,
+    ) -> Result<RunReport> {
+        // Ask everyone to stop; those still waiting for a tick exit at once.
+        let _ = self.tx_control.send(ControlSample::stop(u64::MAX));
+        let grace = if failure.is_some() {
+            FAILURE_GRACE
+        } else {
+            COMPLETE_GRACE
+        };
+        self.guard.stop_all(grace);
+        if failure.is_none() {
+            failure = self.plant_failure();
+        }
+        let t0 = self.t0.unwrap_or(t_end);
+        rec.write_until(
+            rec.applied_done().min(rec.ticks()),
+            &self.record_context(t0),
+            sink,
+        )?;
+        let summary = timing::RunSummary {
+            lockstep: self.opts.lockstep,
+            complete: failure.is_none(),
+            t0,
+            t_end,
+            restarts: &self.restarts,
+            memory: self.guard.peak_memory(),
+            rt_priority: self.opts.rt_priority,
+        };
+        let timing = timing::assemble(rec.tally(), &summary);
+        Ok(RunReport {
+            prefix: self.prefix.to_string(),
+            ticks: rec.tally().rows,
+            timing,
+            failure,
+        })
+    }
+}

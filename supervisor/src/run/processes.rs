@@ -1,0 +1,370 @@
+//! The run's processes: started with the run's arguments, waited for until ready, reaped, and
+//! stopped with their iceoryx2 files removed whatever way the supervisor leaves.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{anyhow, Result};
+use asv_controller::ControllerKind;
+use asv_ipc::samples::{ControlSample, ReadySample};
+use asv_ipc::{monotonic_ns, termination_requested};
+
+use super::liveness::Liveness;
+use super::timing::Memory;
+use super::Supervisor;
+use crate::children::{self, Child, Exit, Role};
+use crate::registry;
+
+/// How long a child left running when the supervisor leaves has to exit after SIGTERM before
+/// SIGKILL: the run is over by then, so only long enough to let it leave cleanly.
+const LEAVING_GRACE: Duration = Duration::from_millis(200);
+/// How long the loop processes have to say "ready" before tick 0: starting a process and
+/// opening its iceoryx2 services takes well under a second; 20 s covers a loaded host.
+const READY_TIMEOUT: Duration = Duration::from_secs(20);
+/// How long one wait for a ready sample lasts before the children are checked again, so a
+/// process that dies during start-up is reported at once.
+const READY_POLL: Duration = Duration::from_millis(20);
+
+/// How a controller epoch came to be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Origin {
+    /// Epoch 1.
+    Initial,
+    /// A scheduled or requested swap.
+    Swap,
+    /// A restart after the previous instance failed.
+    Restart,
+}
+
+/// One controller epoch of the run.
+#[derive(Debug, Clone)]
+pub(super) struct Epoch {
+    pub(super) epoch: u32,
+    pub(super) kind: ControllerKind,
+    pub(super) origin: Origin,
+    /// Settings a restart keeps: another binary (`asv swap --bin`) and another scenario file
+    /// for its settings (`asv swap --scenario`).
+    pub(super) launch: Launch,
+}
+
+/// How a controller instance was started, so that its replacement is started the same way.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(super) struct Launch {
+    pub(super) bin: Option<PathBuf>,
+    pub(super) scenario: Option<String>,
+}
+
+/// The run's processes and iceoryx2 files; dropping it stops every child and removes the
+/// files, whatever path the supervisor leaves by.
+pub(super) struct RunGuard {
+    pub(super) prefix: String,
+    pub(super) children: Vec<Child>,
+    pub(super) registry: Option<PathBuf>,
+}
+
+impl RunGuard {
+    pub(super) fn new(prefix: &str) -> Self {
+        Self {
+            prefix: prefix.to_string(),
+            children: Vec::new(),
+            registry: None,
+        }
+    }
+
+    pub(super) fn stop_all(&mut self, grace: Duration) {
+        for c in &mut self.children {
+            c.sample_memory();
+        }
+        for c in &mut self.children {
+            c.stop(grace);
+        }
+    }
+
+    /// Peak memory per role, and the supervisor's own.
+    pub(super) fn peak_memory(&self) -> Memory {
+        let mut memory = Memory {
+            supervisor: children::peak_rss_kib(std::process::id() as i32).unwrap_or(0),
+            ..Memory::default()
+        };
+        for c in &self.children {
+            let slot = match c.role {
+                Role::Plant => &mut memory.plant,
+                Role::Controller => &mut memory.controller,
+                Role::Reference => &mut memory.reference,
+            };
+            *slot = (*slot).max(c.max_rss_kib);
+        }
+        memory
+    }
+}
+
+impl Drop for RunGuard {
+    fn drop(&mut self) {
+        self.stop_all(LEAVING_GRACE);
+        if let Some(r) = &self.registry {
+            let _ = std::fs::remove_file(r);
+        }
+        if let Err(e) = asv_ipc::cleanup_dead_nodes(&self.prefix) {
+            tracing::debug!("dead-node cleanup: {e}");
+        }
+        match asv_ipc::remove_prefix_files(&self.prefix) {
+            Ok(n) => tracing::debug!(prefix = %self.prefix, files = n, "removed the run's files"),
+            Err(e) => {
+                tracing::warn!(prefix = %self.prefix, "could not remove the run's files: {e}")
+            }
+        }
+    }
+}
+
+/// The arguments every loop process of the run gets.
+pub(super) fn common_args(opts: &super::RunOptions, prefix: &str) -> Vec<String> {
+    let s = &opts.scenario;
+    let mut common = vec![
+        "--prefix".to_string(),
+        prefix.to_string(),
+        "--scenario".to_string(),
+        s.source.display().to_string(),
+        "--duration".to_string(),
+        format!("{}", s.duration),
+    ];
+    if opts.lockstep {
+        common.push("--lockstep".into());
+    }
+    if opts.no_spin {
+        common.push("--no-spin".into());
+    }
+    match (opts.rt_priority, opts.lockstep) {
+        (Some(_), true) => tracing::warn!(
+            "--rt-priority is ignored in lockstep: processes that spin under SCHED_FIFO starve their peers"
+        ),
+        (Some(p), false) => common.extend(["--rt-priority".into(), p.to_string()]),
+        (None, _) => {}
+    }
+    common
+}
+
+impl Supervisor<'_> {
+    fn args(&self, extra: &[String]) -> Vec<String> {
+        let mut a = self.common.clone();
+        a.extend(extra.iter().cloned());
+        a
+    }
+
+    /// Starts epoch 1, one standby per scheduled swap (the plant knows the switch ticks), the
+    /// plant and the reference, and waits until all are ready.
+    pub(super) fn launch_all(&mut self) -> Result<()> {
+        let opts = self.opts;
+        let fault: Vec<String> = opts
+            .fault
+            .iter()
+            .flat_map(|f| ["--fault".to_string(), f.clone()])
+            .collect();
+        self.spawn_controller(opts.controller, Origin::Initial, &fault, Launch::default())?;
+        let mut plant_args = vec![
+            "--epoch".to_string(),
+            "1".into(),
+            "--kind".into(),
+            opts.controller.name().into(),
+        ];
+        for sw in &opts.scenario.swaps_in_run() {
+            let e = self.spawn_controller(
+                sw.kind,
+                Origin::Swap,
+                &["--activate-at".to_string(), sw.tick.to_string()],
+                Launch::default(),
+            )?;
+            plant_args.extend(["--switch".to_string(), format!("{}={e}", sw.tick)]);
+        }
+        let args = self.args(&plant_args);
+        self.guard
+            .children
+            .push(children::spawn(&opts.bin_dir, Role::Plant, 0, &args)?);
+        self.spawn_reference()?;
+        self.wait_ready()?;
+        self.guard.registry = registry::register(self.prefix, &opts.scenario, opts.controller)
+            .map_err(|e| tracing::warn!("not listed by asv status: {e}"))
+            .ok();
+        Ok(())
+    }
+
+    pub(super) fn spawn_controller(
+        &mut self,
+        kind: ControllerKind,
+        origin: Origin,
+        extra: &[String],
+        launch: Launch,
+    ) -> Result<u32> {
+        let epoch = self.epochs.last().map_or(1, |e| e.epoch + 1);
+        let mut a = vec![
+            "--epoch".to_string(),
+            epoch.to_string(),
+            "--kind".to_string(),
+            kind.name().to_string(),
+        ];
+        a.extend(extra.iter().cloned());
+        let mut args = self.args(&a);
+        if let Some(file) = &launch.scenario {
+            // This controller takes its settings from another file.
+            if let Some(i) = args.iter().position(|a| a == "--scenario") {
+                args[i + 1] = file.clone();
+            }
+        }
+        let child = match &launch.bin {
+            Some(b) => children::spawn_binary(b, Role::Controller, epoch, &args)?,
+            None => children::spawn(&self.opts.bin_dir, Role::Controller, epoch, &args)?,
+        };
+        self.guard.children.push(child);
+        self.epochs.push(Epoch {
+            epoch,
+            kind,
+            origin,
+            launch,
+        });
+        self.alive.controller(epoch, monotonic_ns());
+        // A controller started mid-run learns tick 0's time from the control history: say
+        // START again, so it is among the newest samples however many swaps came before.
+        if let Some(t0) = self.t0 {
+            self.tx_control.send(ControlSample::start(t0))?;
+        }
+        Ok(epoch)
+    }
+
+    pub(super) fn spawn_reference(&mut self) -> Result<()> {
+        let args = self.args(&[]);
+        let child = children::spawn(&self.opts.bin_dir, Role::Reference, 0, &args)?;
+        self.guard.children.push(child);
+        Ok(())
+    }
+
+    /// The kind controller `epoch` runs, if it was started.
+    pub(super) fn kind_of(&self, epoch: u32) -> Option<ControllerKind> {
+        self.epochs
+            .iter()
+            .find(|e| e.epoch == epoch)
+            .map(|e| e.kind)
+    }
+
+    /// Waits until plant, reference and every controller started so far have said "ready".
+    fn wait_ready(&mut self) -> Result<()> {
+        let give_up = monotonic_ns() + READY_TIMEOUT.as_nanos() as u64;
+        loop {
+            self.collect_ready()?;
+            let has = |p: u32, e: u32| self.ready.iter().any(|r| r.process == p && r.epoch == e);
+            if has(ReadySample::PLANT, 0)
+                && has(ReadySample::REFERENCE, 0)
+                && self
+                    .epochs
+                    .iter()
+                    .all(|e| has(ReadySample::CONTROLLER, e.epoch))
+            {
+                return Ok(());
+            }
+            if let Some(f) = self.check_children(0, 1)? {
+                return Err(anyhow!("before tick 0: {f}"));
+            }
+            if termination_requested() {
+                return Err(anyhow!("interrupted before tick 0"));
+            }
+            if monotonic_ns() > give_up {
+                return Err(anyhow!(
+                    "the loop processes did not become ready within {} s",
+                    READY_TIMEOUT.as_secs()
+                ));
+            }
+            let poll_until = monotonic_ns() + READY_POLL.as_nanos() as u64;
+            if let Some(r) = self.rx_ready.recv_until_ns(poll_until)? {
+                note_ready(&mut self.ready, &mut self.alive, r, monotonic_ns());
+            }
+        }
+    }
+
+    /// Reads every ready sample and heartbeat received.
+    pub(super) fn collect_ready(&mut self) -> Result<()> {
+        let ready = &mut self.ready;
+        let alive = &mut self.alive;
+        let now = monotonic_ns();
+        self.rx_ready
+            .drain(&mut |r| note_ready(ready, alive, r, now))?;
+        Ok(())
+    }
+
+    /// Reaps children; restarts a failed controller or reference; a description of the
+    /// failure if the run cannot go on.
+    pub(super) fn check_children(
+        &mut self,
+        tick: u64,
+        active_epoch: u32,
+    ) -> Result<Option<String>> {
+        let mut dead_controller = None;
+        let mut dead_reference = None;
+        for c in &mut self.guard.children {
+            let was_running = c.exit.is_none();
+            let Some(exit) = c.poll() else { continue };
+            if !was_running {
+                continue; // reaped before
+            }
+            match c.role {
+                Role::Plant => {
+                    if exit != Exit::Code(0) {
+                        return Ok(Some(format!("plant (pid {}) ended with {exit}", c.pid)));
+                    }
+                }
+                Role::Reference => {
+                    if exit != Exit::Code(0) {
+                        dead_reference = Some(exit);
+                    }
+                }
+                Role::Controller => {
+                    // Exit code 0: superseded by a newer epoch, or the run is over. A live but
+                    // useless controller is caught by the failsafe count instead.
+                    let newest = self.epochs.iter().map(|e| e.epoch).max().unwrap_or(1);
+                    if exit != Exit::Code(0) && (c.epoch >= active_epoch || c.epoch == newest) {
+                        dead_controller = Some((c.epoch, exit));
+                    }
+                }
+            }
+        }
+        if let Some(exit) = dead_reference {
+            if let Some(f) = self.restart_reference(tick, exit)? {
+                return Ok(Some(f));
+            }
+        }
+        if let Some((epoch, exit)) = dead_controller {
+            if self.pending.as_ref().is_some_and(|p| p.epoch == epoch) {
+                let p = self.pending.take();
+                if let Some(id) = p.and_then(|p| p.request) {
+                    self.reply(
+                        id,
+                        1,
+                        epoch,
+                        0,
+                        &format!("the new controller ended with {exit}"),
+                    )?;
+                    return Ok(None);
+                }
+            }
+            if epoch >= active_epoch {
+                return self.replace_controller(epoch, tick, &format!("ended with {exit}"), false);
+            }
+        }
+        Ok(None)
+    }
+
+    /// A failure at the end of a run that otherwise completed: the plant's exit status.
+    pub(super) fn plant_failure(&self) -> Option<String> {
+        self.guard
+            .children
+            .iter()
+            .filter(|c| c.role == Role::Plant)
+            .find_map(|c| c.exit.filter(|e| *e != Exit::Code(0)))
+            .map(|exit| format!("the plant ended with {exit}"))
+    }
+}
+
+/// A ready sample or heartbeat: who is ready, and a sign of life of a controller epoch.
+fn note_ready(ready: &mut Vec<ReadySample>, alive: &mut Liveness, r: ReadySample, now: u64) {
+    alive.ready(&r, now);
+    if !ready.contains(&r) {
+        ready.push(r);
+    }
+}

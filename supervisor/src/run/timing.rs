@@ -1,0 +1,214 @@
+//! `timing.json`: the latency statistics and incident counts of a run, assembled from what the
+//! recorder tallied, and the short human table `asv run` prints.
+
+use hdrhistogram::Histogram;
+use serde::Serialize;
+
+use super::tally::Tally;
+
+/// Latency percentiles in µs (`timing.json`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct LatencyStats {
+    /// Number of samples.
+    pub samples: u64,
+    /// Median.
+    pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl LatencyStats {
+    /// From a histogram of ns values.
+    pub fn from_ns(h: &Histogram<u64>) -> Self {
+        if h.is_empty() {
+            return Self::default();
+        }
+        let us = |q: f64| h.value_at_quantile(q) as f64 / 1_000.0;
+        Self {
+            samples: h.len(),
+            p50: us(0.5),
+            p90: us(0.9),
+            p99: us(0.99),
+            p999: us(0.999),
+            max: h.max() as f64 / 1_000.0,
+        }
+    }
+}
+
+/// A controller swap (`timing.json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SwapRecord {
+    /// First tick of the new controller.
+    pub tick: u64,
+    /// Old controller, e.g. `pid#1`.
+    pub from: String,
+    /// New controller, e.g. `fuzzy-pid#2`.
+    pub to: String,
+    /// `max_i |τ_k − τ_{k−1}|` at the swap tick.
+    pub command_jump: f64,
+}
+
+/// A process restart (`timing.json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RestartRecord {
+    /// Tick at which the failure was detected.
+    pub tick: u64,
+    /// `plant`, `controller` or `reference`.
+    pub process: String,
+    /// What happened.
+    pub reason: String,
+}
+
+/// Where the loop latency goes, medians in µs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct Breakdown {
+    /// Plant publishes `state_k` → controller holds `state_k` and `ref_k`.
+    pub state_to_controller: LatencyStats,
+    /// Controller holds its inputs → publishes `cmd_k`.
+    pub controller_compute: LatencyStats,
+    /// Controller publishes `cmd_k` → plant holds it.
+    pub command_to_plant: LatencyStats,
+}
+
+/// Peak resident set size per process, KiB.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct Memory {
+    /// `asv-plant`.
+    pub plant: u64,
+    /// `asv-controller` (largest of its instances).
+    pub controller: u64,
+    /// `asv-reference`.
+    pub reference: u64,
+    /// The supervisor itself.
+    pub supervisor: u64,
+}
+
+/// `timing.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Timing {
+    /// `realtime` or `lockstep`.
+    pub mode: &'static str,
+    /// False when the run ended early (interrupted or failed).
+    pub complete: bool,
+    /// Ticks recorded.
+    pub ticks: u64,
+    /// Ticks at which the plant applied the failsafe because `cmd_k` was late.
+    pub deadline_misses: u64,
+    /// Samples the recorder did not receive (gaps in `k`).
+    pub lost_samples: u64,
+    /// Commands the plant refused (non-finite or out of range).
+    pub rejected_commands: u64,
+    /// Ticks the plant skipped under the failsafe because it was behind its schedule
+    /// (stopped, or starved of CPU), told apart from the controller's deadline misses.
+    pub skipped_ticks: u64,
+    /// The skipped ticks as inclusive ranges `[first, last]`.
+    pub skipped_ranges: Vec<[u64; 2]>,
+    /// How late the plant woke for tick `k` after `t₀ + k·period` (realtime only).
+    pub wake_lateness_us: LatencyStats,
+    /// Plant publishes `state_k` → plant holds `cmd_k`.
+    pub loop_latency_us: LatencyStats,
+    /// Controller swaps.
+    pub swaps: Vec<SwapRecord>,
+    /// Process restarts.
+    pub restarts: Vec<RestartRecord>,
+    /// Where the loop latency goes.
+    pub breakdown_us: Breakdown,
+    /// Peak memory per process.
+    pub memory_kib: Memory,
+    /// Wall-clock time from tick 0 to the last recorded tick, s.
+    pub wall_time_s: f64,
+    /// Ticks per second of wall-clock time.
+    pub ticks_per_second: f64,
+    /// SCHED_FIFO priority asked for.
+    pub rt_priority: Option<i32>,
+}
+
+/// What `timing.json` says beyond the recorded ticks: how the run went as a whole.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct RunSummary<'a> {
+    /// Lockstep rather than realtime.
+    pub(super) lockstep: bool,
+    /// The run went to its last tick.
+    pub(super) complete: bool,
+    /// Tick 0's absolute time and the end of the run (CLOCK_MONOTONIC ns).
+    pub(super) t0: u64,
+    pub(super) t_end: u64,
+    pub(super) restarts: &'a [RestartRecord],
+    pub(super) memory: Memory,
+    pub(super) rt_priority: Option<i32>,
+}
+
+/// `timing.json` from the tally of the written ticks and the run's summary.
+pub(super) fn assemble(tally: &Tally, run: &RunSummary<'_>) -> Timing {
+    let wall = run.t_end.saturating_sub(run.t0) as f64 / 1e9;
+    Timing {
+        mode: if run.lockstep { "lockstep" } else { "realtime" },
+        complete: run.complete,
+        ticks: tally.rows,
+        deadline_misses: tally.misses,
+        lost_samples: tally.lost,
+        rejected_commands: tally.rejected,
+        skipped_ticks: tally.skipped,
+        skipped_ranges: tally.skipped_ranges.clone(),
+        wake_lateness_us: LatencyStats::from_ns(&tally.wake),
+        loop_latency_us: LatencyStats::from_ns(&tally.lat),
+        swaps: tally.swaps.clone(),
+        restarts: run.restarts.to_vec(),
+        breakdown_us: Breakdown {
+            state_to_controller: LatencyStats::from_ns(&tally.s2c),
+            controller_compute: LatencyStats::from_ns(&tally.comp),
+            command_to_plant: LatencyStats::from_ns(&tally.c2p),
+        },
+        memory_kib: run.memory,
+        wall_time_s: wall,
+        ticks_per_second: if wall > 0.0 {
+            tally.rows as f64 / wall
+        } else {
+            0.0
+        },
+        rt_priority: run.rt_priority,
+    }
+}
+
+/// A short human summary of the timing.
+pub fn timing_table(t: &Timing) -> String {
+    let row = |name: &str, l: &LatencyStats| {
+        format!(
+            "{name:<22}{:>9}{:>9.1}{:>9.1}{:>9.1}{:>9.1}{:>10.1}\n",
+            l.samples, l.p50, l.p90, l.p99, l.p999, l.max
+        )
+    };
+    let mut s = format!(
+        "{} run: {} ticks in {:.2} s ({:.0} ticks/s), deadline misses {}, skipped ticks {}, lost samples {}, rejected commands {}\n",
+        t.mode, t.ticks, t.wall_time_s, t.ticks_per_second, t.deadline_misses, t.skipped_ticks, t.lost_samples, t.rejected_commands
+    );
+    s.push_str(&format!(
+        "{:<22}{:>9}{:>9}{:>9}{:>9}{:>9}{:>10}\n",
+        "latency [µs]", "samples", "p50", "p90", "p99", "p99.9", "max"
+    ));
+    if t.wake_lateness_us.samples > 0 {
+        s.push_str(&row("wake-up lateness", &t.wake_lateness_us));
+    }
+    s.push_str(&row("loop (state→cmd)", &t.loop_latency_us));
+    s.push_str(&row(
+        "  state→controller",
+        &t.breakdown_us.state_to_controller,
+    ));
+    s.push_str(&row(
+        "  controller compute",
+        &t.breakdown_us.controller_compute,
+    ));
+    s.push_str(&row("  command→plant", &t.breakdown_us.command_to_plant));
+    let m = &t.memory_kib;
+    s.push_str(&format!(
+        "peak RSS [KiB]: plant {}, controller {}, reference {}, supervisor {}\n",
+        m.plant, m.controller, m.reference, m.supervisor
+    ));
+    s
+}
