@@ -266,6 +266,7 @@ impl Inputs {
 
 #[cfg(test)]
 mod tests {
+    use super::super::tally::MAX_SKIPPED_RANGES;
     use super::*;
     use crate::scenario::Scenario;
     use std::path::Path;
@@ -281,31 +282,55 @@ mod tests {
     /// Feeds every sample of ticks `ks` as the loop processes publish them.
     fn feed(rec: &mut Recorder, ks: std::ops::Range<u64>) {
         for k in ks {
-            let f = k as f64;
-            rec.state(StateSample {
-                k,
-                eta: [f, 0.0, 0.0],
-                ..StateSample::default()
-            });
-            rec.reference(ReferenceSample {
-                k,
-                eta_ref: [f + 1.0, 0.0, 0.0],
-                ..ReferenceSample::default()
-            });
+            feed_tick(rec, k, AppliedSample::STATUS_APPLIED, true);
+        }
+    }
+
+    /// Feeds tick `k` with its applied `status`, and its command if `command`.
+    fn feed_tick(rec: &mut Recorder, k: u64, status: u32, command: bool) {
+        let f = k as f64;
+        rec.state(StateSample {
+            k,
+            eta: [f, 0.0, 0.0],
+            ..StateSample::default()
+        });
+        rec.reference(ReferenceSample {
+            k,
+            eta_ref: [f + 1.0, 0.0, 0.0],
+            ..ReferenceSample::default()
+        });
+        if command {
             rec.command(CommandSample {
                 k,
                 epoch: 1,
                 gains: [f; 9],
                 ..CommandSample::default()
             });
-            rec.applied(AppliedSample {
-                k,
-                epoch: 1,
-                status: AppliedSample::STATUS_APPLIED,
-                tau: [f, 0.0, 0.0],
-                ..AppliedSample::default()
-            });
         }
+        rec.applied(AppliedSample {
+            k,
+            epoch: 1,
+            status,
+            tau: [f, 0.0, 0.0],
+            ..AppliedSample::default()
+        });
+    }
+
+    /// Writes every tick below `upto`; the ticks of the rows written.
+    fn write(rec: &mut Recorder, s: &Scenario, upto: u64) -> Vec<u64> {
+        let ctx = RecordContext {
+            scenario: s,
+            epochs: &[],
+            lockstep: true,
+            t0: 0,
+        };
+        let mut rows = Vec::new();
+        rec.write_until(upto, &ctx, &mut |r: &TickRecord| {
+            rows.push(r.k);
+            Ok(())
+        })
+        .expect("sink accepts");
+        rows
     }
 
     #[test]
@@ -370,5 +395,61 @@ mod tests {
         feed(&mut rec, 5..6); // too late: its tick is written
         assert!(rec.slot(5).is_none());
         assert_eq!(rows, 10);
+    }
+
+    #[test]
+    fn gaps_in_k_are_counted_as_lost_samples_and_the_rest_written_in_order() {
+        let s = scenario(20.0);
+        let mut rec = Recorder::new(s.ticks(), ControllerKind::Pid);
+        feed(&mut rec, 0..10);
+        feed(&mut rec, 15..20); // 10..15 never arrive
+        feed(&mut rec, 21..25); // nor 20
+        let rows = write(&mut rec, &s, 25);
+        // State, reference and applied command of each of the six missing ticks.
+        assert_eq!(rec.tally.lost, 6 * 3);
+        assert_eq!(rec.tally.rows, 19);
+        let want: Vec<u64> = (0..10).chain(15..20).chain(21..25).collect();
+        assert_eq!(rows, want);
+    }
+
+    #[test]
+    fn an_applied_tick_without_its_command_is_written_and_the_command_counted_lost() {
+        let s = scenario(20.0);
+        let mut rec = Recorder::new(s.ticks(), ControllerKind::Pid);
+        feed(&mut rec, 0..3);
+        feed_tick(&mut rec, 3, AppliedSample::STATUS_APPLIED, false);
+        feed(&mut rec, 4..6);
+        assert_eq!(write(&mut rec, &s, 6), (0..6).collect::<Vec<_>>());
+        assert_eq!(rec.tally.lost, 1);
+    }
+
+    #[test]
+    fn skipped_ranges_are_capped_and_the_skipped_count_stays_exact() {
+        let extra = 10;
+        let ticks = 2 * (MAX_SKIPPED_RANGES as u64 + extra);
+        let s = scenario(ticks as f64 * 0.01 + 1.0);
+        let mut rec = Recorder::new(s.ticks(), ControllerKind::Pid);
+        // Three skipped ticks in a row are one range; after that every other tick is skipped.
+        for k in 0..3 {
+            feed_tick(&mut rec, k, AppliedSample::STATUS_SKIPPED, false);
+        }
+        for k in 3..ticks {
+            let status = if k % 2 == 0 {
+                AppliedSample::STATUS_SKIPPED
+            } else {
+                AppliedSample::STATUS_APPLIED
+            };
+            feed_tick(&mut rec, k, status, status == AppliedSample::STATUS_APPLIED);
+        }
+        let rows = write(&mut rec, &s, ticks);
+        assert_eq!(rows.len() as u64, ticks, "a skipped tick is still a row");
+        assert_eq!(rec.tally.lost, 0);
+        assert_eq!(rec.tally.skipped, 3 + (ticks - 4) / 2);
+        let ranges = &rec.tally.skipped_ranges;
+        assert_eq!(ranges.len(), MAX_SKIPPED_RANGES);
+        assert_eq!(ranges[0], [0, 2]);
+        assert_eq!(ranges[1], [4, 4]);
+        let last = 2 * MAX_SKIPPED_RANGES as u64;
+        assert_eq!(ranges[MAX_SKIPPED_RANGES - 1], [last, last]);
     }
 }

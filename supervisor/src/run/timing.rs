@@ -212,3 +212,135 @@ pub fn timing_table(t: &Timing) -> String {
     ));
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use asv_controller::ControllerKind;
+
+    const S: u64 = 1_000_000_000;
+
+    /// 1, 2, …, 1000 ns: below 2048 the histogram is exact, so every percentile is known.
+    fn one_to_a_thousand_ns() -> Histogram<u64> {
+        let mut h = Histogram::<u64>::new(3).expect("3 significant digits is valid");
+        for v in 1..=1000 {
+            h.record(v).expect("in range");
+        }
+        h
+    }
+
+    fn summary(restarts: &[RestartRecord]) -> RunSummary<'_> {
+        RunSummary {
+            lockstep: false,
+            complete: false,
+            t0: 5 * S,
+            t_end: 7 * S,
+            restarts,
+            memory: Memory {
+                plant: 1,
+                controller: 2,
+                reference: 3,
+                supervisor: 4,
+            },
+            rt_priority: Some(30),
+        }
+    }
+
+    #[test]
+    fn percentiles_come_from_the_samples_in_microseconds() {
+        let l = LatencyStats::from_ns(&one_to_a_thousand_ns());
+        assert_eq!(
+            l,
+            LatencyStats {
+                samples: 1000,
+                p50: 0.5,
+                p90: 0.9,
+                p99: 0.99,
+                p999: 0.999,
+                max: 1.0,
+            }
+        );
+        let empty = Histogram::<u64>::new(3).expect("3 significant digits is valid");
+        assert_eq!(LatencyStats::from_ns(&empty), LatencyStats::default());
+    }
+
+    #[test]
+    fn counts_restarts_and_memory_are_carried_through() {
+        let mut tally = Tally::new(ControllerKind::Pid);
+        tally.rows = 400;
+        tally.misses = 3;
+        tally.lost = 7;
+        tally.rejected = 2;
+        tally.skipped = 5;
+        tally.skipped_ranges = vec![[10, 12], [20, 21]];
+        tally.lat = one_to_a_thousand_ns();
+        tally.swaps.push(SwapRecord {
+            tick: 100,
+            from: "pid#1".into(),
+            to: "fuzzy-pid#2".into(),
+            command_jump: 0.25,
+        });
+        let restarts = [RestartRecord {
+            tick: 50,
+            process: "reference".into(),
+            reason: "ended with exit code 3".into(),
+        }];
+        let t = assemble(&tally, &summary(&restarts));
+        assert_eq!(t.mode, "realtime");
+        assert!(!t.complete);
+        assert_eq!(
+            (t.ticks, t.deadline_misses, t.lost_samples),
+            (400, 3, 7),
+            "rows, misses, lost"
+        );
+        assert_eq!((t.rejected_commands, t.skipped_ticks), (2, 5));
+        assert_eq!(t.skipped_ranges, vec![[10, 12], [20, 21]]);
+        assert_eq!(t.loop_latency_us.samples, 1000);
+        assert_eq!(t.wake_lateness_us, LatencyStats::default());
+        assert_eq!(t.swaps, tally.swaps);
+        assert_eq!(t.restarts, restarts.to_vec());
+        assert_eq!(t.memory_kib.controller, 2);
+        assert_eq!((t.wall_time_s, t.ticks_per_second), (2.0, 200.0));
+        assert_eq!(t.rt_priority, Some(30));
+    }
+
+    #[test]
+    fn a_run_that_ended_at_tick_zero_has_no_rate() {
+        let tally = Tally::new(ControllerKind::Pid);
+        let run = RunSummary {
+            lockstep: true,
+            complete: true,
+            t_end: 5 * S,
+            ..summary(&[])
+        };
+        let t = assemble(&tally, &run);
+        assert_eq!((t.mode, t.complete), ("lockstep", true));
+        assert_eq!((t.wall_time_s, t.ticks_per_second), (0.0, 0.0));
+    }
+
+    #[test]
+    fn the_table_lists_every_latency_and_the_memory() {
+        let mut tally = Tally::new(ControllerKind::Pid);
+        tally.rows = 1000;
+        tally.misses = 1;
+        tally.wake = one_to_a_thousand_ns();
+        tally.lat = one_to_a_thousand_ns();
+        let t = assemble(&tally, &summary(&[]));
+        let want = "\
+realtime run: 1000 ticks in 2.00 s (500 ticks/s), deadline misses 1, skipped ticks 0, lost samples 0, rejected commands 0
+latency [µs]            samples      p50      p90      p99    p99.9       max
+wake-up lateness           1000      0.5      0.9      1.0      1.0       1.0
+loop (state→cmd)           1000      0.5      0.9      1.0      1.0       1.0
+  state→controller            0      0.0      0.0      0.0      0.0       0.0
+  controller compute          0      0.0      0.0      0.0      0.0       0.0
+  command→plant               0      0.0      0.0      0.0      0.0       0.0
+peak RSS [KiB]: plant 1, controller 2, reference 3, supervisor 4
+";
+        assert_eq!(timing_table(&t), want);
+        // Without wake-up samples (lockstep) there is no wake-up row.
+        tally.wake = Histogram::<u64>::new(3).expect("3 significant digits is valid");
+        let lockstep = timing_table(&assemble(&tally, &summary(&[])));
+        assert!(!lockstep.contains("wake-up lateness"), "{lockstep}");
+        assert_eq!(lockstep.lines().count(), 7);
+    }
+}
