@@ -203,3 +203,79 @@ impl Health {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    fn applied(k: u64, status: u32) -> AppliedSample {
+        AppliedSample {
+            k,
+            epoch: 1,
+            status,
+            ..AppliedSample::default()
+        }
+    }
+
+    /// Controller epoch 1 last heard of at 0; the plant at `plant_at`.
+    fn alive(plant_at: u64) -> Liveness {
+        let mut alive = Liveness::default();
+        alive.controller(1, 0);
+        alive.plant(plant_at);
+        alive
+    }
+
+    #[test]
+    fn a_silent_controller_is_hung_only_while_a_running_plant_asks() {
+        let mut h = Health::new(None, 1.0);
+        let now = 1500 * MS;
+        // Nobody asks: no state waits for its command, no deadline miss.
+        assert_eq!(h.failing(&alive(now), now), None);
+        h.state(&StateSample {
+            k: 0,
+            ..StateSample::default()
+        });
+        assert_eq!(
+            h.failing(&alive(now), now).as_deref(),
+            Some("no command and no heartbeat for 1500 ms (hung; realtime.hang_timeout 1 s)")
+        );
+        // A plant silent for half the timeout is stopped, not waiting for the controller.
+        assert_eq!(h.failing(&alive(now - 500 * MS), now), None);
+        // Within the timeout it is merely late.
+        assert_eq!(h.failing(&alive(900 * MS), 900 * MS), None);
+    }
+
+    #[test]
+    fn rejected_commands_in_a_row_fail_it_and_an_applied_one_clears_the_count() {
+        let mut h = Health::new(None, 1.0);
+        let alive = alive(0);
+        for k in 0..REJECTED_TICKS_BEFORE_RESTART - 1 {
+            h.applied(&applied(k, AppliedSample::STATUS_FAILSAFE_REJECTED));
+        }
+        assert_eq!(h.failing(&alive, 0), None);
+        h.applied(&applied(4, AppliedSample::STATUS_APPLIED));
+        for k in 5..5 + REJECTED_TICKS_BEFORE_RESTART {
+            h.applied(&applied(k, AppliedSample::STATUS_FAILSAFE_REJECTED));
+        }
+        assert_eq!(
+            h.failing(&alive, 0).as_deref(),
+            Some("5 commands in a row rejected (non-finite or out of range)")
+        );
+        h.replaced();
+        assert_eq!(h.failing(&alive, 0), None);
+    }
+
+    #[test]
+    fn skipped_ticks_are_reported_once_as_one_stretch() {
+        let mut h = Health::new(None, 1.0);
+        for k in [7, 8, 9, 12] {
+            h.applied(&applied(k, AppliedSample::STATUS_SKIPPED));
+        }
+        h.applied(&applied(13, AppliedSample::STATUS_FAILSAFE_DEADLINE_MISS));
+        assert_eq!(h.take_skipped(), Some((7, 12, 4)));
+        assert_eq!(h.take_skipped(), None);
+        assert_eq!(h.misses(), 1);
+    }
+}
