@@ -9,7 +9,6 @@ pub mod output;
 pub mod record;
 pub mod registry;
 pub mod report;
-pub mod restart;
 pub mod run;
 pub mod sim;
 pub mod swap;
