@@ -14,7 +14,7 @@ use support::{asv, read_log, repo, repo_file};
 /// A regression that blocks or reads forever must fail the test, not hang it: `asv` with a
 /// time-out, killed when it passes.
 fn asv_within(args: &[&str], limit: Duration) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_asv"))
+    let mut child = support::asv_command()
         .args(args)
         .current_dir(repo())
         .env_remove("RUST_LOG")

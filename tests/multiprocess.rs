@@ -33,7 +33,7 @@ fn simulate(scenario: &str, controller: &str, duration: Option<&str>) -> tempfil
 }
 
 fn run_command(scenario: &str, controller: &str, out: &Path, extra: &[&str]) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_asv"));
+    let mut c = support::asv_command();
     c.args(["run", scenario, "--controller", controller, "-q", "--out"])
         .arg(out)
         .args(extra)

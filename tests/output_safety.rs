@@ -145,7 +145,7 @@ fn what_a_run_creates_is_private() {
         assert_eq!(mode(&out.join(f)), 0o600, "{f}");
     }
     // The default folder under runs/, from another working directory.
-    let o = Command::new(env!("CARGO_BIN_EXE_asv"))
+    let o = support::asv_command()
         .args(["simulate", "-q", "--duration", "1"])
         .arg(repo_file("config/circular.toml"))
         .current_dir(tmp.path())
@@ -180,7 +180,7 @@ fn sigint_before_tick_0_leaves_no_folder_and_exits_130() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let bin = never_ready_bin_dir(tmp.path());
     let out = tmp.path().join("run");
-    let child = Command::new(env!("CARGO_BIN_EXE_asv"))
+    let child = support::asv_command()
         .args(["run", "config/circular.toml", "-q", "--lockstep", "--out"])
         .arg(&out)
         .arg("--bin-dir")
@@ -240,7 +240,7 @@ fn with_file_size_limit(cmd: &mut Command, bytes: u64) -> &mut Command {
 fn a_full_disk_is_exit_1_and_leaves_no_complete_log() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let out = tmp.path().join("run");
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_asv"));
+    let mut cmd = support::asv_command();
     cmd.args(["simulate", "config/circular.toml", "-q", "--out"])
         .arg(&out)
         .current_dir(repo())
@@ -291,7 +291,7 @@ fn wait_peak_rss_kib(child: std::process::Child) -> (i32, i64) {
 fn a_long_simulation_streams_its_log_in_bounded_memory() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let out = tmp.path().join("run");
-    let child = Command::new(env!("CARGO_BIN_EXE_asv"))
+    let child = support::asv_command()
         .args([
             "simulate",
             "config/circular.toml",

@@ -30,7 +30,7 @@ fn runtime_dir() -> tempfile::TempDir {
 
 /// `asv ARGS` with its registry under `runtime`.
 fn asv_in(runtime: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_asv"))
+    support::asv_command()
         .args(args)
         .current_dir(repo())
         .env("XDG_RUNTIME_DIR", runtime)
@@ -158,7 +158,7 @@ fn a_runtime_dir_that_is_not_a_real_folder_of_ours_is_not_used() {
     let target = rt.path().join("target");
     std::fs::create_dir(&target).expect("mkdir");
     std::os::unix::fs::symlink(&target, &link).expect("symlink");
-    let o = Command::new(env!("CARGO_BIN_EXE_asv"))
+    let o = support::asv_command()
         .arg("status")
         .env("XDG_RUNTIME_DIR", &link)
         .env("TMPDIR", tmp.path())
@@ -255,7 +255,7 @@ fn raw_swap(prefix: &str, bin: &str) -> String {
     let requests = session.sender::<SwapRequest>().expect("requests");
     let mut req = SwapRequest {
         id: 0x5eed ^ asv_ipc::monotonic_ns(),
-        kind: asv::wire::kind_to_wire(asv_controller::ControllerKind::FuzzyPid),
+        kind: asv::swap::kind_to_wire(asv_controller::ControllerKind::FuzzyPid),
         ..SwapRequest::default()
     };
     req.bin[..bin.len()].copy_from_slice(bin.as_bytes());
@@ -403,7 +403,7 @@ fn every_file_of_a_run_is_private_and_another_user_runs_beside_it() {
         assert_eq!(unsafe { libc::chown(c.as_ptr(), OTHER_UID, OTHER_UID) }, 0);
         let o = {
             use std::os::unix::process::CommandExt;
-            Command::new(env!("CARGO_BIN_EXE_asv"))
+            support::asv_command()
                 .args([
                     "run",
                     "config/circular.toml",

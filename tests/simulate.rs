@@ -169,7 +169,7 @@ fn runs_are_byte_for_byte_reproducible() {
 #[test]
 fn default_output_folder_is_created_under_runs() {
     let work = tempfile::tempdir().expect("temp dir");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_asv"))
+    let o = support::asv_command()
         .args([
             "simulate",
             repo_file("config/circular.toml").to_str().expect("utf-8"),

@@ -95,6 +95,7 @@ fn every_sample_type_round_trips() {
         CommandSample {
             k: 9,
             epoch: 2,
+            _pad: 0,
             name: asv_ipc::samples::ControllerName::new("fuzzy-pid").expect("a valid name"),
             tau: [1.5, -1.5, 0.1],
             gains: [1., 2., 3., 4., 5., 6., 7., 8., 9.],

@@ -103,7 +103,7 @@ pub fn check_scenario(path: &Path) -> Result<(), String> {
 }
 
 /// `SwapRequest::kind` for a controller kind (0 is reserved for "none").
-fn kind_to_wire(kind: ControllerKind) -> u32 {
+pub fn kind_to_wire(kind: ControllerKind) -> u32 {
     match kind {
         ControllerKind::Pid => 1,
         ControllerKind::FuzzyPid => 2,
@@ -111,7 +111,7 @@ fn kind_to_wire(kind: ControllerKind) -> u32 {
 }
 
 /// The kind of a request back; `None` for a value no client of ours sends.
-fn kind_from_wire(kind: u32) -> Option<ControllerKind> {
+pub fn kind_from_wire(kind: u32) -> Option<ControllerKind> {
     match kind {
         1 => Some(ControllerKind::Pid),
         2 => Some(ControllerKind::FuzzyPid),

@@ -18,9 +18,52 @@ pub fn repo_file(rel: &str) -> PathBuf {
     repo().join(rel)
 }
 
+/// The process binaries `asv run` starts (`asv-plant`, `asv-controller`, `asv-reference`) and
+/// the example controller, built once per test binary beside `asv`: they are other packages'
+/// binaries, which Cargo builds for its own package's tests only. The controller is built with
+/// its `fault-injection` feature, which the fault tests use.
+pub fn process_binaries() -> &'static Path {
+    static BUILT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    BUILT.get_or_init(|| {
+        let asv = Path::new(env!("CARGO_BIN_EXE_asv"));
+        let dir = asv.parent().expect("asv sits in a profile folder");
+        // target/<profile>/asv: `debug` is Cargo's dev profile.
+        let profile = match dir.file_name().and_then(|n| n.to_str()) {
+            Some("debug") | None => "dev".to_string(),
+            Some(other) => other.to_string(),
+        };
+        let target_dir = dir
+            .parent()
+            .expect("a profile folder sits in the target folder");
+        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+        let status = Command::new(cargo)
+            .current_dir(repo())
+            .args(["build", "--quiet", "--profile", &profile])
+            .args(["-p", "asv-plant-node", "-p", "asv-reference-node"])
+            .args(["-p", "asv-controller-node", "--features"])
+            .arg("asv-controller-node/fault-injection")
+            .args(PROCESS_PACKAGES_EXTRA)
+            .arg("--target-dir")
+            .arg(target_dir)
+            .status()
+            .expect("cargo starts");
+        assert!(status.success(), "building the process binaries failed");
+        dir.to_path_buf()
+    })
+}
+
+/// Further packages whose binaries the tests start.
+const PROCESS_PACKAGES_EXTRA: &[&str] = &[];
+
+/// `asv`, with the process binaries it starts built beside it.
+pub fn asv_command() -> Command {
+    process_binaries();
+    Command::new(env!("CARGO_BIN_EXE_asv"))
+}
+
 /// Runs the `asv` binary with `args` from the repository root.
 pub fn asv(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_asv"))
+    asv_command()
         .args(args)
         .current_dir(repo())
         .env_remove("RUST_LOG")
@@ -160,7 +203,7 @@ impl Drop for KillOnDrop {
 
 /// `asv run …` (quiet) from the repository root, stdin closed, stderr captured.
 pub fn asv_run(args: &[&str]) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_asv"));
+    let mut c = asv_command();
     c.arg("run")
         .args(args)
         .arg("-q")
