@@ -5,7 +5,7 @@
 mod support;
 
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Output, Stdio};
 use std::time::{Duration, Instant};
 
 use asv::scenario::{Scenario, MAX_FILE_BYTES, MAX_SCHEDULED_SWAPS, MAX_TICKS_PER_RUN};
