@@ -127,6 +127,10 @@ pub(super) struct ScenarioFile {
     pub(super) realtime: RealtimeFile,
     #[serde(default)]
     pub(super) swap: Vec<SwapFile>,
+    /// `[external.<controller>]`: settings of controllers this crate does not know (a user's
+    /// law reads its own table with [`super::Scenario::external`]).
+    #[serde(default)]
+    pub(super) external: toml::Table,
 }
 
 /// `[reference]` as [`untag`] rewrites it: serde reads the library's `kind`-tagged form only

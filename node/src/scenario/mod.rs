@@ -125,6 +125,8 @@ pub struct Scenario {
     /// The swaps as asked for, in the order given, to name one that a change rules out.
     requested: Vec<SwapOrigin>,
     model: VesselModel,
+    /// The `[external]` tables, for the controllers that read them.
+    external: toml::Table,
 }
 
 impl Scenario {
@@ -411,6 +413,35 @@ impl Scenario {
             swaps,
             requested,
             model,
+            external: f.external,
+        })
+    }
+
+    /// The settings table `[external.<name>]` of a controller this crate does not know,
+    /// read as `T`: a user's law keeps its gains in the run's scenario file, refused like
+    /// every other key (`file: external.<name>.<key>: reason`). A missing table is refused.
+    pub fn external<T: serde::de::DeserializeOwned>(&self, name: &str) -> Result<T, ScenarioError> {
+        let table_key = format!("external.{name}");
+        let err = |key: String, reason: String| ScenarioError {
+            file: self.source.clone(),
+            key,
+            reason,
+        };
+        let Some(table) = self.external.get(name) else {
+            return Err(err(
+                table_key,
+                format!("missing table; the {name} controller reads its settings from it"),
+            ));
+        };
+        let tree = table.clone();
+        serde_path_to_error::deserialize(tree.clone()).map_err(|e| {
+            let (key, reason) = plain_error(&tree, e.path(), e.inner().message());
+            let key = if key == "(top level)" {
+                table_key.clone()
+            } else {
+                format!("{table_key}.{key}")
+            };
+            err(key, reason)
         })
     }
 
@@ -628,3 +659,6 @@ fn check_ticks(duration: f64, dt: f64) -> Result<(), String> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests;
