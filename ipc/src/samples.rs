@@ -338,6 +338,10 @@ pub struct ReadySample {
     pub epoch: u32,
     /// OS process id, so the supervisor can match it to the child it spawned.
     pub pid: u32,
+    /// A controller's law, as it names itself in its commands (empty for plant and
+    /// reference): the supervisor knows an external controller's name before its first
+    /// command.
+    pub name: ControllerName,
 }
 
 impl ReadySample {
@@ -416,7 +420,7 @@ mod tests {
         );
         assert_eq!(
             (size_of::<ReadySample>(), align_of::<ReadySample>()),
-            (12, 4)
+            (44, 4)
         );
         assert_eq!(size_of::<SwapRequest>(), 24 + 2 * SWAP_TEXT_LEN);
         assert_eq!(size_of::<SwapReply>(), 152);

@@ -139,6 +139,7 @@ fn every_sample_type_round_trips() {
             process: ReadySample::CONTROLLER,
             epoch: 3,
             pid: std::process::id(),
+            name: asv_ipc::samples::ControllerName::new("pid").expect("a valid name"),
         },
     );
 }
@@ -581,6 +582,7 @@ fn custom_specs_work_for_other_payloads() {
         process: 9,
         epoch: 0,
         pid: 1,
+        ..Default::default()
     })
     .expect("send");
     assert_eq!(

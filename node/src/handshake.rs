@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Result};
-use asv_ipc::samples::{ControlSample, ReadySample};
+use asv_ipc::samples::{ControlSample, ControllerName, ReadySample};
 use asv_ipc::{Receiver, ReceiverOptions, Sender, Session};
 
 /// The ports every loop process has for the handshake.
@@ -17,8 +17,9 @@ pub struct Handshake {
 }
 
 impl Handshake {
-    /// Opens the ports; `process` and `epoch` say who we are.
-    pub fn open(session: &Session, process: u32, epoch: u32) -> Result<Self> {
+    /// Opens the ports; `process`, `epoch` and (for a controller) its law's `name` say who
+    /// we are.
+    pub fn open(session: &Session, process: u32, epoch: u32, name: ControllerName) -> Result<Self> {
         let ready = session.sender::<ReadySample>()?;
         let control = session.receiver_on::<ControlSample>(
             &asv_ipc::spec::CONTROL,
@@ -34,6 +35,7 @@ impl Handshake {
                 process,
                 epoch,
                 pid: std::process::id(),
+                name,
             },
         })
     }

@@ -77,7 +77,7 @@ fn run(args: &Args) -> Result<()> {
         states: session.sender::<StateSample>()?,
         applied: session.sender::<AppliedSample>()?,
         commands: session.receiver::<CommandSample>()?,
-        hs: Handshake::open(&session, ReadySample::PLANT, 0)?,
+        hs: Handshake::open(&session, ReadySample::PLANT, 0, Default::default())?,
     };
     apply_rt_priority(args.node.rt_priority, "plant");
 

@@ -39,7 +39,7 @@ fn run(args: &Args) -> Result<()> {
     let session = Session::open(&args.node.prefix, "reference")?;
     let out = session.sender::<ReferenceSample>()?;
     let progress = session.poller::<StateSample>(asv_ipc::RECORDER_BUFFER)?;
-    let hs = Handshake::open(&session, ReadySample::REFERENCE, 0)?;
+    let hs = Handshake::open(&session, ReadySample::REFERENCE, 0, Default::default())?;
     apply_rt_priority(args.node.rt_priority, "reference");
     let reference = scenario.reference();
     let ticks = scenario.ticks();

@@ -262,7 +262,8 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
     // starve everyone else on a 2-core machine.
     let run_opts = |scenario: Scenario, lockstep: bool, no_spin: bool| RunOptions {
         scenario,
-        controller: ControllerKind::Pid,
+        controller: Some(ControllerKind::Pid),
+        controller_bin: None,
         lockstep,
         rt_priority: if lockstep { None } else { opts.rt_priority },
         bin_dir: opts.bin_dir.clone(),

@@ -14,7 +14,6 @@ use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use asv_controller::ControllerKind;
 use serde::{Deserialize, Serialize};
 
 use crate::scenario::Scenario;
@@ -146,11 +145,11 @@ pub fn dir() -> Result<PathBuf, RegistryError> {
 pub fn register(
     run: &str,
     scenario: &Scenario,
-    kind: ControllerKind,
+    controller: &str,
 ) -> Result<PathBuf, RegistryError> {
     let d = dir()?;
     let entry = d.join(format!("{run}.json"));
-    let info = SessionInfo::for_this_process(run, &scenario.name, &format!("{kind}#1"))
+    let info = SessionInfo::for_this_process(run, &scenario.name, &format!("{controller}#1"))
         .ok_or_else(|| RegistryError::Entry {
             path: entry,
             reason: "cannot read this process's /proc entry".into(),

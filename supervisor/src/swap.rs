@@ -72,6 +72,17 @@ pub fn not_executable(path: &Path) -> Option<String> {
     None
 }
 
+/// `path` as a controller binary to start: absolute (the supervisor starts it from anywhere)
+/// and executable; otherwise bad input naming `flag`.
+pub fn controller_bin(path: &Path, flag: &str) -> Result<PathBuf, BadInput> {
+    let abs = std::fs::canonicalize(path)
+        .map_err(|e| BadInput(format!("{flag} {}: {e}", path.display())))?;
+    match not_executable(&abs) {
+        Some(why) => Err(BadInput(format!("{flag} {}: {why}", path.display()))),
+        None => Ok(abs),
+    }
+}
+
 /// Largest scenario file a swap may name (real ones are a few KiB).
 pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
 
@@ -102,7 +113,10 @@ pub fn check_scenario(path: &Path) -> Result<(), String> {
     Ok(())
 }
 
-/// `SwapRequest::kind` for a controller kind (0 is reserved for "none").
+/// `SwapRequest::kind` of a request without a kind: the `--bin` names its own law.
+pub const NO_KIND: u32 = 0;
+
+/// `SwapRequest::kind` for a controller kind ([`NO_KIND`] is "none").
 pub fn kind_to_wire(kind: ControllerKind) -> u32 {
     match kind {
         ControllerKind::Pid => 1,
@@ -122,8 +136,8 @@ pub fn kind_from_wire(kind: u32) -> Option<ControllerKind> {
 /// A swap request as the supervisor acts on it.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct CheckedSwap {
-    /// The new controller's kind.
-    pub kind: ControllerKind,
+    /// The new controller's built-in kind; `None` for a `bin` that names its own law.
+    pub kind: Option<ControllerKind>,
     /// Another controller binary, absolute, executable.
     pub bin: Option<PathBuf>,
     /// Another scenario file for its settings, absolute and valid.
@@ -134,7 +148,10 @@ pub struct CheckedSwap {
 /// a known kind, texts within their buffers and UTF-8, absolute paths, an executable
 /// regular `--bin` and a loadable `--scenario`. `Err` is the reason sent back.
 pub fn check_request(r: &SwapRequest) -> Result<CheckedSwap, String> {
-    let kind = kind_from_wire(r.kind).ok_or("unknown controller kind")?;
+    let kind = match r.kind {
+        NO_KIND => None,
+        k => Some(kind_from_wire(k).ok_or("unknown controller kind")?),
+    };
     let text = |b: &[u8; SWAP_TEXT_LEN], n: u32, what: &str| -> Result<Option<String>, String> {
         let n = usize::try_from(n).ok().filter(|n| *n <= SWAP_TEXT_LEN);
         let n = n.ok_or_else(|| format!("{what}: longer than {SWAP_TEXT_LEN} bytes"))?;
@@ -150,6 +167,9 @@ pub fn check_request(r: &SwapRequest) -> Result<CheckedSwap, String> {
     let bin = text(&r.bin, r.bin_len, "--bin")?;
     if let Some(why) = bin.as_deref().and_then(|b| not_executable(Path::new(b))) {
         return Err(format!("--bin {}: {why}", bin.unwrap_or_default()));
+    }
+    if kind.is_none() && bin.is_none() {
+        return Err("name a controller kind, or a --bin that names its own".into());
     }
     let scenario = text(&r.scenario, r.scenario_len, "--scenario")?;
     if let Some(s) = &scenario {
@@ -186,22 +206,23 @@ fn put(dst: &mut [u8; SWAP_TEXT_LEN], text: &str, what: &str) -> Result<u32> {
 /// supervisor is gone).
 pub fn request_swap(
     session: &SessionInfo,
-    kind: ControllerKind,
+    kind: Option<ControllerKind>,
     bin: Option<&Path>,
     scenario: Option<&Path>,
     timeout: Duration,
 ) -> Result<Swapped> {
     let mut req = SwapRequest {
         id: monotonic_ns() ^ u64::from(std::process::id()),
-        kind: kind_to_wire(kind),
+        kind: kind.map_or(NO_KIND, kind_to_wire),
         ..SwapRequest::default()
     };
+    if kind.is_none() && bin.is_none() {
+        return Err(
+            BadInput("name a controller kind, or a --bin that names its own".into()).into(),
+        );
+    }
     if let Some(b) = bin {
-        let abs = std::fs::canonicalize(b)
-            .map_err(|e| BadInput(format!("--bin {}: {e}", b.display())))?;
-        if let Some(why) = not_executable(&abs) {
-            return Err(BadInput(format!("--bin {}: {why}", b.display())).into());
-        }
+        let abs = controller_bin(b, "--bin")?;
         req.bin_len = put(&mut req.bin, &abs.display().to_string(), "--bin")?;
     }
     if let Some(s) = scenario {
@@ -289,8 +310,19 @@ mod tests {
         let me = me.to_str().expect("UTF-8 path");
         let ok = check_request(&request(me, "")).expect("an executable is accepted");
         assert_eq!(ok.bin.as_deref(), Some(Path::new(me)));
-        assert_eq!(ok.kind, ControllerKind::FuzzyPid);
+        assert_eq!(ok.kind, Some(ControllerKind::FuzzyPid));
         assert_eq!(check_request(&request("", "")).expect("defaults").bin, None);
+        let mut own = request(me, "");
+        own.kind = NO_KIND;
+        assert_eq!(
+            check_request(&own).expect("a bin names its own law").kind,
+            None
+        );
+        own.bin_len = 0;
+        assert_eq!(
+            check_request(&own).expect_err("neither"),
+            "name a controller kind, or a --bin that names its own"
+        );
 
         let refused = |bin: &str, scenario: &str| {
             check_request(&request(bin, scenario)).expect_err("refused")

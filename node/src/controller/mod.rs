@@ -126,7 +126,7 @@ where
             ))
         })?;
     let epoch = args.controller.epoch;
-    let ports = IpcPorts::open(&args.node.prefix, epoch)?;
+    let ports = IpcPorts::open(&args.node.prefix, epoch, wire_name)?;
     crate::apply_rt_priority(args.node.rt_priority, "controller");
     let opts = InstanceOptions {
         epoch,

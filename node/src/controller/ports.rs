@@ -4,7 +4,9 @@
 use std::time::Duration;
 
 use anyhow::Result;
-use asv_ipc::samples::{AppliedSample, CommandSample, ReadySample, ReferenceSample, StateSample};
+use asv_ipc::samples::{
+    AppliedSample, CommandSample, ControllerName, ReadySample, ReferenceSample, StateSample,
+};
 use asv_ipc::{Poller, Receiver, ReceiverOptions, Sender, Session};
 
 use crate::handshake::Handshake;
@@ -64,7 +66,7 @@ pub struct IpcPorts {
 
 impl IpcPorts {
     /// Opens the ports of instance `epoch` under `prefix`.
-    pub fn open(prefix: &str, epoch: u32) -> Result<Self> {
+    pub fn open(prefix: &str, epoch: u32, name: ControllerName) -> Result<Self> {
         let session = Session::open(prefix, &format!("controller-{epoch}"))?;
         let states = session.receiver_on::<StateSample>(
             &asv_ipc::spec::STATE,
@@ -90,7 +92,7 @@ impl IpcPorts {
             session.poller_with_history::<AppliedSample>(64, 1)?,
         ));
         let commands = session.sender::<CommandSample>()?;
-        let handshake = Handshake::open(&session, ReadySample::CONTROLLER, epoch)?;
+        let handshake = Handshake::open(&session, ReadySample::CONTROLLER, epoch, name)?;
         Ok(Self {
             states,
             references,

@@ -136,8 +136,13 @@ impl ScenarioArgs {
 
     /// Checks `--out`/`--force` (exit 2 if unusable); the default folder is named after the
     /// scenario and the controller.
-    fn out_plan(self, scenario: &Scenario, kind: ControllerKind) -> Result<OutPlan> {
-        OutPlan::check(self.out, self.force, format!("{}-{kind}", scenario.name))
+    /// The output folder (default: `runs/<scenario>-<controller>-<stamp>`).
+    fn out_plan(self, scenario: &Scenario, controller: &str) -> Result<OutPlan> {
+        OutPlan::check(
+            self.out,
+            self.force,
+            format!("{}-{controller}", scenario.name),
+        )
     }
 }
 

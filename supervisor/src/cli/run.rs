@@ -24,6 +24,10 @@ pub struct Args {
     /// Test-only: make the first controller fail (`crash-at=N`, `hang-at=N`, `nan-at=N`).
     #[arg(long, hide = true)]
     inject_fault: Option<String>,
+    /// Start the run with this controller binary: your own over asv-node
+    /// (docs/controller-protocol.md), or a build of asv-controller (then give --controller).
+    #[arg(long, value_name = "PATH")]
+    controller_bin: Option<std::path::PathBuf>,
     /// Folder of asv-plant, asv-controller and asv-reference (default: beside asv).
     #[arg(long, hide = true)]
     bin_dir: Option<std::path::PathBuf>,
@@ -43,12 +47,30 @@ const INTERRUPTED_BEFORE_TICK_0: &str =
 /// failed or was interrupted).
 pub fn run(args: Args) -> Result<()> {
     let scenario = args.scenario.load()?;
-    let kind = args.scenario.kind(&scenario);
+    let controller_bin = match &args.controller_bin {
+        Some(p) => Some(asv::swap::controller_bin(p, "--controller-bin")?),
+        None => None,
+    };
+    // An external binary names its own law; a kind is passed to it only when asked for.
+    let kind = match controller_bin {
+        Some(_) => args.scenario.controller,
+        None => Some(args.scenario.kind(&scenario)),
+    };
     let bin_dir = bin_dir_or_default(args.bin_dir)?;
-    let plan = args.scenario.out_plan(&scenario, kind)?;
+    let folder_name = kind
+        .map(|k| k.name().to_string())
+        .or_else(|| {
+            controller_bin
+                .as_ref()
+                .and_then(|b| b.file_name())
+                .map(|n| n.to_string_lossy().into_owned())
+        })
+        .unwrap_or_else(|| "external".into());
+    let plan = args.scenario.out_plan(&scenario, &folder_name)?;
     let opts = RunOptions {
         scenario,
         controller: kind,
+        controller_bin,
         lockstep: args.lockstep,
         rt_priority: args.rt_priority,
         bin_dir,

@@ -28,7 +28,7 @@ pub fn run(args: Args) -> Result<()> {
     } = args;
     let scenario = scenario_args.load()?;
     let kind = scenario_args.kind(&scenario);
-    let plan = scenario_args.out_plan(&scenario, kind)?;
+    let plan = scenario_args.out_plan(&scenario, kind.name())?;
     tracing::info!(scenario = %scenario.name, controller = %kind, ticks = scenario.ticks(), "simulating in process");
     let mut output: Option<RunOutput> = None;
     simulate_into(

@@ -13,13 +13,15 @@ const SWAP_TIMEOUT: Duration = Duration::from_secs(15);
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The new controller's kind.
-    #[arg(value_parser = KindParser)]
-    kind: ControllerKind,
+    /// The new controller's kind (pid or fuzzy-pid); optional with a `--bin` that names its
+    /// own law.
+    #[arg(value_parser = KindParser, required_unless_present = "bin")]
+    kind: Option<ControllerKind>,
     /// The session (its run id, from `asv status`); default: the only running one.
     #[arg(long)]
     run: Option<String>,
-    /// Another controller binary to start (it must take asv-controller's arguments).
+    /// Another controller binary to start: a build of asv-controller (give KIND), or a
+    /// controller of your own over asv-node (docs/controller-protocol.md).
     #[arg(long)]
     bin: Option<PathBuf>,
     /// Take the new controller's settings from this scenario file.

@@ -57,8 +57,12 @@ const COMPLETE_GRACE: Duration = Duration::from_secs(1);
 pub struct RunOptions {
     /// The validated scenario.
     pub scenario: Scenario,
-    /// Controller of epoch 1.
-    pub controller: ControllerKind,
+    /// Built-in law of epoch 1 (`--kind` for its binary); `None` with an external
+    /// `controller_bin`, which names its own law.
+    pub controller: Option<ControllerKind>,
+    /// Another controller binary for epoch 1 and its replacements (`asv run
+    /// --controller-bin`), speaking the protocol in `docs/controller-protocol.md`.
+    pub controller_bin: Option<PathBuf>,
     /// Lockstep (as fast as possible) instead of realtime.
     pub lockstep: bool,
     /// SCHED_FIFO priority for the loop processes, where permitted.
@@ -167,7 +171,7 @@ impl<'a> Supervisor<'a> {
         self.launch_all()?;
         let t0 = self.start()?;
         let mut progress = Progress::new(opts.progress, s.ticks());
-        let mut rec = Recorder::new(s.ticks(), opts.controller);
+        let mut rec = Recorder::new(s.ticks(), opts.controller.unwrap_or(s.default_controller));
         let schedule = (!opts.lockstep).then(|| (t0, (s.dt * 1e9).round() as u64));
         let mut health = Health::new(schedule, s.realtime.hang_timeout);
         let poll = if opts.lockstep {

@@ -40,7 +40,8 @@ pub(super) enum Origin {
 #[derive(Debug, Clone)]
 pub(super) struct Epoch {
     pub(super) epoch: u32,
-    pub(super) kind: ControllerKind,
+    /// The built-in law it runs (`--kind`); `None` for an external binary's own law.
+    pub(super) kind: Option<ControllerKind>,
     pub(super) origin: Origin,
     /// Settings a restart keeps: another binary (`asv swap --bin`) and another scenario file
     /// for its settings (`asv swap --scenario`).
@@ -159,11 +160,15 @@ impl Supervisor<'_> {
             .iter()
             .flat_map(|f| ["--fault".to_string(), f.clone()])
             .collect();
-        self.spawn_controller(opts.controller, Origin::Initial, &fault, Launch::default())?;
+        let first = Launch {
+            bin: opts.controller_bin.clone(),
+            scenario: None,
+        };
+        self.spawn_controller(opts.controller, Origin::Initial, &fault, first)?;
         let mut plant_args = vec!["--epoch".to_string(), "1".into()];
         for sw in &opts.scenario.swaps_in_run() {
             let e = self.spawn_controller(
-                sw.kind,
+                Some(sw.kind),
                 Origin::Swap,
                 &["--activate-at".to_string(), sw.tick.to_string()],
                 Launch::default(),
@@ -176,7 +181,8 @@ impl Supervisor<'_> {
             .push(children::spawn(&opts.bin_dir, Role::Plant, 0, &args)?);
         self.spawn_reference()?;
         self.wait_ready()?;
-        self.guard.registry = registry::register(self.prefix, &opts.scenario, opts.controller)
+        let first = self.name_of(1).unwrap_or_else(|| "?".into());
+        self.guard.registry = registry::register(self.prefix, &opts.scenario, &first)
             .map_err(|e| tracing::warn!("not listed by asv status: {e}"))
             .ok();
         Ok(())
@@ -184,18 +190,16 @@ impl Supervisor<'_> {
 
     pub(super) fn spawn_controller(
         &mut self,
-        kind: ControllerKind,
+        kind: Option<ControllerKind>,
         origin: Origin,
         extra: &[String],
         launch: Launch,
     ) -> Result<u32> {
         let epoch = self.epochs.last().map_or(1, |e| e.epoch + 1);
-        let mut a = vec![
-            "--epoch".to_string(),
-            epoch.to_string(),
-            "--kind".to_string(),
-            kind.name().to_string(),
-        ];
+        let mut a = vec!["--epoch".to_string(), epoch.to_string()];
+        if let Some(kind) = kind {
+            a.extend(["--kind".to_string(), kind.name().to_string()]);
+        }
         a.extend(extra.iter().cloned());
         let mut args = self.args(&a);
         if let Some(file) = &launch.scenario {
@@ -231,12 +235,17 @@ impl Supervisor<'_> {
         Ok(())
     }
 
-    /// The kind controller `epoch` runs, if it was started.
-    pub(super) fn kind_of(&self, epoch: u32) -> Option<ControllerKind> {
-        self.epochs
+    /// The law controller `epoch` runs: its built-in kind, else the name it gave when it
+    /// said "ready" (`None` before then).
+    pub(super) fn name_of(&self, epoch: u32) -> Option<String> {
+        let e = self.epochs.iter().find(|e| e.epoch == epoch)?;
+        if let Some(kind) = e.kind {
+            return Some(kind.name().to_string());
+        }
+        self.ready
             .iter()
-            .find(|e| e.epoch == epoch)
-            .map(|e| e.kind)
+            .find(|r| r.process == ReadySample::CONTROLLER && r.epoch == epoch)
+            .and_then(|r| r.name.as_str().map(String::from))
     }
 
     /// Waits until plant, reference and every controller started so far have said "ready".

@@ -73,8 +73,8 @@ impl Supervisor<'_> {
             let p99 = health.wake_p99_us();
             let active = health.active_epoch();
             let label = self
-                .kind_of(active)
-                .map_or(String::new(), |kind| format!("{kind}#{active}"));
+                .name_of(active)
+                .map_or(String::new(), |name| format!("{name}#{active}"));
             pb.set_message(format!(
                 "{label}, wake p99 {p99:.0} µs, misses {}",
                 health.misses()

@@ -74,18 +74,18 @@ impl Supervisor<'_> {
         }
         if active_epoch >= p.epoch {
             let tick = rec.epoch_since(p.epoch);
-            let kind = self.kind_of(p.epoch);
+            let name = self.name_of(p.epoch);
             if let Some(id) = p.request {
                 let msg = format!(
                     "{}#{} active from tick {tick}",
-                    kind.map_or("?", |k| k.name()),
+                    name.as_deref().unwrap_or("?"),
                     p.epoch
                 );
                 self.reply(id, 0, p.epoch, tick, &msg)?;
             }
             // `asv status` names the instance in command, after swaps and restarts alike.
-            if let (Some(path), Some(kind)) = (&self.guard.registry, kind) {
-                let _ = registry::update_controller(path, &format!("{kind}#{}", p.epoch));
+            if let (Some(path), Some(name)) = (&self.guard.registry, name) {
+                let _ = registry::update_controller(path, &format!("{name}#{}", p.epoch));
             }
             self.pending = None;
         } else if monotonic_ns() > p.started_ns + TAKE_OVER_TIMEOUT.as_nanos() as u64 {
@@ -171,7 +171,7 @@ impl Supervisor<'_> {
             let spawned = self.spawn_controller(kind, Origin::Swap, &[], launch);
             match spawned {
                 Ok(epoch) => {
-                    tracing::info!(tick, epoch, %kind, "swap requested");
+                    tracing::info!(tick, epoch, ?kind, "swap requested");
                     self.pending = Some(Pending::new(epoch, Some(r.id)));
                 }
                 Err(e) => self.reply(r.id, 1, 0, 0, &format!("cannot start it: {e:#}"))?,
