@@ -1,13 +1,17 @@
-//! One tick of a run as `log.csv` holds it, and the writer that gives every mode the same bytes.
+//! `log.csv`, the one definition of its format: one tick of a run as a row, its columns
+//! ([`Column`]), the writer that gives every mode the same bytes and the reader ([`LogReader`])
+//! that the report, the metrics and the tests read it back with.
 
 use std::fmt;
 use std::io::{self, Write};
 
 use asv_controller::{tracking_error, ControllerKind};
 
-/// `log.csv`'s header, exactly as SPEC §7 fixes it.
-pub const LOG_HEADER: &str = "tick,t,x,y,psi,u,v,r,x_ref,y_ref,psi_ref,e_x,e_y,e_psi,\
-tau_x,tau_y,tau_psi,kp_x,ki_x,kd_x,kp_y,ki_y,kd_y,kp_psi,ki_psi,kd_psi,controller";
+mod column;
+mod reader;
+
+pub use column::{Column, LOG_HEADER};
+pub use reader::{read_rows, LogReadError, LogReader, LogRow};
 
 /// The controller instance that produced a command: kind and epoch (`pid#1`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -74,6 +78,40 @@ impl TickRecord {
             controller,
         }
     }
+
+    /// Column `c` as a number (`tick` as f64); `controller` is not a number and gives NaN.
+    pub fn get(&self, c: Column) -> f64 {
+        use Column::*;
+        match c {
+            Tick => self.k as f64,
+            T => self.t,
+            X => self.eta[0],
+            Y => self.eta[1],
+            Psi => self.eta[2],
+            U => self.nu[0],
+            V => self.nu[1],
+            R => self.nu[2],
+            XRef => self.eta_ref[0],
+            YRef => self.eta_ref[1],
+            PsiRef => self.eta_ref[2],
+            EX => self.error[0],
+            EY => self.error[1],
+            EPsi => self.error[2],
+            TauX => self.tau[0],
+            TauY => self.tau[1],
+            TauPsi => self.tau[2],
+            KpX => self.gains[0],
+            KiX => self.gains[1],
+            KdX => self.gains[2],
+            KpY => self.gains[3],
+            KiY => self.gains[4],
+            KdY => self.gains[5],
+            KpPsi => self.gains[6],
+            KiPsi => self.gains[7],
+            KdPsi => self.gains[8],
+            Controller => f64::NAN,
+        }
+    }
 }
 
 /// Writes the header line.
@@ -83,17 +121,9 @@ pub fn write_header(out: &mut impl Write) -> io::Result<()> {
 
 /// Writes one row; floats in Rust's shortest round-trip form, so equal values give equal bytes.
 pub fn write_row(out: &mut impl Write, r: &TickRecord) -> io::Result<()> {
-    write!(out, "{},{}", r.k, r.t)?;
-    for v in r
-        .eta
-        .iter()
-        .chain(&r.nu)
-        .chain(&r.eta_ref)
-        .chain(&r.error)
-        .chain(&r.tau)
-        .chain(&r.gains)
-    {
-        write!(out, ",{v}")?;
+    write!(out, "{}", r.k)?;
+    for c in &Column::ALL[Column::T.index()..Column::NUMERIC] {
+        write!(out, ",{}", r.get(*c))?;
     }
     writeln!(out, ",{}", r.controller)
 }
@@ -139,90 +169,6 @@ impl<W: Write> LogWriter<W> {
         self.out.flush()?;
         Ok(self.out)
     }
-}
-
-/// Why a line of `log.csv` could not be read back.
-#[derive(Debug, thiserror::Error)]
-pub enum LogReadError {
-    /// The file could not be read.
-    #[error("reading: {0}")]
-    Io(io::Error),
-    /// A line is not what [`write_row`] writes.
-    #[error("line {line}: {reason}")]
-    Line {
-        /// 1-based line number (the header is line 1).
-        line: u64,
-        /// What is wrong.
-        reason: String,
-    },
-}
-
-/// Reads the rows of a log back one at a time (bounded memory whatever its length), exactly:
-/// floats are written in shortest round-trip form, so every value parses back bit for bit.
-pub fn read_rows(
-    input: impl io::BufRead,
-) -> impl Iterator<Item = Result<TickRecord, LogReadError>> {
-    let mut lines = input.lines();
-    let mut n = 0u64;
-    std::iter::from_fn(move || loop {
-        let line = match lines.next()? {
-            Ok(l) => l,
-            Err(e) => return Some(Err(LogReadError::Io(e))),
-        };
-        n += 1;
-        if n == 1 {
-            if line != LOG_HEADER {
-                return Some(Err(LogReadError::Line {
-                    line: 1,
-                    reason: "not the log.csv header".into(),
-                }));
-            }
-            continue;
-        }
-        return Some(parse_row(&line).map_err(|reason| LogReadError::Line { line: n, reason }));
-    })
-}
-
-/// Parses one row as [`write_row`] writes it.
-fn parse_row(line: &str) -> Result<TickRecord, String> {
-    let mut fields = line.split(',');
-    let mut next = || fields.next().ok_or_else(|| "too few fields".to_string());
-    let k: u64 = next()?
-        .parse()
-        .map_err(|_| "tick: not a tick number".to_string())?;
-    let mut v = [0.0f64; 25];
-    for slot in &mut v {
-        let f = next()?;
-        *slot = f.parse().map_err(|_| format!("`{f}` is not a number"))?;
-    }
-    let label = next()?;
-    let (kind, epoch) = label
-        .split_once('#')
-        .ok_or_else(|| format!("controller: `{label}` is not KIND#EPOCH"))?;
-    let controller = ControllerLabel {
-        kind: ControllerKind::from_name(kind)
-            .ok_or_else(|| format!("controller: unknown kind `{kind}`"))?,
-        epoch: epoch
-            .parse()
-            .map_err(|_| format!("controller: `{epoch}` is not an epoch"))?,
-    };
-    if fields.next().is_some() {
-        return Err("too many fields".into());
-    }
-    let three = |i: usize| [v[i], v[i + 1], v[i + 2]];
-    let mut gains = [0.0; 9];
-    gains.copy_from_slice(&v[16..25]);
-    Ok(TickRecord {
-        k,
-        t: v[0],
-        eta: three(1),
-        nu: three(4),
-        eta_ref: three(7),
-        error: three(10),
-        tau: three(13),
-        gains,
-        controller,
-    })
 }
 
 #[cfg(test)]
@@ -304,11 +250,131 @@ mod tests {
             .next()
             .expect("one row")
             .expect_err("a short row is refused");
-        assert_eq!(err.to_string(), "line 2: too few fields");
+        assert_eq!(err.to_string(), "line 2: expected 27 fields, got 3");
         let err = read_rows("tick,t\n".as_bytes())
             .next()
             .expect("a header")
             .expect_err("a wrong header is refused");
-        assert_eq!(err.to_string(), "line 1: not the log.csv header");
+        assert_eq!(
+            err.to_string(),
+            "line 1: not a log.csv header: 2 columns, expected 27"
+        );
+        let err = read_rows("".as_bytes())
+            .next()
+            .expect("an error")
+            .expect_err("an empty file is refused");
+        assert_eq!(
+            err.to_string(),
+            "line 1: empty file: expected the log.csv header"
+        );
+    }
+
+    fn sample() -> TickRecord {
+        TickRecord::new(
+            7,
+            0.07,
+            [1.0, 2.0, 3.0],
+            [4.0, 5.0, 6.0],
+            [7.5, 8.5, 9.5],
+            [10.0, 11.0, 12.0],
+            [13.0, 14.0, 15.0, 16.0, 17.0, 18.0, 19.0, 20.0, 21.0],
+            ControllerLabel {
+                kind: ControllerKind::Pid,
+                epoch: 3,
+            },
+        )
+    }
+
+    fn log_text(rows: &[TickRecord]) -> String {
+        let mut buf = Vec::new();
+        write_log(&mut buf, rows).expect("writing to a Vec cannot fail");
+        String::from_utf8(buf).expect("ASCII")
+    }
+
+    #[test]
+    fn every_column_reads_back_as_written() {
+        let r = sample();
+        let text = log_text(&[r]);
+        let row = LogReader::new(text.as_bytes())
+            .next()
+            .expect("a row")
+            .expect("our own row parses");
+        let fields: Vec<&str> = text.lines().nth(1).expect("a row").split(',').collect();
+        for c in Column::ALL {
+            if c == Column::Controller {
+                assert!(row.get(c).is_nan() && r.get(c).is_nan());
+                assert_eq!(fields[c.index()], "pid#3");
+                continue;
+            }
+            assert_eq!(row.get(c).to_bits(), r.get(c).to_bits(), "{}", c.name());
+            assert_eq!(
+                fields[c.index()].parse::<f64>(),
+                Ok(r.get(c)),
+                "{}",
+                c.name()
+            );
+        }
+        assert_eq!(
+            row.get3(Column::GAINS[6..].try_into().expect("3")),
+            [19.0, 20.0, 21.0]
+        );
+        assert_eq!(row.to_record(), Ok(r));
+    }
+
+    #[test]
+    fn any_controller_name_reads_but_only_built_in_kinds_are_records() {
+        let text = log_text(&[sample()]).replace("pid#3", "feedback-linearization#1");
+        let row = LogReader::new(text.as_bytes())
+            .next()
+            .expect("a row")
+            .expect("any controller name reads");
+        assert_eq!(row.controller, "feedback-linearization#1");
+        let err = read_rows(text.as_bytes())
+            .next()
+            .expect("a row")
+            .expect_err("not a built-in kind");
+        assert_eq!(
+            err.to_string(),
+            "line 2: controller: unknown kind `feedback-linearization`"
+        );
+    }
+
+    #[test]
+    fn faults_are_named_by_line_and_column() {
+        let good = log_text(&[sample(), sample()]);
+        let spoil = |col: Column, with: &str| {
+            let mut lines: Vec<String> = good.lines().map(String::from).collect();
+            let mut f: Vec<String> = lines[2].split(',').map(String::from).collect();
+            f[col.index()] = with.to_string();
+            lines[2] = f.join(",");
+            let text = lines.join("\n");
+            let mut reader = LogReader::new(text.as_bytes());
+            assert!(reader.next().expect("row 1").is_ok());
+            let e = reader.next().expect("row 2").expect_err("spoiled");
+            assert!(reader.next().is_none(), "reading stops at the first fault");
+            e.to_string()
+        };
+        assert_eq!(
+            spoil(Column::Tick, "-1"),
+            "line 3: tick: `-1` is not a tick number"
+        );
+        assert_eq!(
+            spoil(Column::EY, "abc"),
+            "line 3: e_y: `abc` is not a number"
+        );
+        assert_eq!(
+            spoil(Column::X, "inf"),
+            "line 3: x: `inf` is not a finite number"
+        );
+        assert_eq!(spoil(Column::Controller, "#2"), "line 3: controller: empty");
+        let header = good.replacen("tau_y", "tau_v", 1);
+        let e = LogReader::new(header.as_bytes())
+            .next()
+            .expect("an error")
+            .expect_err("a wrong header");
+        assert_eq!(
+            e.to_string(),
+            "line 1: not a log.csv header: column 16 is `tau_v`, expected `tau_y`"
+        );
     }
 }
