@@ -33,7 +33,7 @@ pub struct BenchOptions {
 }
 
 /// One measured row.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BenchRow {
     /// What was measured.
     pub name: String,
@@ -45,11 +45,12 @@ pub struct BenchRow {
 }
 
 /// A ratio of ours to a baseline, with the goal it is judged against.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BenchRatio {
     /// What is compared.
     pub name: String,
-    /// Ours divided by the baseline.
+    /// Ours divided by the baseline; NaN (JSON `null`) when the baseline measured zero.
+    #[serde(deserialize_with = "nan_from_null")]
     pub ratio: f64,
     /// The goal, in words.
     pub goal: String,
@@ -58,7 +59,7 @@ pub struct BenchRatio {
 }
 
 /// The whole report (`--json`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BenchReport {
     /// CPU model, cores and kernel.
     pub machine: String,
@@ -74,15 +75,21 @@ pub struct BenchReport {
     pub notes: Vec<String>,
 }
 
-/// `asv-pingpong --json`'s line.
-#[derive(Debug, Deserialize)]
+/// serde_json writes a NaN as `null`; this reads it back as NaN, so a report round-trips.
+fn nan_from_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Option::<f64>::deserialize(d).map(|v| v.unwrap_or(f64::NAN))
+}
+
+/// The parts of `asv-pingpong --json`'s line the bench uses (other keys are ignored).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct PingPongJson {
     round_trips_per_s: f64,
     rtt_us: PingPongRtt,
     round_trips: u64,
 }
 
-#[derive(Debug, Deserialize)]
+/// Round-trip time percentiles of a ping-pong, µs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 struct PingPongRtt {
     p50: f64,
     p90: f64,
@@ -468,4 +475,92 @@ pub fn table(r: &BenchReport) -> String {
         s.push_str(&format!("note: {n}\n"));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stats(p50: f64) -> LatencyStats {
+        LatencyStats {
+            samples: 1000,
+            p50,
+            p90: p50 * 1.5,
+            p99: p50 * 4.0,
+            p999: p50 * 9.0,
+            max: p50 * 30.1,
+        }
+    }
+
+    fn report() -> BenchReport {
+        BenchReport {
+            machine: "Test CPU, 2 cores, Linux 6.1".into(),
+            policy: "SCHED_OTHER".into(),
+            period_us: 10_000.0,
+            rows: vec![
+                BenchRow {
+                    name: "loop realtime: state→cmd".into(),
+                    latency: stats(0.1 + 0.2),
+                    rate_per_s: Some(99.97),
+                },
+                BenchRow {
+                    name: "cyclictest -i 10000: wake-up latency".into(),
+                    latency: LatencyStats::default(),
+                    rate_per_s: None,
+                },
+            ],
+            ratios: vec![BenchRatio {
+                name: "loop / ping-pong".into(),
+                ratio: 1.0 / 3.0,
+                goal: "≤ 2".into(),
+                met: true,
+            }],
+            notes: vec!["cyclictest is not installed".into()],
+        }
+    }
+
+    #[test]
+    fn the_bench_report_reads_back_as_written() {
+        let r = report();
+        let text = serde_json::to_string_pretty(&r).expect("serialising");
+        let back: BenchReport = serde_json::from_str(&text).expect("reading back");
+        assert_eq!(back, r);
+        assert!(text.contains("\"p50\": 0.30000000000000004"), "{text}");
+    }
+
+    #[test]
+    fn a_ratio_against_a_zero_baseline_reads_back_as_nan() {
+        let mut r = report();
+        r.ratios[0] = ratio("x / zero", 1.0, 0.0, "< 1", |v| v < 1.0);
+        let text = serde_json::to_string(&r).expect("serialising");
+        assert!(text.contains("\"ratio\":null"), "{text}");
+        let back: BenchReport = serde_json::from_str(&text).expect("reading back");
+        assert!(back.ratios[0].ratio.is_nan());
+        assert_eq!(serde_json::to_string(&back).expect("serialising"), text);
+    }
+
+    #[test]
+    fn the_ping_pong_line_reads_back_as_written() {
+        let j = PingPongJson {
+            round_trips_per_s: 81234.5,
+            rtt_us: PingPongRtt {
+                p50: 11.264,
+                p90: 12.031,
+                p99: 20.479,
+                p999: 41.215,
+                max: 98.303,
+            },
+            round_trips: 100_000,
+        };
+        let text = serde_json::to_string(&j).expect("serialising");
+        let back: PingPongJson = serde_json::from_str(&text).expect("reading back");
+        assert_eq!(back, j);
+        // The line asv-pingpong prints, with the keys the bench does not use.
+        let line = "{\"transport\":\"uds\",\"round_trips\":100000,\"warmup\":1000,\
+                    \"payload_bytes\":64,\"elapsed_s\":1.231000,\"round_trips_per_s\":81234.5,\
+                    \"rtt_us\":{\"p50\":11.264,\"p90\":12.031,\"p99\":20.479,\"p999\":41.215,\
+                    \"max\":98.303}}";
+        let printed: PingPongJson = serde_json::from_str(line).expect("asv-pingpong's line");
+        assert_eq!(printed, j);
+    }
 }

@@ -1,12 +1,12 @@
 //! The paper's metrics (SPEC §4), computed from the log's rows alone so that anyone can
 //! recompute them from `log.csv`.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::record::{ControllerLabel, TickRecord};
 
 /// Metrics of one axis.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct AxisMetrics {
     /// `sqrt(mean e²)` (paper eq. 16).
     pub rmse: f64,
@@ -25,7 +25,7 @@ pub struct AxisMetrics {
 }
 
 /// Planar position error `sqrt(e_x² + e_y²)`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct PositionMetrics {
     /// RMSE of the planar error.
     pub rmse: f64,
@@ -34,7 +34,7 @@ pub struct PositionMetrics {
 }
 
 /// A controller instance taking over (`metrics.json`'s `controller_timeline`).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct TimelineEntry {
     /// First tick of the instance's commands in the log.
     pub tick: u64,
@@ -43,17 +43,21 @@ pub struct TimelineEntry {
 }
 
 /// `metrics.json`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     /// Scenario name.
     pub scenario: String,
     /// The controller timeline in words: `pid`, or `pid → fuzzy-pid at tick 311` after a swap.
     pub controller: String,
     /// Every controller instance in the log, in order, from the log's `controller` column
-    /// (scheduled swaps, `asv swap` and restarts alike).
+    /// (scheduled swaps, `asv swap` and restarts alike). Absent (read as empty) in folders
+    /// written before it was recorded.
+    #[serde(default)]
     pub controller_timeline: Vec<TimelineEntry>,
     /// False when the run ended early (interrupted or failed): the log holds fewer ticks than
-    /// the scenario asked for.
+    /// the scenario asked for. Absent in folders written before runs were marked: those were
+    /// complete.
+    #[serde(default = "complete_by_default")]
     pub complete: bool,
     /// Ticks × dt.
     pub duration_s: f64,
@@ -67,6 +71,10 @@ pub struct Metrics {
     pub psi: AxisMetrics,
     /// Planar position.
     pub position: PositionMetrics,
+}
+
+fn complete_by_default() -> bool {
+    true
 }
 
 /// First row of the steady-state tail of `n` rows (the last 20 %, at least one row).
@@ -415,6 +423,36 @@ mod tests {
         let want = in_memory(&records, 0.01);
         assert_eq!(bits(&want[0]), bits(&got.x));
         assert_eq!(bits(&want[2]), bits(&got.psi));
+    }
+
+    #[test]
+    fn metrics_json_reads_back_as_written() {
+        let mut records = rows(1000);
+        for r in &mut records[400..] {
+            r.controller = ControllerLabel {
+                kind: ControllerKind::FuzzyPid,
+                epoch: 2,
+            };
+        }
+        let m = compute("circular", &records, 0.01).expect("rows");
+        let text = serde_json::to_string_pretty(&m).expect("serialising");
+        let back: Metrics = serde_json::from_str(&text).expect("reading back");
+        assert_eq!(back, m);
+        assert_eq!(bits(&back.x), bits(&m.x), "every float exactly");
+        assert_eq!(serde_json::to_string_pretty(&back).expect("again"), text);
+    }
+
+    #[test]
+    fn metrics_json_from_before_runs_were_marked_reads_as_complete() {
+        let m = compute("s", &rows(10), 0.01).expect("rows");
+        let mut v = serde_json::to_value(&m).expect("serialising");
+        let obj = v.as_object_mut().expect("an object");
+        obj.remove("complete");
+        obj.remove("controller_timeline");
+        let back: Metrics = serde_json::from_value(v).expect("an older metrics.json reads");
+        assert!(back.complete);
+        assert!(back.controller_timeline.is_empty());
+        assert_eq!(back.x, m.x);
     }
 
     #[test]

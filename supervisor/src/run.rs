@@ -14,7 +14,7 @@ use asv_ipc::samples::{
 };
 use asv_ipc::{monotonic_ns, termination_requested, Session, RECORDER_BUFFER};
 use hdrhistogram::Histogram;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::children::{self, Child, Role};
 use crate::record::{ControllerLabel, TickRecord};
@@ -46,7 +46,7 @@ pub struct RunOptions {
 }
 
 /// Latency percentiles in µs (`timing.json`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct LatencyStats {
     /// Number of samples.
     pub samples: u64,
@@ -81,7 +81,7 @@ impl LatencyStats {
 }
 
 /// A controller swap (`timing.json`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SwapRecord {
     /// First tick of the new controller.
     pub tick: u64,
@@ -94,7 +94,7 @@ pub struct SwapRecord {
 }
 
 /// A process restart (`timing.json`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RestartRecord {
     /// Tick at which the failure was detected.
     pub tick: u64,
@@ -105,7 +105,7 @@ pub struct RestartRecord {
 }
 
 /// Where the loop latency goes, medians in µs.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct Breakdown {
     /// Plant publishes `state_k` → controller holds `state_k` and `ref_k`.
     pub state_to_controller: LatencyStats,
@@ -116,7 +116,7 @@ pub struct Breakdown {
 }
 
 /// Peak resident set size per process, KiB.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct Memory {
     /// `asv-plant`.
     pub plant: u64,
@@ -128,11 +128,30 @@ pub struct Memory {
     pub supervisor: u64,
 }
 
+/// How a run paces its ticks (`timing.json`'s `mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Ticks on the wall clock, one every `dt`.
+    Realtime,
+    /// Ticks as fast as the loop goes, each after the previous one completes.
+    Lockstep,
+}
+
+impl std::fmt::Display for Mode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Mode::Realtime => "realtime",
+            Mode::Lockstep => "lockstep",
+        })
+    }
+}
+
 /// `timing.json`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Timing {
     /// `realtime` or `lockstep`.
-    pub mode: &'static str,
+    pub mode: Mode,
     /// False when the run ended early (interrupted or failed).
     pub complete: bool,
     /// Ticks recorded.
@@ -1436,9 +1455,9 @@ fn assemble(
     let wall = t_end.saturating_sub(t0) as f64 / 1e9;
     let timing = Timing {
         mode: if opts.lockstep {
-            "lockstep"
+            Mode::Lockstep
         } else {
-            "realtime"
+            Mode::Realtime
         },
         complete: failure.is_none(),
         ticks: tally.rows,
