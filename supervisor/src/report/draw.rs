@@ -1,0 +1,344 @@
+//! Drawing primitives shared by every figure: the font, the palette, the title-and-legend
+//! header, lines decimated for drawing, time panels, and [`stacked`], the one way a figure is
+//! cut into panels.
+
+use std::ops::Range;
+use std::sync::OnceLock;
+
+use plotters::coord::combinators::{LogCoord, WithKeyPoints};
+use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use super::ReportError;
+
+/// DejaVu Sans 2.37 (Bitstream Vera license, `assets/DejaVuSans-LICENSE.txt`).
+static FONT_TTF: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+
+/// The family name the font is registered under (plotters' default family).
+pub(super) const FONT: &str = "sans-serif";
+
+/// Time buckets of a time-series line; each keeps its minimum and maximum, so chattering and
+/// spikes survive the decimation.
+pub(super) const TIME_BUCKETS: usize = 1200;
+
+/// tab10: distinct on white and for the common colour-vision deficiencies.
+pub(super) const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+pub(super) const REFERENCE: RGBColor = RGBColor(0, 0, 0);
+
+/// One line of a chart.
+pub(super) struct Line {
+    pub points: Vec<(f64, f64)>,
+    pub color: RGBColor,
+    pub dashed: bool,
+}
+
+/// One entry of a figure's legend.
+pub(super) struct Entry {
+    pub label: String,
+    pub color: RGBColor,
+    pub dashed: bool,
+}
+
+pub(super) fn text_style(size: u32) -> TextStyle<'static> {
+    TextStyle::from((FONT, size).into_font()).color(&BLACK)
+}
+
+/// Draws the title and the legend (wrapped into rows) across the top; returns the area below.
+pub(super) fn header<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    entries: &[Entry],
+) -> DrawResult<DrawingArea<DB, Shift>, DB> {
+    let (w, _) = root.dim_in_pixel();
+    let w = w as i32;
+    let font = text_style(15);
+    let swatch = 28;
+    let gap = 24;
+    let row_h = 22;
+    // Lay the entries out in rows no wider than the figure.
+    let mut rows: Vec<Vec<(usize, i32)>> = vec![Vec::new()];
+    let mut widths = vec![0i32];
+    for (i, e) in entries.iter().enumerate() {
+        let (tw, _) = root.estimate_text_size(&e.label, &font)?;
+        let item = swatch + 6 + tw as i32;
+        let row = rows.len() - 1;
+        if widths[row] > 0 && widths[row] + gap + item > w - 40 {
+            rows.push(Vec::new());
+            widths.push(0);
+        }
+        let row = rows.len() - 1;
+        if widths[row] > 0 {
+            widths[row] += gap;
+        }
+        rows[row].push((i, item));
+        widths[row] += item;
+    }
+    let legend_rows = if entries.is_empty() { 0 } else { rows.len() };
+    let height = 40 + legend_rows as i32 * row_h + 6;
+    let (head, body) = root.split_vertically(height);
+    head.draw(&Text::new(
+        title.to_string(),
+        (w / 2, 10),
+        text_style(20).pos(Pos::new(HPos::Center, VPos::Top)),
+    ))?;
+    for (r, row) in rows.iter().enumerate().take(legend_rows) {
+        let mut x = (w - widths[r]) / 2;
+        let y = 40 + r as i32 * row_h + row_h / 2;
+        for &(i, item) in row {
+            let e = &entries[i];
+            let style = ShapeStyle::from(e.color).stroke_width(2);
+            let seg = vec![(x, y), (x + swatch, y)];
+            if e.dashed {
+                head.draw(&DashedPathElement::new(seg, 6, 4, style))?;
+            } else {
+                head.draw(&PathElement::new(seg, style))?;
+            }
+            head.draw(&Text::new(
+                e.label.clone(),
+                (x + swatch + 6, y),
+                font.clone().pos(Pos::new(HPos::Left, VPos::Center)),
+            ))?;
+            x += item + gap;
+        }
+    }
+    Ok(body)
+}
+
+/// Keeps at most about `2·TIME_BUCKETS` points: per bucket of consecutive samples its minimum
+/// and its maximum (in time order), plus the first and the last sample.
+pub(super) fn decimate(t: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
+    let n = t.len().min(y.len());
+    if n <= 2 * TIME_BUCKETS {
+        return t.iter().copied().zip(y.iter().copied()).take(n).collect();
+    }
+    let size = n.div_ceil(TIME_BUCKETS);
+    let mut out = Vec::with_capacity(2 * TIME_BUCKETS + 2);
+    out.push((t[0], y[0]));
+    let mut start = 0;
+    while start < n {
+        let end = (start + size).min(n);
+        let (mut lo, mut hi) = (start, start);
+        for i in start..end {
+            if y[i] < y[lo] {
+                lo = i;
+            }
+            if y[i] > y[hi] {
+                hi = i;
+            }
+        }
+        let (a, b) = if lo <= hi { (lo, hi) } else { (hi, lo) };
+        for i in [a, b] {
+            if i > 0 && (i != b || a != b) {
+                out.push((t[i], y[i]));
+            }
+        }
+        start = end;
+    }
+    if out.last().map(|p| p.0) != Some(t[n - 1]) {
+        out.push((t[n - 1], y[n - 1]));
+    }
+    out
+}
+
+/// A padded range holding every point's `y` (`x` when `horizontal`).
+pub(super) fn value_range(lines: &[Line], horizontal: bool) -> Range<f64> {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for l in lines {
+        for &(x, y) in &l.points {
+            let v = if horizontal { x } else { y };
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+    }
+    padded(lo, hi)
+}
+
+fn padded(lo: f64, hi: f64) -> Range<f64> {
+    if !(lo.is_finite() && hi.is_finite()) {
+        return -1.0..1.0;
+    }
+    let span = hi - lo;
+    let flat = span <= 1e-9 * lo.abs().max(hi.abs()).max(1e-12);
+    if flat {
+        let pad = (lo.abs() * 0.1).max(0.1);
+        return (lo - pad)..(hi + pad);
+    }
+    (lo - 0.05 * span)..(hi + 0.05 * span)
+}
+
+/// Draws one panel of lines against time.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn time_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    caption: &str,
+    y_desc: &str,
+    t: Range<f64>,
+    lines: &[Line],
+    x_desc: bool,
+    small: bool,
+    bitmap: bool,
+) -> DrawResult<(), DB> {
+    let y = value_range(lines, false);
+    let (cap, lab, desc) = if small { (14, 12, 13) } else { (16, 13, 14) };
+    let mut chart = ChartBuilder::on(area)
+        .margin(8)
+        .margin_right(20)
+        .caption(caption, text_style(cap))
+        .x_label_area_size(if x_desc { 42 } else { 26 })
+        .y_label_area_size(if small { 58 } else { 64 })
+        .build_cartesian_2d(t, y)?;
+    let mut mesh = chart.configure_mesh();
+    mesh.light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .label_style(text_style(lab))
+        .axis_desc_style(text_style(desc))
+        .y_desc(y_desc)
+        .x_labels(if small { 6 } else { 11 })
+        .y_labels(if small { 6 } else { 8 })
+        .x_label_formatter(&tick_label)
+        .y_label_formatter(&tick_label);
+    if x_desc {
+        mesh.x_desc("t [s]");
+    }
+    mesh.draw()?;
+    draw_lines(&mut chart, lines, bitmap)
+}
+
+pub(super) fn draw_lines<DB: DrawingBackend, X, Y>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
+    lines: &[Line],
+    bitmap: bool,
+) -> DrawResult<(), DB>
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    for l in lines {
+        if l.dashed {
+            let style = ShapeStyle::from(l.color).stroke_width(1);
+            chart.draw_series(DashedLineSeries::new(l.points.iter().copied(), 7, 5, style))?;
+        } else {
+            let style = ShapeStyle::from(l.color).stroke_width(2);
+            if bitmap {
+                chart.draw_series(
+                    l.points
+                        .windows(2)
+                        .map(|w| PathElement::new(vec![w[0], w[1]], style)),
+                )?;
+            } else {
+                chart.draw_series(LineSeries::new(l.points.iter().copied(), style))?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Axis tick labels: few significant digits, no float noise.
+pub(super) fn tick_label(v: &f64) -> String {
+    let a = v.abs();
+    if a == 0.0 || a < 1e-12 {
+        "0".into()
+    } else if !(1e-3..1e5).contains(&a) {
+        format!("{v:.1e}")
+    } else {
+        let s = format!("{v:.4}");
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        if s == "-0" {
+            "0".into()
+        } else {
+            s.to_string()
+        }
+    }
+}
+
+/// A bar's value, three significant digits at most (`1372`, `85.5`, `0.11`).
+pub(super) fn bar_label(v: f64) -> String {
+    match v.abs() {
+        a if a >= 100.0 => format!("{v:.0}"),
+        a if a >= 10.0 => format!("{v:.1}"),
+        _ => format!("{v:.2}"),
+    }
+}
+
+/// A log-scaled latency axis over `lo..hi`, labelled at 1, 2 and 5 of each decade.
+pub(super) fn log_axis(lo: f64, hi: f64) -> WithKeyPoints<LogCoord<f64>> {
+    (lo..hi)
+        .log_scale()
+        .with_key_points(decades(lo, hi, &[1.0, 2.0, 5.0]))
+        .with_light_points(decades(
+            lo,
+            hi,
+            &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0],
+        ))
+}
+
+/// The values `m·10^k` (m from `mantissas`) inside `lo..=hi`, ascending.
+pub(super) fn decades(lo: f64, hi: f64, mantissas: &[f64]) -> Vec<f64> {
+    let mut out = Vec::new();
+    if !(lo > 0.0 && hi > lo && hi.is_finite()) {
+        return out;
+    }
+    let mut k = lo.log10().floor() as i32;
+    while 10f64.powi(k) <= hi {
+        for m in mantissas {
+            let v = m * 10f64.powi(k);
+            if (lo..=hi).contains(&v) {
+                out.push(v);
+            }
+        }
+        k += 1;
+    }
+    out
+}
+
+/// Registers the embedded font once per process.
+pub(super) fn register_font() -> Result<(), ReportError> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED
+        .get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, FONT_TTF).is_ok());
+    if ok {
+        Ok(())
+    } else {
+        Err(ReportError::Font)
+    }
+}
+
+/// Cuts `area` into a `rows × cols` grid and draws panel `p` (row-major) with
+/// `panel(p, area, bottom)`; `bottom` is true on the last row, which carries the shared
+/// x-axis description. Every multi-panel figure is laid out by this.
+pub(super) fn stacked<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    (rows, cols): (usize, usize),
+    mut panel: impl FnMut(usize, &DrawingArea<DB, Shift>, bool) -> DrawResult<(), DB>,
+) -> DrawResult<(), DB> {
+    for (p, a) in area.split_evenly((rows, cols)).iter().enumerate() {
+        panel(p, a, p / cols + 1 == rows)?;
+    }
+    Ok(())
+}
+
+/// `text` centred in `area`: what a panel shows when it has nothing to draw.
+pub(super) fn centred_note<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    text: &str,
+) -> DrawResult<(), DB> {
+    let (w, h) = area.dim_in_pixel();
+    area.draw(&Text::new(
+        text,
+        (w as i32 / 2, h as i32 / 2),
+        text_style(15).pos(Pos::new(HPos::Center, VPos::Center)),
+    ))
+}

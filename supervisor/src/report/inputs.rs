@@ -1,0 +1,232 @@
+//! Reading run folders: `log.csv` through the log's own reader, `metrics.json` and
+//! `timing.json` with the types that write them.
+
+use std::collections::HashSet;
+use std::fs;
+use std::io::{self, BufRead};
+use std::path::{Path, PathBuf};
+
+use plotters::style::RGBColor;
+use serde::de::DeserializeOwned;
+
+use super::draw::PALETTE;
+use super::ReportError;
+use crate::metrics::{self, Metrics};
+use crate::record::{Column, LogReadError, LogReader};
+use crate::run::Timing;
+
+/// One run folder, read.
+#[derive(Debug, Clone)]
+pub(super) struct Run {
+    /// Legend label, unique among the runs of a report.
+    pub label: String,
+    pub scenario: String,
+    /// The numeric columns of `log.csv`, column-major, by [`Column::index`].
+    cols: Vec<Vec<f64>>,
+    pub timing: Option<Timing>,
+    pub color: RGBColor,
+}
+
+impl Run {
+    /// Column `c` over the run (empty for `controller`, which is not a number).
+    pub fn col(&self, c: Column) -> &[f64] {
+        self.cols.get(c.index()).map_or(&[], |v| v)
+    }
+
+    pub fn t_end(&self) -> f64 {
+        self.col(Column::T).last().copied().unwrap_or(0.0)
+    }
+
+    pub fn same_reference(&self, other: &Run) -> bool {
+        Column::ETA_REF
+            .into_iter()
+            .all(|c| self.col(c) == other.col(c))
+    }
+}
+
+/// Reads one run folder.
+pub(super) fn read_run(dir: &Path) -> Result<Run, ReportError> {
+    let partial = dir.join("log.csv.partial");
+    if !dir.join("log.csv").exists() && partial.is_file() {
+        return Err(ReportError::Partial {
+            dir: dir.to_path_buf(),
+            ticks: count_rows(&partial)?,
+        });
+    }
+    let (cols, controllers) = read_log(&dir.join("log.csv"))?;
+    let metrics = read_optional_json::<Metrics>(&dir.join("metrics.json"))?;
+    let timing = read_optional_json::<Timing>(&dir.join("timing.json"))?;
+    let dir_name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| dir.display().to_string());
+    let (scenario, controller, complete) = match metrics {
+        Some(m) => (m.scenario, m.controller, m.complete),
+        None => (
+            dir_name,
+            metrics::timeline_label(controllers.iter().map(|(t, c)| (*t, c.as_str()))),
+            true,
+        ),
+    };
+    let partial = match complete {
+        true => String::new(),
+        false => format!(" (partial: {} ticks)", cols[Column::Tick.index()].len()),
+    };
+    Ok(Run {
+        label: format!("{controller} / {scenario}{partial}"),
+        scenario,
+        cols,
+        timing,
+        color: PALETTE[0],
+    })
+}
+
+/// Makes labels unique (appending the folder name, then a number) and assigns colours.
+pub(super) fn label_runs(runs: &mut [Run], dirs: &[PathBuf]) {
+    let count = |runs: &[Run], l: &str| runs.iter().filter(|r| r.label == l).count();
+    let clashing: Vec<bool> = runs.iter().map(|r| count(runs, &r.label) > 1).collect();
+    for (i, run) in runs.iter_mut().enumerate() {
+        if clashing[i] {
+            run.label = format!("{} ({})", run.label, dirs[i].display());
+        }
+    }
+    let mut seen = HashSet::new();
+    for (i, run) in runs.iter_mut().enumerate() {
+        if !seen.insert(run.label.clone()) {
+            run.label = format!("{} #{}", run.label, i + 1);
+        }
+        run.color = PALETTE[i % PALETTE.len()];
+    }
+}
+
+/// Reads `path` as `T`, or `None` when it does not exist.
+pub(super) fn read_optional_json<T: DeserializeOwned>(
+    path: &Path,
+) -> Result<Option<T>, ReportError> {
+    let text = match fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
+        Err(source) => {
+            return Err(ReportError::Read {
+                path: path.to_path_buf(),
+                source,
+            })
+        }
+    };
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| ReportError::Json {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })
+}
+
+/// Whole rows (lines after the header) of a log, counted without holding it.
+fn count_rows(path: &Path) -> Result<u64, ReportError> {
+    let read_err = |source| ReportError::Read {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut r = io::BufReader::new(fs::File::open(path).map_err(read_err)?);
+    let mut lines = 0u64;
+    loop {
+        let buf = r.fill_buf().map_err(read_err)?;
+        if buf.is_empty() {
+            return Ok(lines.saturating_sub(1));
+        }
+        lines += buf.iter().filter(|b| **b == b'\n').count() as u64;
+        let n = buf.len();
+        r.consume(n);
+    }
+}
+
+/// Each controller instance of a log (`pid#1`) with its first tick.
+type Timeline = Vec<(u64, String)>;
+
+/// Reads `log.csv`: its numeric columns (column-major) and the controller timeline, each
+/// instance (`pid#1`) with its first tick.
+fn read_log(path: &Path) -> Result<(Vec<Vec<f64>>, Timeline), ReportError> {
+    let file = fs::File::open(path).map_err(|source| ReportError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let numeric = &Column::ALL[..Column::NUMERIC];
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); numeric.len()];
+    let mut timeline = Timeline::new();
+    for row in LogReader::new(io::BufReader::with_capacity(1 << 16, file)) {
+        let row = row.map_err(|e| match e {
+            LogReadError::Io(source) => ReportError::Read {
+                path: path.to_path_buf(),
+                source,
+            },
+            LogReadError::Line { line, reason } => ReportError::Log {
+                path: path.to_path_buf(),
+                line,
+                reason,
+            },
+        })?;
+        for (col, c) in cols.iter_mut().zip(numeric) {
+            col.push(row.get(*c));
+        }
+        if timeline.last().map(|(_, l)| l.as_str()) != Some(row.controller.as_str()) {
+            timeline.push((row.tick, row.controller));
+        }
+    }
+    if timeline.is_empty() {
+        return Err(ReportError::Log {
+            path: path.to_path_buf(),
+            line: 2,
+            reason: "no rows after the header".into(),
+        });
+    }
+    Ok((cols, timeline))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::output::write_json;
+    use crate::report::tests::{stats, timing};
+    use crate::run::Mode;
+
+    #[test]
+    fn timing_json_reads_back_as_written() {
+        let tmp = tempfile::tempdir().expect("temp dir");
+        let path = tmp.path().join("timing.json");
+        for mode in [Mode::Realtime, Mode::Lockstep] {
+            let t = Timing {
+                mode,
+                rt_priority: None,
+                ..timing(stats(3.5), stats(11.0))
+            };
+            write_json(&path, &t).expect("writing timing.json");
+            let text = fs::read_to_string(&path).expect("timing.json");
+            assert!(text.contains(&format!("\"mode\": \"{mode}\"")), "{text}");
+            let back: Timing = read_optional_json(&path)
+                .expect("our own timing.json reads")
+                .expect("it exists");
+            assert_eq!(back, t);
+            assert_eq!(
+                serde_json::to_string_pretty(&back).expect("again") + "\n",
+                text
+            );
+        }
+    }
+
+    #[test]
+    fn an_unknown_mode_is_refused_naming_the_file() {
+        let tmp = tempfile::tempdir().expect("temp dir");
+        let path = tmp.path().join("timing.json");
+        let text = serde_json::to_string(&timing(stats(1.0), stats(2.0)))
+            .expect("serialising")
+            .replace("\"realtime\"", "\"sometimes\"");
+        fs::write(&path, text).expect("writing");
+        let e = read_optional_json::<Timing>(&path).expect_err("not a mode");
+        let msg = e.to_string();
+        assert!(matches!(e, ReportError::Json { .. }), "{e:?}");
+        assert!(
+            msg.starts_with(&format!("{}: unknown variant `sometimes`", path.display())),
+            "{msg}"
+        );
+    }
+}

@@ -1,0 +1,280 @@
+//! The latency figures: the loop's timing percentiles per run (`latency`), and the
+//! benchmark's rows (`asv bench`'s `bench` figure), both as bars on a log scale.
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use super::draw::{
+    bar_label, centred_note, header, log_axis, stacked, text_style, tick_label, Entry, PALETTE,
+};
+use super::inputs::Run;
+use super::Drawing;
+use crate::bench::{BenchReport, BenchRow};
+use crate::run::{LatencyStats, Mode};
+
+/// The percentiles a bar group shows, in order.
+const PERCENTILES: [&str; 5] = ["p50", "p90", "p99", "p99.9", "max"];
+
+/// The values of [`PERCENTILES`].
+fn percentiles(l: &LatencyStats) -> [f64; 5] {
+    [l.p50, l.p90, l.p99, l.p999, l.max]
+}
+
+/// Percentiles of wake-up lateness and loop latency as grouped bars on a log scale.
+pub(super) fn draw_latency<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    runs: &[&Run],
+) -> DrawResult<(), DB> {
+    let titles = [
+        "Wake-up lateness (after t₀ + k·T)",
+        "Loop latency (state_k → cmd_k)",
+    ];
+    stacked(area, (1, 2), |m, panel, _| {
+        let stats: Vec<(&Run, LatencyStats, Mode)> = runs
+            .iter()
+            .filter_map(|r| {
+                let t = r.timing.as_ref()?;
+                let s = if m == 0 {
+                    t.wake_lateness_us
+                } else {
+                    t.loop_latency_us
+                };
+                Some((*r, s, t.mode))
+            })
+            .collect();
+        let positive = stats
+            .iter()
+            .filter(|(_, s, _)| s.samples > 0)
+            .flat_map(|(_, s, _)| percentiles(s))
+            .filter(|v| *v > 0.0 && v.is_finite());
+        let (lo, hi) = positive.fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+        if !lo.is_finite() {
+            let lockstep = stats.iter().all(|s| s.2 == Mode::Lockstep);
+            let why = if !stats.is_empty() && lockstep {
+                "no samples (lockstep runs are not paced)"
+            } else {
+                "no samples"
+            };
+            panel.draw(&Text::new(
+                titles[m],
+                (panel.dim_in_pixel().0 as i32 / 2, 12),
+                text_style(16).pos(Pos::new(HPos::Center, VPos::Top)),
+            ))?;
+            return centred_note(panel, why);
+        }
+        let floor = lo / 2.0;
+        let mut chart = ChartBuilder::on(panel)
+            .margin(10)
+            .margin_right(20)
+            .caption(titles[m], text_style(16))
+            .x_label_area_size(36)
+            .y_label_area_size(70)
+            .build_cartesian_2d(-0.5f64..4.5f64, log_axis(floor, hi * 2.0))?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .light_line_style(RGBColor(235, 235, 235))
+            .bold_line_style(RGBColor(205, 205, 205))
+            .label_style(text_style(13))
+            .axis_desc_style(text_style(14))
+            .y_desc("latency [µs]")
+            .x_labels(6)
+            .x_label_formatter(&|v| {
+                let k = v.round();
+                if (v - k).abs() < 1e-6 && (0.0..5.0).contains(&k) {
+                    PERCENTILES[k as usize].to_string()
+                } else {
+                    String::new()
+                }
+            })
+            .y_label_formatter(&tick_label)
+            .draw()?;
+        let n = stats.len() as f64;
+        let width = 0.8 / n;
+        for (i, (r, s, _)) in stats.iter().enumerate() {
+            if s.samples == 0 {
+                continue;
+            }
+            for (c, v) in percentiles(s).into_iter().enumerate() {
+                if !(v > 0.0 && v.is_finite()) {
+                    continue;
+                }
+                let x0 = c as f64 - 0.4 + i as f64 * width;
+                let x1 = x0 + width * 0.9;
+                chart.draw_series(std::iter::once(Rectangle::new(
+                    [(x0, floor), (x1, v)],
+                    r.color.filled(),
+                )))?;
+                if stats.len() <= 2 {
+                    chart.draw_series(std::iter::once(Text::new(
+                        bar_label(v),
+                        (0.5 * (x0 + x1), v),
+                        text_style(12).pos(Pos::new(HPos::Center, VPos::Bottom)),
+                    )))?;
+                }
+            }
+        }
+        Ok(())
+    })
+}
+
+/// Stem of the benchmark figure's files.
+pub(super) const BENCH_STEM: &str = "bench";
+/// Longest machine description kept in the benchmark figure's title (chars).
+const BENCH_TITLE_CHARS: usize = 90;
+/// Height of one row group of the benchmark figure (px).
+const BENCH_ROW_H: u32 = 80;
+
+/// The benchmark figure of a report: its rows with samples, and its title.
+pub(super) struct BenchFigure<'a> {
+    rows: Vec<&'a BenchRow>,
+    title: String,
+}
+
+impl<'a> BenchFigure<'a> {
+    pub(super) fn new(report: &'a BenchReport) -> Self {
+        Self {
+            rows: report
+                .rows
+                .iter()
+                .filter(|r| r.latency.samples > 0)
+                .collect(),
+            title: format!(
+                "asv bench — {}",
+                truncated(report.machine.trim(), BENCH_TITLE_CHARS)
+            ),
+        }
+    }
+
+    pub(super) fn size(&self) -> (u32, u32) {
+        bench_size(self.rows.len())
+    }
+}
+
+impl Drawing for BenchFigure<'_> {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        _bitmap: bool,
+    ) -> DrawResult<(), DB> {
+        draw_bench(root, &self.title, &self.rows)
+    }
+}
+
+/// Size of the benchmark figure with `rows` row groups.
+pub(super) fn bench_size(rows: usize) -> (u32, u32) {
+    (1200, 150 + BENCH_ROW_H * rows.max(2) as u32)
+}
+
+/// `s` cut to `max` chars, the last of them `…`.
+fn truncated(s: &str, max: usize) -> String {
+    if s.chars().count() <= max {
+        s.to_string()
+    } else {
+        let mut t: String = s.chars().take(max.saturating_sub(1)).collect();
+        t.push('…');
+        t
+    }
+}
+
+/// The benchmark figure: title and legend on top, then one bar group per row, top to bottom
+/// in the report's order, names left of the axis.
+fn draw_bench<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    rows: &[&BenchRow],
+) -> DrawResult<(), DB> {
+    root.fill(&WHITE)?;
+    let entries: Vec<Entry> = PERCENTILES
+        .iter()
+        .zip(PALETTE)
+        .map(|(n, color)| Entry {
+            label: (*n).to_string(),
+            color,
+            dashed: false,
+        })
+        .collect();
+    let body = header(root, title, &entries)?;
+    let (lo, hi) = rows
+        .iter()
+        .flat_map(|r| percentiles(&r.latency))
+        .filter(|v| *v > 0.0 && v.is_finite())
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    if !lo.is_finite() {
+        return centred_note(&body, "no samples");
+    }
+    // Names left of the axis: as wide as the widest, at most 45 % of the figure; longer
+    // names are cut with `…`.
+    let label_font = text_style(13);
+    let (w, _) = body.dim_in_pixel();
+    let max_label = (w as f64 * 0.45) as u32;
+    let mut labels = Vec::with_capacity(rows.len());
+    let mut label_w = 0;
+    for r in rows {
+        let mut name = r.name.clone();
+        let mut keep = name.chars().count();
+        while keep > 4 && body.estimate_text_size(&name, &label_font)?.0 > max_label {
+            keep -= 1;
+            name = truncated(&r.name, keep);
+        }
+        label_w = label_w.max(body.estimate_text_size(&name, &label_font)?.0);
+        labels.push(name);
+    }
+    let n = rows.len();
+    // Row i is drawn at y = n − 1 − i, so the first row is on top.
+    let y_of = |i: usize| (n - 1 - i) as f64;
+    let floor = lo / 2.0;
+    let top = hi * 3.0;
+    let mut chart = ChartBuilder::on(&body)
+        .margin(10)
+        .margin_right(30)
+        .x_label_area_size(44)
+        .y_label_area_size(label_w + 16)
+        .build_cartesian_2d(log_axis(floor, top), -0.5f64..n as f64 - 0.5)?;
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .label_style(text_style(13))
+        .axis_desc_style(text_style(14))
+        .x_desc("latency [µs] (log scale)")
+        .x_label_formatter(&tick_label)
+        .y_labels(0)
+        .draw()?;
+    // The names, drawn by hand: a plain f64 axis cannot be told to tick at the groups only.
+    for (i, name) in labels.into_iter().enumerate() {
+        let (x, y) = chart.backend_coord(&(floor, y_of(i)));
+        root.draw(&Text::new(
+            name,
+            (x - 8, y),
+            label_font.clone().pos(Pos::new(HPos::Right, VPos::Center)),
+        ))?;
+    }
+    let height = 0.8 / PERCENTILES.len() as f64;
+    for (i, r) in rows.iter().enumerate() {
+        for (c, v) in percentiles(&r.latency).into_iter().enumerate() {
+            if !(v > 0.0 && v.is_finite()) {
+                continue;
+            }
+            // p50 on top of its group, max at the bottom.
+            let y1 = y_of(i) + 0.4 - c as f64 * height;
+            let y0 = y1 - height * 0.9;
+            chart.draw_series(std::iter::once(Rectangle::new(
+                [(floor, y0), (v, y1)],
+                PALETTE[c].filled(),
+            )))?;
+            chart.draw_series(std::iter::once(Text::new(
+                format!(" {}", bar_label(v)),
+                (v, 0.5 * (y0 + y1)),
+                text_style(11).pos(Pos::new(HPos::Left, VPos::Center)),
+            )))?;
+        }
+    }
+    Ok(())
+}

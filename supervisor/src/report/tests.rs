@@ -1,0 +1,562 @@
+//! The report's figures drawn from real runs, and its refusals of bad run folders.
+
+use super::draw::{decades, decimate, tick_label, PALETTE, TIME_BUCKETS};
+use super::figures::Figure;
+use super::latency::bench_size;
+use super::*;
+use crate::metrics;
+use crate::output::{write_json, write_log_file};
+use crate::scenario::Scenario;
+use crate::sim::{simulate, SimOptions};
+use asv_controller::ControllerKind;
+use std::collections::HashSet;
+
+use crate::run::{Breakdown, LatencyStats, Memory, Mode, RestartRecord, SwapRecord, Timing};
+
+/// A `timing.json` with every field set, as a realtime run with a swap and a restart
+/// writes it.
+pub(super) fn timing(wake: LatencyStats, lat: LatencyStats) -> Timing {
+    Timing {
+        mode: Mode::Realtime,
+        complete: true,
+        ticks: 500,
+        deadline_misses: 2,
+        lost_samples: 0,
+        rejected_commands: 1,
+        skipped_ticks: 3,
+        skipped_ranges: vec![[100, 102]],
+        wake_lateness_us: wake,
+        loop_latency_us: lat,
+        swaps: vec![SwapRecord {
+            tick: 311,
+            from: "pid#1".into(),
+            to: "fuzzy-pid#2".into(),
+            command_jump: 0.1 + 0.2,
+        }],
+        restarts: vec![RestartRecord {
+            tick: 400,
+            process: "controller".into(),
+            reason: "killed by signal 9".into(),
+        }],
+        breakdown_us: Breakdown {
+            state_to_controller: lat,
+            controller_compute: wake,
+            command_to_plant: lat,
+        },
+        memory_kib: Memory {
+            plant: 4100,
+            controller: 3900,
+            reference: 3800,
+            supervisor: 9000,
+        },
+        wall_time_s: 5.000_123,
+        ticks_per_second: 99.997_54,
+        rt_priority: Some(80),
+    }
+}
+
+pub(super) fn stats(p50: f64) -> LatencyStats {
+    LatencyStats {
+        samples: 500,
+        p50,
+        p90: p50 * 1.7,
+        p99: p50 * 5.0,
+        p999: p50 * 17.0,
+        max: p50 * 60.0,
+    }
+}
+
+const FIGURES: [&str; 5] = ["path", "pose", "errors", "commands", "gains"];
+
+fn scenario() -> Scenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/circular.toml");
+    Scenario::load(&path)
+        .expect("the shipped scenario loads")
+        .with_duration(5.0)
+        .expect("5 s is a valid duration")
+}
+
+/// Simulates `kind` and writes its run folder `root/<kind>`, as `asv simulate` does.
+fn write_run(root: &Path, s: &Scenario, kind: ControllerKind) -> PathBuf {
+    let dir = root.join(kind.name());
+    fs::create_dir_all(&dir).expect("creating the run folder");
+    let records = simulate(s, &SimOptions::single(kind));
+    write_log_file(&dir, &records).expect("writing log.csv");
+    let m = metrics::compute(&s.name, &records, s.dt).expect("the run has ticks");
+    write_json(&dir.join("metrics.json"), &m).expect("writing metrics.json");
+    dir
+}
+
+fn both_runs(root: &Path) -> Vec<PathBuf> {
+    let s = scenario();
+    vec![
+        write_run(root, &s, ControllerKind::Pid),
+        write_run(root, &s, ControllerKind::FuzzyPid),
+    ]
+}
+
+fn size_of(name: &str) -> (u32, u32) {
+    Figure::ALL
+        .into_iter()
+        .find(|f| f.name() == name)
+        .expect("a known figure")
+        .size()
+}
+
+/// All text of the SVG's `<text>` elements; panics if the file is not well-formed XML.
+fn svg_texts(path: &Path) -> Vec<String> {
+    let text = fs::read_to_string(path).expect("reading the SVG");
+    let doc = roxmltree::Document::parse(&text)
+        .unwrap_or_else(|e| panic!("{} is not XML: {e}", path.display()));
+    assert_eq!(doc.root_element().tag_name().name(), "svg");
+    doc.descendants()
+        .filter(|n| n.tag_name().name() == "text")
+        .map(|n| {
+            let t: String = n
+                .descendants()
+                .filter(|d| d.is_text())
+                .filter_map(|d| d.text())
+                .collect();
+            t.trim().to_string()
+        })
+        .collect()
+}
+
+/// Decodes the PNG; returns its size and its distinct RGB colours.
+fn png_colours(path: &Path) -> ((u32, u32), HashSet<[u8; 3]>) {
+    let file = fs::File::open(path).expect("opening the PNG");
+    let mut reader = png::Decoder::new(file)
+        .read_info()
+        .unwrap_or_else(|e| panic!("{} is not a PNG: {e}", path.display()));
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).expect("decoding the PNG");
+    let ch = info.color_type.samples();
+    assert!(
+        ch >= 3,
+        "{}: expected RGB, got {:?}",
+        path.display(),
+        info.color_type
+    );
+    let colours = buf[..info.buffer_size()]
+        .chunks_exact(ch)
+        .map(|p| [p[0], p[1], p[2]])
+        .collect();
+    ((info.width, info.height), colours)
+}
+
+fn expected_files(out: &Path, latency: bool) -> Vec<PathBuf> {
+    let mut names: Vec<&str> = FIGURES.to_vec();
+    if latency {
+        names.push("latency");
+    }
+    names
+        .iter()
+        .flat_map(|n| [out.join(format!("{n}.svg")), out.join(format!("{n}.png"))])
+        .collect()
+}
+
+#[test]
+fn one_run_gives_every_figure_as_svg_and_png() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let s = scenario();
+    let dir = write_run(tmp.path(), &s, ControllerKind::Pid);
+    let out = tmp.path().join("plots");
+    let files = report(std::slice::from_ref(&dir), &out).expect("report");
+    assert_eq!(
+        files,
+        expected_files(&out, false),
+        "no timing.json: no latency figure"
+    );
+    for f in &files {
+        assert!(f.is_file(), "{} missing", f.display());
+        let name = f.file_stem().and_then(|n| n.to_str()).expect("UTF-8 name");
+        if f.extension().is_some_and(|e| e == "svg") {
+            let texts = svg_texts(f);
+            assert!(
+                texts.iter().any(|t| t == "pid / circular"),
+                "{}: no legend",
+                f.display()
+            );
+            assert!(texts.iter().any(|t| t.contains("[s]") || t.contains("[m]")));
+        } else {
+            let (size, colours) = png_colours(f);
+            assert_eq!(size, size_of(name), "{}", f.display());
+            assert!(
+                colours.len() > 8,
+                "{}: {} colours only",
+                f.display(),
+                colours.len()
+            );
+            let run = PALETTE[0];
+            assert!(
+                colours.contains(&[run.0, run.1, run.2]),
+                "{}: run not drawn",
+                f.display()
+            );
+        }
+    }
+}
+
+#[test]
+fn two_runs_are_overlaid_with_a_legend_entry_each() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dirs = both_runs(tmp.path());
+    let out = tmp.path().join("plots");
+    let files = report(&dirs, &out).expect("report");
+    assert_eq!(files, expected_files(&out, false));
+    for f in &files {
+        if f.extension().is_some_and(|e| e == "svg") {
+            let texts = svg_texts(f);
+            for label in ["pid / circular", "fuzzy-pid / circular"] {
+                assert!(
+                    texts.iter().any(|t| t == label),
+                    "{}: no `{label}`",
+                    f.display()
+                );
+            }
+        } else {
+            let (_, colours) = png_colours(f);
+            for c in &PALETTE[..2] {
+                assert!(
+                    colours.contains(&[c.0, c.1, c.2]),
+                    "{}: a run is missing",
+                    f.display()
+                );
+            }
+        }
+    }
+    // The path and pose figures show the (shared) reference once.
+    let texts = svg_texts(&out.join("path.svg"));
+    assert_eq!(texts.iter().filter(|t| t.contains("reference")).count(), 1);
+}
+
+#[test]
+fn timing_json_adds_the_latency_figure() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dirs = both_runs(tmp.path());
+    let wake = LatencyStats {
+        samples: 500,
+        p50: 3.5,
+        p90: 6.0,
+        p99: 20.0,
+        p999: 61.0,
+        max: 212.0,
+    };
+    let lat = LatencyStats {
+        samples: 500,
+        p50: 11.0,
+        p90: 15.0,
+        p99: 33.0,
+        p999: 80.0,
+        max: 390.0,
+    };
+    write_json(&dirs[0].join("timing.json"), &timing(wake, lat)).expect("writing timing.json");
+    let out = tmp.path().join("plots");
+    let files = report(&dirs, &out).expect("report");
+    assert_eq!(files, expected_files(&out, true));
+    let texts = svg_texts(&out.join("latency.svg"));
+    for t in [
+        "p50",
+        "p99.9",
+        "max",
+        "pid / circular",
+        "3.50",
+        "61.0",
+        "390",
+    ] {
+        assert!(texts.iter().any(|x| x == t), "latency.svg lacks `{t}`");
+    }
+    // Only the run with timing.json is in the latency legend.
+    assert!(!texts.iter().any(|x| x == "fuzzy-pid / circular"));
+    let (size, colours) = png_colours(&out.join("latency.png"));
+    assert_eq!(size, size_of("latency"));
+    assert!(colours.contains(&[PALETTE[0].0, PALETTE[0].1, PALETTE[0].2]));
+}
+
+#[test]
+fn runs_without_metrics_json_are_labelled_from_the_log() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dirs = both_runs(tmp.path());
+    for d in &dirs {
+        fs::remove_file(d.join("metrics.json")).expect("removing metrics.json");
+    }
+    let out = tmp.path().join("plots");
+    report(&dirs, &out).expect("report");
+    let texts = svg_texts(&out.join("errors.svg"));
+    // Folder names `pid` and `fuzzy-pid` stand in for the scenario.
+    for label in ["pid / pid", "fuzzy-pid / fuzzy-pid"] {
+        assert!(
+            texts.iter().any(|t| t == label),
+            "no `{label}` in {texts:?}"
+        );
+    }
+}
+
+#[test]
+fn the_same_run_twice_gets_distinct_labels() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let s = scenario();
+    let a = write_run(&tmp.path().join("a"), &s, ControllerKind::Pid);
+    let b = write_run(&tmp.path().join("b"), &s, ControllerKind::Pid);
+    let out = tmp.path().join("plots");
+    report(&[a.clone(), b.clone()], &out).expect("report");
+    let texts = svg_texts(&out.join("pose.svg"));
+    for d in [&a, &b] {
+        let label = format!("pid / circular ({})", d.display());
+        assert!(texts.contains(&label), "no `{label}` in {texts:?}");
+    }
+}
+
+/// Writes a valid run, then lets `edit` spoil its log.
+fn spoiled(edit: impl Fn(&str) -> String) -> (tempfile::TempDir, PathBuf, ReportError) {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let s = scenario();
+    let dir = write_run(tmp.path(), &s, ControllerKind::Pid);
+    let log = dir.join("log.csv");
+    let text = fs::read_to_string(&log).expect("reading log.csv");
+    fs::write(&log, edit(&text)).expect("writing log.csv");
+    let e = report(std::slice::from_ref(&dir), &tmp.path().join("plots"))
+        .expect_err("a spoiled log must be refused");
+    assert!(e.is_bad_input(), "{e}");
+    assert!(
+        e.to_string().starts_with(&log.display().to_string()),
+        "error does not name {}: {e}",
+        log.display()
+    );
+    (tmp, dir, e)
+}
+
+#[test]
+fn an_interrupted_run_is_labelled_partial() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let s = scenario();
+    let dir = write_run(tmp.path(), &s, ControllerKind::Pid);
+    let path = dir.join("metrics.json");
+    let text = fs::read_to_string(&path).expect("metrics.json");
+    let edited = text.replace("\"complete\": true", "\"complete\": false");
+    assert_ne!(text, edited, "metrics.json has a complete flag");
+    fs::write(&path, edited).expect("writing metrics.json");
+    let out = tmp.path().join("plots");
+    report(std::slice::from_ref(&dir), &out).expect("report");
+    let texts = svg_texts(&out.join("errors.svg"));
+    let label = format!("pid / {} (partial: {} ticks)", s.name, s.ticks());
+    assert!(texts.contains(&label), "no `{label}` in {texts:?}");
+}
+
+#[test]
+fn a_folder_with_only_a_partial_log_is_refused() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let s = scenario();
+    let dir = write_run(tmp.path(), &s, ControllerKind::Pid);
+    let text = fs::read_to_string(dir.join("log.csv")).expect("log.csv");
+    // Cut inside row 8: seven whole rows after the header.
+    let cut: usize = text.match_indices('\n').nth(7).expect("rows").0 + 5;
+    fs::write(dir.join("log.csv.partial"), &text[..cut]).expect("partial log");
+    fs::remove_file(dir.join("log.csv")).expect("removing log.csv");
+    let e = report(std::slice::from_ref(&dir), &tmp.path().join("plots"))
+        .expect_err("a partial log is not drawn");
+    assert!(e.is_bad_input());
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "{}: log.csv: partial log of 7 ticks (the run stopped before finishing it)",
+            dir.display()
+        )
+    );
+}
+
+#[test]
+fn a_missing_log_is_an_error_naming_it() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path().join("no-such-run");
+    let e = report(std::slice::from_ref(&dir), &tmp.path().join("plots"))
+        .expect_err("a missing log must be refused");
+    assert!(matches!(e, ReportError::Read { .. }), "{e:?}");
+    assert!(e.is_bad_input());
+    assert!(
+        e.to_string()
+            .contains(&dir.join("log.csv").display().to_string()),
+        "{e}"
+    );
+    assert!(
+        !tmp.path().join("plots").exists(),
+        "nothing written on bad input"
+    );
+}
+
+#[test]
+fn a_wrong_header_is_an_error_at_line_1() {
+    let (_tmp, _, e) = spoiled(|t| t.replacen("tau_y", "tau_v", 1));
+    assert!(matches!(e, ReportError::Log { line: 1, .. }), "{e:?}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("column 16 is `tau_v`, expected `tau_y`"),
+        "{msg}"
+    );
+    let (_tmp, _, e) = spoiled(|_| String::new());
+    assert!(matches!(e, ReportError::Log { line: 1, .. }), "{e:?}");
+}
+
+#[test]
+fn a_non_numeric_field_is_an_error_naming_line_and_column() {
+    let (_tmp, _, e) = spoiled(|t| {
+        let mut lines: Vec<String> = t.lines().map(String::from).collect();
+        let mut fields: Vec<&str> = lines[4].split(',').collect();
+        fields[12] = "abc"; // e_y
+        lines[4] = fields.join(",");
+        lines.join("\n") + "\n"
+    });
+    let msg = e.to_string();
+    assert!(msg.contains("line 5: e_y: `abc` is not a number"), "{msg}");
+}
+
+#[test]
+fn truncated_rows_non_finite_values_and_empty_logs_are_errors() {
+    let (_tmp, _, e) = spoiled(|t| t[..t.len() - 20].to_string());
+    assert!(e.to_string().contains("expected 27 fields"), "{e}");
+    let (_tmp, _, e) = spoiled(|t| {
+        let mut lines: Vec<String> = t.lines().map(String::from).collect();
+        let mut fields: Vec<&str> = lines[2].split(',').collect();
+        fields[2] = "NaN";
+        lines[2] = fields.join(",");
+        lines.join("\n")
+    });
+    assert!(
+        e.to_string()
+            .contains("line 3: x: `NaN` is not a finite number"),
+        "{e}"
+    );
+    let (_tmp, _, e) = spoiled(|t| t.lines().next().unwrap_or("").to_string() + "\n");
+    assert!(e.to_string().contains("no rows"), "{e}");
+}
+
+#[test]
+fn garbled_metrics_or_timing_json_is_an_error_naming_it() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dirs = both_runs(tmp.path());
+    for file in ["metrics.json", "timing.json"] {
+        let path = dirs[1].join(file);
+        let saved = fs::read(&path).ok();
+        fs::write(&path, "{\"scenario\": ").expect("writing");
+        let e = report(&dirs, &tmp.path().join("plots")).expect_err("garbled JSON");
+        assert!(matches!(e, ReportError::Json { .. }), "{e:?}");
+        assert!(
+            e.to_string().starts_with(&path.display().to_string()),
+            "{e}"
+        );
+        match saved {
+            Some(bytes) => fs::write(&path, bytes).expect("restoring"),
+            None => fs::remove_file(&path).expect("removing"),
+        }
+    }
+}
+
+#[test]
+fn no_folders_is_an_error() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let e = report(&[], tmp.path()).expect_err("nothing to draw");
+    assert!(matches!(e, ReportError::NoRuns));
+}
+
+#[test]
+fn decimation_keeps_extremes_and_ends() {
+    let n = 10_000;
+    let t: Vec<f64> = (0..n).map(|k| k as f64 * 0.01).collect();
+    let mut y: Vec<f64> = (0..n).map(|k| (k as f64 * 0.01).sin()).collect();
+    y[4321] = 50.0; // a one-tick spike
+    y[777] = -40.0;
+    let d = decimate(&t, &y);
+    assert!(d.len() <= 2 * TIME_BUCKETS + 2, "{} points", d.len());
+    assert_eq!(d[0], (t[0], y[0]));
+    assert_eq!(*d.last().expect("points"), (t[n - 1], y[n - 1]));
+    assert!(d.contains(&(t[4321], 50.0)) && d.contains(&(t[777], -40.0)));
+    assert!(d.windows(2).all(|w| w[0].0 < w[1].0), "time order");
+    // Short series are kept whole.
+    assert_eq!(decimate(&t[..100], &y[..100]).len(), 100);
+}
+
+#[test]
+fn tick_labels_are_short() {
+    assert_eq!(tick_label(&0.1), "0.1");
+    assert_eq!(tick_label(&(0.1 + 0.2)), "0.3");
+    assert_eq!(tick_label(&-0.0), "0");
+    assert_eq!(tick_label(&100.0), "100");
+    assert_eq!(tick_label(&1e-5), "1.0e-5");
+    assert_eq!(
+        decades(3.0, 120.0, &[1.0, 2.0, 5.0]),
+        [5.0, 10.0, 20.0, 50.0, 100.0]
+    );
+}
+
+fn bench_row(name: &str, samples: u64, p50: f64) -> crate::bench::BenchRow {
+    crate::bench::BenchRow {
+        name: name.to_string(),
+        latency: crate::run::LatencyStats {
+            samples,
+            p50,
+            p90: p50 * 1.5,
+            p99: p50 * 4.0,
+            p999: p50 * 9.0,
+            max: p50 * 30.0,
+        },
+        rate_per_s: None,
+    }
+}
+
+#[test]
+fn bench_plot_draws_the_rows_with_samples() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let report = crate::bench::BenchReport {
+        machine: "Test CPU @ 3.0 GHz, 8 cores, Linux 6.1 ".repeat(5),
+        policy: "SCHED_OTHER".into(),
+        period_us: 10_000.0,
+        rows: vec![
+            bench_row(
+                "iceoryx2 ping-pong, blocking, every 10000 µs: RTT",
+                1000,
+                12.5,
+            ),
+            bench_row("cyclictest wake-up lateness", 0, 0.0),
+            bench_row("asv tick loop: state → command", 500, 3.2),
+        ],
+        ratios: Vec::new(),
+        notes: Vec::new(),
+    };
+    let out = tmp.path().join("plots");
+    let files = bench_plot(&report, &out).expect("bench_plot");
+    assert_eq!(files, [out.join("bench.svg"), out.join("bench.png")]);
+    assert!(files.iter().all(|f| f.is_file()));
+    let texts = svg_texts(&files[0]);
+    for t in [
+        "iceoryx2 ping-pong, blocking, every 10000 µs: RTT",
+        "asv tick loop: state → command",
+        "p50",
+        "p99.9",
+        "max",
+    ] {
+        assert!(
+            texts.iter().any(|x| x == t),
+            "bench.svg lacks `{t}`: {texts:?}"
+        );
+    }
+    assert!(
+        !texts.iter().any(|x| x.contains("cyclictest")),
+        "a row without samples is drawn"
+    );
+    let title = texts
+        .iter()
+        .find(|t| t.starts_with("asv bench — Test CPU"))
+        .expect("title");
+    assert!(
+        title.ends_with('…') && title.chars().count() < 120,
+        "{title}"
+    );
+    let (size, colours) = png_colours(&files[1]);
+    assert_eq!(size, bench_size(2));
+    for c in &PALETTE[..5] {
+        assert!(
+            colours.contains(&[c.0, c.1, c.2]),
+            "a percentile is missing"
+        );
+    }
+}
