@@ -125,10 +125,7 @@ fn valid_files_and_shipped_configs_load_and_run() {
         );
         let log = support::read_log(&dir.path().join("log.csv"));
         assert_eq!(log.rows.len(), 200, "{rel}");
-        assert!(log
-            .rows
-            .iter()
-            .all(|r| r.values.iter().all(|v| v.is_finite())));
+        // read_log refuses a non-finite field, naming it: a diverging run fails above.
     }
 }
 

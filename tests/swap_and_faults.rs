@@ -226,12 +226,7 @@ fn fault_run(fault: &str, lockstep: bool) -> (tempfile::TempDir, serde_json::Val
     assert_eq!(restarts[0]["process"], "controller");
     let log = read_log(&out.path().join("log.csv"));
     assert_eq!(log.rows.len(), 2000);
-    assert!(
-        log.rows
-            .iter()
-            .all(|r| r.values.iter().all(|v| v.is_finite())),
-        "{fault}: NaN reached the log"
-    );
+    // read_log refuses a non-finite field, naming it: NaN reaching the log fails above.
     let last = &log.rows.last().expect("rows").controller;
     assert!(
         last.ends_with("#2"),

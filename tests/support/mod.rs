@@ -28,28 +28,35 @@ pub fn asv(args: &[&str]) -> Output {
         .expect("the asv binary starts")
 }
 
-/// A parsed `log.csv`: the header and each row's fields, floats parsed back exactly.
+/// A parsed `log.csv`: the header line as written and each row, read by the log's own reader
+/// (which refuses a wrong header, a short row or a non-finite number, naming line and column).
 pub struct Log {
     pub header: String,
     pub rows: Vec<Row>,
 }
 
-/// One row of `log.csv`.
-pub struct Row {
-    pub tick: u64,
-    pub values: Vec<f64>,
-    pub controller: String,
+/// One row of `log.csv`: the reader's row (`tick`, `controller`, `get(Column)`), plus
+/// columns by header name for the tests' convenience.
+pub struct Row(pub asv::record::LogRow);
+
+impl std::ops::Deref for Row {
+    type Target = asv::record::LogRow;
+
+    fn deref(&self) -> &Self::Target {
+        &self.0
+    }
 }
 
 impl Row {
-    /// Column `name` (by the SPEC's header order) as f64.
+    /// Float column `name` (`t` … `kd_psi`), resolved through the log's column enum.
     pub fn get(&self, name: &str) -> f64 {
-        let idx = asv::record::LOG_HEADER
-            .split(',')
-            .position(|c| c == name)
-            .unwrap_or_else(|| panic!("no column {name}"));
-        assert!((1..26).contains(&idx), "{name} is not a float column");
-        self.values[idx - 1]
+        use asv::record::Column;
+        let c = Column::from_name(name).unwrap_or_else(|| panic!("no column {name}"));
+        assert!(
+            !matches!(c, Column::Tick | Column::Controller),
+            "{name} is not a float column"
+        );
+        self.0.get(c)
     }
 
     /// Three columns as an array.
@@ -58,24 +65,12 @@ impl Row {
     }
 }
 
-/// Reads and parses a log file.
+/// Reads and parses a log file; panics naming the file, line and column of any fault.
 pub fn read_log(path: &Path) -> Log {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut lines = text.lines();
-    let header = lines.next().expect("log has a header").to_string();
-    let rows = lines
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            assert_eq!(f.len(), 27, "row has 27 fields: {l}");
-            Row {
-                tick: f[0].parse().expect("integer tick"),
-                values: f[1..26]
-                    .iter()
-                    .map(|v| v.parse().expect("float field"))
-                    .collect(),
-                controller: f[26].to_string(),
-            }
-        })
+    let header = text.lines().next().expect("log has a header").to_string();
+    let rows = asv::record::LogReader::new(text.as_bytes())
+        .map(|r| Row(r.unwrap_or_else(|e| panic!("{}: {e}", path.display()))))
         .collect();
     Log { header, rows }
 }
