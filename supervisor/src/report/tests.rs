@@ -6,6 +6,7 @@ use super::latency::bench_size;
 use super::*;
 use crate::metrics;
 use crate::output::{write_json, write_log_file};
+use crate::record::Column;
 use crate::scenario::Scenario;
 use crate::sim::{simulate, SimOptions};
 use asv_controller::ControllerKind;
@@ -397,15 +398,18 @@ fn a_wrong_header_is_an_error_at_line_1() {
     assert!(matches!(e, ReportError::Log { line: 1, .. }), "{e:?}");
 }
 
+/// `text` with column `c` of its line `line` (0-based; the header is line 0) set to `value`.
+fn set_field(text: &str, line: usize, c: Column, value: &str) -> String {
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let mut fields: Vec<&str> = lines[line].split(',').collect();
+    fields[c.index()] = value;
+    lines[line] = fields.join(",");
+    lines.join("\n")
+}
+
 #[test]
 fn a_non_numeric_field_is_an_error_naming_line_and_column() {
-    let (_tmp, _, e) = spoiled(|t| {
-        let mut lines: Vec<String> = t.lines().map(String::from).collect();
-        let mut fields: Vec<&str> = lines[4].split(',').collect();
-        fields[12] = "abc"; // e_y
-        lines[4] = fields.join(",");
-        lines.join("\n") + "\n"
-    });
+    let (_tmp, _, e) = spoiled(|t| set_field(t, 4, Column::EY, "abc") + "\n");
     let msg = e.to_string();
     assert!(msg.contains("line 5: e_y: `abc` is not a number"), "{msg}");
 }
@@ -414,13 +418,7 @@ fn a_non_numeric_field_is_an_error_naming_line_and_column() {
 fn truncated_rows_non_finite_values_and_empty_logs_are_errors() {
     let (_tmp, _, e) = spoiled(|t| t[..t.len() - 20].to_string());
     assert!(e.to_string().contains("expected 27 fields"), "{e}");
-    let (_tmp, _, e) = spoiled(|t| {
-        let mut lines: Vec<String> = t.lines().map(String::from).collect();
-        let mut fields: Vec<&str> = lines[2].split(',').collect();
-        fields[2] = "NaN";
-        lines[2] = fields.join(",");
-        lines.join("\n")
-    });
+    let (_tmp, _, e) = spoiled(|t| set_field(t, 2, Column::X, "NaN"));
     assert!(
         e.to_string()
             .contains("line 3: x: `NaN` is not a finite number"),
