@@ -32,7 +32,7 @@ use restart::Restarts;
 use swap_server::{Pending, SWAP_REQUEST_BUFFER};
 use tally::RecordContext;
 pub use timing::{
-    timing_table, Breakdown, LatencyStats, Memory, RestartRecord, SwapRecord, Timing,
+    timing_table, Breakdown, LatencyStats, Memory, Mode, RestartRecord, SwapRecord, Timing,
 };
 
 /// How far ahead of the START sample tick 0 is set, so that every process has read START

@@ -2,12 +2,12 @@
 //! recorder tallied, and the short human table `asv run` prints.
 
 use hdrhistogram::Histogram;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::tally::Tally;
 
 /// Latency percentiles in µs (`timing.json`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct LatencyStats {
     /// Number of samples.
     pub samples: u64,
@@ -42,7 +42,7 @@ impl LatencyStats {
 }
 
 /// A controller swap (`timing.json`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SwapRecord {
     /// First tick of the new controller.
     pub tick: u64,
@@ -55,7 +55,7 @@ pub struct SwapRecord {
 }
 
 /// A process restart (`timing.json`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RestartRecord {
     /// Tick at which the failure was detected.
     pub tick: u64,
@@ -66,7 +66,7 @@ pub struct RestartRecord {
 }
 
 /// Where the loop latency goes, medians in µs.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct Breakdown {
     /// Plant publishes `state_k` → controller holds `state_k` and `ref_k`.
     pub state_to_controller: LatencyStats,
@@ -77,7 +77,7 @@ pub struct Breakdown {
 }
 
 /// Peak resident set size per process, KiB.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct Memory {
     /// `asv-plant`.
     pub plant: u64,
@@ -89,11 +89,30 @@ pub struct Memory {
     pub supervisor: u64,
 }
 
+/// How a run paces its ticks (`timing.json`'s `mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Ticks on the wall clock, one every `dt`.
+    Realtime,
+    /// Ticks as fast as the loop goes, each after the previous one completes.
+    Lockstep,
+}
+
+impl std::fmt::Display for Mode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Mode::Realtime => "realtime",
+            Mode::Lockstep => "lockstep",
+        })
+    }
+}
+
 /// `timing.json`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Timing {
     /// `realtime` or `lockstep`.
-    pub mode: &'static str,
+    pub mode: Mode,
     /// False when the run ended early (interrupted or failed).
     pub complete: bool,
     /// Ticks recorded.
@@ -148,7 +167,11 @@ pub(super) struct RunSummary<'a> {
 pub(super) fn assemble(tally: &Tally, run: &RunSummary<'_>) -> Timing {
     let wall = run.t_end.saturating_sub(run.t0) as f64 / 1e9;
     Timing {
-        mode: if run.lockstep { "lockstep" } else { "realtime" },
+        mode: if run.lockstep {
+            Mode::Lockstep
+        } else {
+            Mode::Realtime
+        },
         complete: run.complete,
         ticks: tally.rows,
         deadline_misses: tally.misses,
@@ -286,7 +309,7 @@ mod tests {
             reason: "ended with exit code 3".into(),
         }];
         let t = assemble(&tally, &summary(&restarts));
-        assert_eq!(t.mode, "realtime");
+        assert_eq!(t.mode, Mode::Realtime);
         assert!(!t.complete);
         assert_eq!(
             (t.ticks, t.deadline_misses, t.lost_samples),
@@ -314,7 +337,7 @@ mod tests {
             ..summary(&[])
         };
         let t = assemble(&tally, &run);
-        assert_eq!((t.mode, t.complete), ("lockstep", true));
+        assert_eq!((t.mode, t.complete), (Mode::Lockstep, true));
         assert_eq!((t.wall_time_s, t.ticks_per_second), (0.0, 0.0));
     }
 
