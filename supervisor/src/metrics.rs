@@ -359,10 +359,7 @@ mod tests {
                     [next(), next(), next()],
                     [next() * 50.0, next() * 50.0, next()],
                     [0.0; 9],
-                    ControllerLabel {
-                        kind: ControllerKind::Pid,
-                        epoch: 1,
-                    },
+                    ControllerLabel::builtin(ControllerKind::Pid, 1),
                 );
                 if k % 7 == 3 {
                     r.error[2] = -0.0; // signed zeros must survive the sums
@@ -429,10 +426,7 @@ mod tests {
     fn metrics_json_reads_back_as_written() {
         let mut records = rows(1000);
         for r in &mut records[400..] {
-            r.controller = ControllerLabel {
-                kind: ControllerKind::FuzzyPid,
-                epoch: 2,
-            };
+            r.controller = ControllerLabel::builtin(ControllerKind::FuzzyPid, 2);
         }
         let m = compute("circular", &records, 0.01).expect("rows");
         let text = serde_json::to_string_pretty(&m).expect("serialising");
@@ -464,7 +458,7 @@ mod tests {
     #[test]
     fn the_timeline_names_every_instance_from_the_rows() {
         let mut records = rows(30);
-        let label = |kind, epoch| ControllerLabel { kind, epoch };
+        let label = ControllerLabel::builtin;
         for r in &mut records[10..] {
             r.controller = label(ControllerKind::FuzzyPid, 2);
         }

@@ -57,10 +57,7 @@ pub fn simulate_into<E>(
     let mut plant = scenario.plant();
     let reference = scenario.reference();
     let mut controller = scenario.controller(options.controller);
-    let mut label = ControllerLabel {
-        kind: options.controller,
-        epoch: 1,
-    };
+    let mut label = ControllerLabel::builtin(options.controller, 1);
     let mut swaps = options.swaps.iter().peekable();
     let mut last_tau = [0.0; 3];
     for k in 0..ticks {
@@ -85,10 +82,7 @@ pub fn simulate_into<E>(
             };
             next.take_over(&previous, &input);
             controller = next;
-            label = ControllerLabel {
-                kind: swap.kind,
-                epoch: label.epoch + 1,
-            };
+            label = ControllerLabel::builtin(swap.kind, label.epoch + 1);
         }
         let cmd = controller.step(&input);
         sink(&TickRecord::new(

@@ -5,7 +5,8 @@
 use std::fmt;
 use std::io::{self, Write};
 
-use asv_controller::{tracking_error, ControllerKind};
+use asv_controller::{is_valid_name, tracking_error, ControllerKind};
+use asv_ipc::samples::ControllerName;
 
 mod column;
 mod reader;
@@ -13,18 +14,41 @@ mod reader;
 pub use column::{Column, LOG_HEADER};
 pub use reader::{read_rows, LogReadError, LogReader, LogRow};
 
-/// The controller instance that produced a command: kind and epoch (`pid#1`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// The controller instance that produced a command: its law's name and its epoch
+/// (`pid#1`, `feedback-linearization#3`). Fixed-size, so recording it allocates nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ControllerLabel {
-    /// Its kind.
-    pub kind: ControllerKind,
+    /// The law's name, as it names itself (a built-in kind's name, or a user's law's).
+    pub name: ControllerName,
     /// Its epoch: 1 for the first instance, incremented by every swap or restart.
     pub epoch: u32,
 }
 
+impl ControllerLabel {
+    /// Epoch `epoch` of a built-in law.
+    pub fn builtin(kind: ControllerKind, epoch: u32) -> Self {
+        Self {
+            name: ControllerName::new(kind.name()).expect("built-in names are valid and fit"),
+            epoch,
+        }
+    }
+
+    /// Epoch `epoch` of the law called `name`; `None` unless `name` is a valid controller
+    /// name ([`asv_controller::is_valid_name`]).
+    pub fn named(name: &str, epoch: u32) -> Option<Self> {
+        let name = ControllerName::new(name).filter(|_| is_valid_name(name))?;
+        Some(Self { name, epoch })
+    }
+
+    /// The law's name.
+    pub fn name(&self) -> &str {
+        self.name.as_str().unwrap_or("?")
+    }
+}
+
 impl fmt::Display for ControllerLabel {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}#{}", self.kind, self.epoch)
+        write!(f, "{}#{}", self.name(), self.epoch)
     }
 }
 
@@ -186,10 +210,7 @@ mod tests {
             [1.5, 2.0, 0.5],
             [1.0, 0.0, 0.0],
             [1.0; 9],
-            ControllerLabel {
-                kind: ControllerKind::FuzzyPid,
-                epoch: 2,
-            },
+            ControllerLabel::builtin(ControllerKind::FuzzyPid, 2),
         );
         let mut buf = Vec::new();
         write_row(&mut buf, &r).expect("writing to a Vec cannot fail");
@@ -212,10 +233,7 @@ mod tests {
                     [f / 7.0, f.exp(), 0.3],
                     [f.tan(), -1e17, 5e-324],
                     [f / 9.0; 9],
-                    ControllerLabel {
-                        kind: ControllerKind::Pid,
-                        epoch: 1 + k as u32 / 20,
-                    },
+                    ControllerLabel::builtin(ControllerKind::Pid, 1 + k as u32 / 20),
                 )
             })
             .collect();
@@ -278,10 +296,7 @@ mod tests {
             [7.5, 8.5, 9.5],
             [10.0, 11.0, 12.0],
             [13.0, 14.0, 15.0, 16.0, 17.0, 18.0, 19.0, 20.0, 21.0],
-            ControllerLabel {
-                kind: ControllerKind::Pid,
-                epoch: 3,
-            },
+            ControllerLabel::builtin(ControllerKind::Pid, 3),
         )
     }
 

@@ -4,8 +4,6 @@
 
 use std::io::{self, BufRead};
 
-use asv_controller::ControllerKind;
-
 use super::column::{Column, LOG_HEADER};
 use super::{ControllerLabel, TickRecord};
 
@@ -48,19 +46,18 @@ impl LogRow {
         cols.map(|c| self.get(c))
     }
 
-    /// The row as the writer's record; the controller column must name a built-in kind.
+    /// The row as the writer's record; the controller column must be `NAME#EPOCH` with a
+    /// valid controller name.
     pub fn to_record(&self) -> Result<TickRecord, String> {
         let label = &self.controller;
-        let (kind, epoch) = label
+        let (name, epoch) = label
             .split_once('#')
-            .ok_or_else(|| format!("controller: `{label}` is not KIND#EPOCH"))?;
-        let controller = ControllerLabel {
-            kind: ControllerKind::from_name(kind)
-                .ok_or_else(|| format!("controller: unknown kind `{kind}`"))?,
-            epoch: epoch
-                .parse()
-                .map_err(|_| format!("controller: `{epoch}` is not an epoch"))?,
-        };
+            .ok_or_else(|| format!("controller: `{label}` is not NAME#EPOCH"))?;
+        let epoch = epoch
+            .parse()
+            .map_err(|_| format!("controller: `{epoch}` is not an epoch"))?;
+        let controller = ControllerLabel::named(name, epoch)
+            .ok_or_else(|| format!("controller: `{name}` is not a controller name"))?;
         Ok(TickRecord {
             k: self.tick,
             t: self.get(Column::T),

@@ -22,7 +22,7 @@ use asv_controller::ControllerKind;
 use asv_ipc::samples::{ControlSample, ReadySample, SwapReply, SwapRequest};
 use asv_ipc::{monotonic_ns, termination_requested, Session};
 
-use crate::record::TickRecord;
+use crate::record::{ControllerLabel, TickRecord};
 use crate::scenario::Scenario;
 use liveness::{Health, Liveness};
 use processes::{Epoch, RunGuard};
@@ -171,7 +171,12 @@ impl<'a> Supervisor<'a> {
         self.launch_all()?;
         let t0 = self.start()?;
         let mut progress = Progress::new(opts.progress, s.ticks());
-        let mut rec = Recorder::new(s.ticks(), opts.controller.unwrap_or(s.default_controller));
+        // Rows before epoch 1's first command carry its name (it said it when ready).
+        let first = self
+            .name_of(1)
+            .and_then(|n| ControllerLabel::named(&n, 1))
+            .unwrap_or_else(|| ControllerLabel::builtin(s.default_controller, 1));
+        let mut rec = Recorder::new(s.ticks(), first);
         let schedule = (!opts.lockstep).then(|| (t0, (s.dt * 1e9).round() as u64));
         let mut health = Health::new(schedule, s.realtime.hang_timeout);
         let poll = if opts.lockstep {

@@ -4,8 +4,8 @@
 
 use std::collections::HashMap;
 
+use crate::record::ControllerLabel;
 use anyhow::Result;
-use asv_controller::ControllerKind;
 use asv_ipc::samples::{AppliedSample, CommandSample, ReferenceSample, StateSample};
 use asv_ipc::RECORDER_BUFFER;
 
@@ -75,7 +75,7 @@ pub(super) struct Recorder {
 }
 
 impl Recorder {
-    pub(super) fn new(ticks: u64, first: ControllerKind) -> Self {
+    pub(super) fn new(ticks: u64, first: ControllerLabel) -> Self {
         Self {
             ticks,
             slots: (0..ticks.min(WINDOW)).map(Slot::empty).collect(),
@@ -337,7 +337,10 @@ mod tests {
     fn a_run_longer_than_the_window_is_written_in_order_in_bounded_memory() {
         let s = scenario(500.0); // 50,000 ticks, three times the window
         let ticks = s.ticks();
-        let mut rec = Recorder::new(ticks, ControllerKind::Pid);
+        let mut rec = Recorder::new(
+            ticks,
+            ControllerLabel::builtin(asv_controller::ControllerKind::Pid, 1),
+        );
         let ctx = RecordContext {
             scenario: &s,
             epochs: &[],
@@ -371,7 +374,10 @@ mod tests {
     #[test]
     fn a_sample_for_a_written_tick_is_dropped_and_the_gap_counted() {
         let s = scenario(20.0);
-        let mut rec = Recorder::new(s.ticks(), ControllerKind::Pid);
+        let mut rec = Recorder::new(
+            s.ticks(),
+            ControllerLabel::builtin(asv_controller::ControllerKind::Pid, 1),
+        );
         let ctx = RecordContext {
             scenario: &s,
             epochs: &[],
@@ -400,7 +406,10 @@ mod tests {
     #[test]
     fn gaps_in_k_are_counted_as_lost_samples_and_the_rest_written_in_order() {
         let s = scenario(20.0);
-        let mut rec = Recorder::new(s.ticks(), ControllerKind::Pid);
+        let mut rec = Recorder::new(
+            s.ticks(),
+            ControllerLabel::builtin(asv_controller::ControllerKind::Pid, 1),
+        );
         feed(&mut rec, 0..10);
         feed(&mut rec, 15..20); // 10..15 never arrive
         feed(&mut rec, 21..25); // nor 20
@@ -415,7 +424,10 @@ mod tests {
     #[test]
     fn an_applied_tick_without_its_command_is_written_and_the_command_counted_lost() {
         let s = scenario(20.0);
-        let mut rec = Recorder::new(s.ticks(), ControllerKind::Pid);
+        let mut rec = Recorder::new(
+            s.ticks(),
+            ControllerLabel::builtin(asv_controller::ControllerKind::Pid, 1),
+        );
         feed(&mut rec, 0..3);
         feed_tick(&mut rec, 3, AppliedSample::STATUS_APPLIED, false);
         feed(&mut rec, 4..6);
@@ -428,7 +440,10 @@ mod tests {
         let extra = 10;
         let ticks = 2 * (MAX_SKIPPED_RANGES as u64 + extra);
         let s = scenario(ticks as f64 * 0.01 + 1.0);
-        let mut rec = Recorder::new(s.ticks(), ControllerKind::Pid);
+        let mut rec = Recorder::new(
+            s.ticks(),
+            ControllerLabel::builtin(asv_controller::ControllerKind::Pid, 1),
+        );
         // Three skipped ticks in a row are one range; after that every other tick is skipped.
         for k in 0..3 {
             feed_tick(&mut rec, k, AppliedSample::STATUS_SKIPPED, false);

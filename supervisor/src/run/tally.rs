@@ -1,7 +1,6 @@
 //! What the written ticks add up to: latency histograms, incident counts, swaps, and the
 //! label and gains each row carries forward (`timing.json` is assembled from it).
 
-use asv_controller::ControllerKind;
 use asv_ipc::samples::AppliedSample;
 use hdrhistogram::Histogram;
 
@@ -44,8 +43,8 @@ pub(super) struct RecordContext<'a> {
 }
 
 impl Tally {
-    /// Nothing written yet; the first rows are labelled `first`, epoch 1.
-    pub(super) fn new(first: ControllerKind) -> Self {
+    /// Nothing written yet; rows before the first command are labelled `first`.
+    pub(super) fn new(first: ControllerLabel) -> Self {
         let hist = || Histogram::<u64>::new(3).expect("3 significant digits is valid");
         Self {
             wake: hist(),
@@ -59,10 +58,7 @@ impl Tally {
             rejected: 0,
             skipped: 0,
             skipped_ranges: Vec::new(),
-            last_label: ControllerLabel {
-                kind: first,
-                epoch: 1,
-            },
+            last_label: first,
             last_gains: [0.0; 9],
             last_tau: None,
             swaps: Vec::new(),
@@ -102,12 +98,10 @@ impl Tally {
             match slot.commands.iter().flatten().find(|c| c.epoch == a.epoch) {
                 Some(c) => {
                     self.last_gains = c.gains;
+                    // The supervisor checked nothing about the name: the plant applies only
+                    // named commands, so this is the law's own name.
                     let label = ControllerLabel {
-                        kind: c
-                            .name
-                            .as_str()
-                            .and_then(ControllerKind::from_name)
-                            .unwrap_or(self.last_label.kind),
+                        name: c.name,
                         epoch: c.epoch,
                     };
                     let origin = ctx

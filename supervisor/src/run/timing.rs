@@ -289,7 +289,10 @@ mod tests {
 
     #[test]
     fn counts_restarts_and_memory_are_carried_through() {
-        let mut tally = Tally::new(ControllerKind::Pid);
+        let mut tally = Tally::new(crate::record::ControllerLabel::builtin(
+            ControllerKind::Pid,
+            1,
+        ));
         tally.rows = 400;
         tally.misses = 3;
         tally.lost = 7;
@@ -329,7 +332,10 @@ mod tests {
 
     #[test]
     fn a_run_that_ended_at_tick_zero_has_no_rate() {
-        let tally = Tally::new(ControllerKind::Pid);
+        let tally = Tally::new(crate::record::ControllerLabel::builtin(
+            ControllerKind::Pid,
+            1,
+        ));
         let run = RunSummary {
             lockstep: true,
             complete: true,
@@ -343,7 +349,10 @@ mod tests {
 
     #[test]
     fn the_table_lists_every_latency_and_the_memory() {
-        let mut tally = Tally::new(ControllerKind::Pid);
+        let mut tally = Tally::new(crate::record::ControllerLabel::builtin(
+            ControllerKind::Pid,
+            1,
+        ));
         tally.rows = 1000;
         tally.misses = 1;
         tally.wake = one_to_a_thousand_ns();
