@@ -337,20 +337,27 @@ mod tests {
     }
 
     #[test]
-    fn any_controller_name_reads_but_only_built_in_kinds_are_records() {
+    fn a_users_controller_name_reads_back_and_a_malformed_one_is_refused() {
         let text = log_text(&[sample()]).replace("pid#3", "feedback-linearization#1");
         let row = LogReader::new(text.as_bytes())
             .next()
             .expect("a row")
             .expect("any controller name reads");
         assert_eq!(row.controller, "feedback-linearization#1");
-        let err = read_rows(text.as_bytes())
+        let back = read_rows(text.as_bytes())
             .next()
             .expect("a row")
-            .expect_err("not a built-in kind");
+            .expect("a valid name is a record");
+        assert_eq!(back.controller.to_string(), "feedback-linearization#1");
+        assert_eq!(back.controller.name(), "feedback-linearization");
+        let bad = log_text(&[sample()]).replace("pid#3", "Fancy_Law#1");
+        let err = read_rows(bad.as_bytes())
+            .next()
+            .expect("a row")
+            .expect_err("not a controller name");
         assert_eq!(
             err.to_string(),
-            "line 2: controller: unknown kind `feedback-linearization`"
+            "line 2: controller: `Fancy_Law` is not a controller name"
         );
     }
 
