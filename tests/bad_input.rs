@@ -398,12 +398,22 @@ fn an_unknown_controller_is_a_usage_error() {
     }
     // Refused before any session is looked for.
     let o = asv(&["swap", "lqr"]);
-    assert_usage_error(&o, &format!("invalid value 'lqr' for '<KIND>': {reason}"));
+    assert_usage_error(&o, &format!("invalid value 'lqr' for '[KIND]': {reason}"));
     // The names are exact, as in scenario files and log.csv.
     let o = asv(&["swap", "PID"]);
     assert_usage_error(
         &o,
-        "invalid value 'PID' for '<KIND>': unknown controller `PID` (expected pid or fuzzy-pid)",
+        "invalid value 'PID' for '[KIND]': unknown controller `PID` (expected pid or fuzzy-pid)",
+    );
+    // A kind may be left out only for a binary that names its own law.
+    let o = asv(&["swap"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).starts_with(
+            "error: the following required arguments were not provided:\n  <KIND>\n"
+        ),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
     );
 }
 
