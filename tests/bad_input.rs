@@ -409,9 +409,8 @@ fn an_unknown_controller_is_a_usage_error() {
     let o = asv(&["swap"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(
-        String::from_utf8_lossy(&o.stderr).starts_with(
-            "error: the following required arguments were not provided:\n  <KIND>\n"
-        ),
+        String::from_utf8_lossy(&o.stderr)
+            .starts_with("error: the following required arguments were not provided:\n  <KIND>\n"),
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );

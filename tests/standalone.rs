@@ -182,3 +182,47 @@ fn a_reference_in_a_plain_tree_is_found() {
         ]
     );
 }
+
+/// The process binaries are built from their domain crates over `asv-node` alone: none links
+/// the supervisor's plotting, progress bar or report code (`cargo tree`, normal edges).
+#[test]
+fn no_process_binary_links_plotting_progress_or_report_code() {
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    for package in [
+        "asv-plant-node",
+        "asv-controller-node",
+        "asv-reference-node",
+    ] {
+        let o = Command::new(&cargo)
+            .current_dir(repo())
+            .args([
+                "tree",
+                "--offline",
+                "-e",
+                "normal",
+                "--prefix",
+                "none",
+                "-p",
+                package,
+            ])
+            .output()
+            .expect("cargo starts");
+        assert!(
+            o.status.success(),
+            "{package}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let tree = String::from_utf8_lossy(&o.stdout);
+        let crates: Vec<&str> = tree.lines().filter_map(|l| l.split(' ').next()).collect();
+        assert!(
+            crates.contains(&"asv-node"),
+            "{package} is built over asv-node: {tree}"
+        );
+        for banned in ["asv", "plotters", "indicatif", "ab_glyph", "png"] {
+            assert!(
+                !crates.contains(&banned),
+                "{package} links {banned}:\n{tree}"
+            );
+        }
+    }
+}
