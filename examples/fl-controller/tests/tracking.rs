@@ -1,0 +1,33 @@
+//! It is a real controller: on both shipped scenarios, with the gains the files give it, its
+//! position and heading RMSE are below the PID's (paper Table 7 gains), run in process in the
+//! loop's order. Deterministic: the same arithmetic as `asv simulate`.
+
+mod support;
+
+use asv_controller::{ControllerKind, PaperController};
+use support::{run, Case, CIRCULAR, LEMNISCATE};
+
+fn compare(text: &str) {
+    let case = Case::parse(text);
+    let table = case.table.expect("the scenario has the law's table");
+    let pid = run(
+        &case,
+        &mut PaperController::new(ControllerKind::Pid, &case.controller),
+    );
+    let fl = run(&case, &mut case.law(&table));
+    assert!(
+        fl.position < pid.position && fl.psi < pid.psi,
+        "{}: feedback-linearization {fl:?}, pid {pid:?}",
+        case.name
+    );
+}
+
+#[test]
+fn beats_the_pid_on_the_circle() {
+    compare(CIRCULAR);
+}
+
+#[test]
+fn beats_the_pid_on_the_lemniscate() {
+    compare(LEMNISCATE);
+}
