@@ -16,9 +16,7 @@ fn case() -> Case {
 }
 
 fn table() -> Table {
-    case()
-        .table
-        .expect("config/circular.toml has the law's table")
+    case().table
 }
 
 /// An input far from rest, heading off the reference and turning.
@@ -42,7 +40,7 @@ fn the_command_cancels_the_model_exactly() {
     let d = law.demand(&input);
     // The plant crate's own dynamics, given the law's force, accelerate as commanded ...
     let nu = Vector3::from(input.nu);
-    let got = case.model.nu_dot(&nu, &Vector3::from(d.tau));
+    let got = case.scenario.model().nu_dot(&nu, &Vector3::from(d.tau));
     for i in AXES {
         assert!(
             (got[i] - d.nu_dot[i]).abs() < 1e-12,
@@ -85,11 +83,11 @@ fn the_error_vanishes_on_a_constant_velocity_reference() {
     let (v, psi_d) = ([0.3, 0.2], 0.2f64.atan2(0.3));
     // Start 1 m and 0.5 m off the line, 0.6 rad off its heading, at rest, in calm water.
     let mut plant = Plant::new(
-        case.model.clone(),
+        case.scenario.model().clone(),
         VesselState::new([-1.0, 0.5, psi_d + 0.6], [0.0; 3]),
         DisturbanceSpec::None,
         PlantOptions {
-            dt: case.dt,
+            dt: case.scenario.dt,
             substeps: 1,
         },
     );
@@ -97,11 +95,11 @@ fn the_error_vanishes_on_a_constant_velocity_reference() {
     let mut first = None;
     let mut last = [0.0; 3];
     for k in 0..3000u64 {
-        let t = k as f64 * case.dt;
+        let t = k as f64 * case.scenario.dt;
         let s = *plant.state();
         let input = ControlInput {
             k,
-            dt: case.dt,
+            dt: case.scenario.dt,
             eta: s.eta.into(),
             nu: s.nu.into(),
             eta_ref: [v[0] * t, v[1] * t, psi_d],
@@ -128,8 +126,8 @@ fn the_error_vanishes_on_a_constant_velocity_reference() {
 /// The circular scenario's inputs under a PID for `ticks` ticks: the PID, the plant, and its
 /// last command.
 fn pid_run(case: &Case, ticks: u64) -> (PaperController, Plant, [f64; 3]) {
-    let mut pid = PaperController::new(ControllerKind::Pid, &case.controller);
-    let mut plant = case.plant();
+    let mut pid = case.scenario.controller(ControllerKind::Pid);
+    let mut plant = case.scenario.plant();
     let mut tau = [0.0; 3];
     for k in 0..ticks {
         tau = pid.step(&case.input(k, &plant)).tau;
@@ -167,7 +165,7 @@ fn take_over_from_a_pid_starts_at_its_last_command_and_blends_into_the_law() {
         b1.iter().any(|b| b.abs() > 0.1),
         "the laws differ here: {b1:?}"
     );
-    let decay = (-case.dt / fl.settings().bumpless_time_constant).exp();
+    let decay = (-case.scenario.dt / fl.settings().bumpless_time_constant).exp();
     let mut plant = plant;
     plant.step(first.tau);
     for k in 501..1000u64 {
@@ -192,7 +190,7 @@ fn take_over_from_a_pid_starts_at_its_last_command_and_blends_into_the_law() {
 #[test]
 fn take_over_from_the_same_law_continues_it_exactly() {
     let case = case();
-    let mut plant = case.plant();
+    let mut plant = case.scenario.plant();
     // With an offset and an integral in the state, both of which must travel.
     let mut t = table();
     t.ki = [0.5, 0.5, 0.5];

@@ -6,7 +6,7 @@ mod support;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use asv_controller::{Controller, ControllerKind, PaperController, Predecessor};
+use asv_controller::{Controller, ControllerKind, Predecessor};
 use asv_fl_controller::NAME;
 use support::{Case, CIRCULAR};
 
@@ -36,11 +36,11 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn the_law_does_not_allocate_per_tick() {
     let case = Case::parse(CIRCULAR);
-    let table = case.table.expect("the scenario has the law's table");
+    let table = case.table;
     let mut fl = case.law(&table);
     let mut other = case.law(&table);
-    let mut pid = PaperController::new(ControllerKind::Pid, &case.controller);
-    let mut plant = case.plant();
+    let mut pid = case.scenario.controller(ControllerKind::Pid);
+    let mut plant = case.scenario.plant();
     let before = ALLOCATIONS.with(Cell::get);
     let mut sum = 0.0;
     for k in 0..3000u64 {

@@ -4,21 +4,18 @@
 
 mod support;
 
-use asv_controller::{ControllerKind, PaperController};
+use asv_controller::ControllerKind;
 use support::{run, Case, CIRCULAR, LEMNISCATE};
 
 fn compare(text: &str) {
     let case = Case::parse(text);
-    let table = case.table.expect("the scenario has the law's table");
-    let pid = run(
-        &case,
-        &mut PaperController::new(ControllerKind::Pid, &case.controller),
-    );
+    let table = case.table;
+    let pid = run(&case, &mut case.scenario.controller(ControllerKind::Pid));
     let fl = run(&case, &mut case.law(&table));
     assert!(
         fl.position < pid.position && fl.psi < pid.psi,
         "{}: feedback-linearization {fl:?}, pid {pid:?}",
-        case.name
+        case.scenario.name
     );
 }
 
