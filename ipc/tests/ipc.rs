@@ -95,6 +95,7 @@ fn every_sample_type_round_trips() {
         CommandSample {
             k: 9,
             epoch: 2,
+            _pad: 0,
             name: asv_ipc::samples::ControllerName::new("fuzzy-pid").expect("a valid name"),
             tau: [1.5, -1.5, 0.1],
             gains: [1., 2., 3., 4., 5., 6., 7., 8., 9.],
@@ -138,6 +139,7 @@ fn every_sample_type_round_trips() {
             process: ReadySample::CONTROLLER,
             epoch: 3,
             pid: std::process::id(),
+            name: asv_ipc::samples::ControllerName::new("pid").expect("a valid name"),
         },
     );
 }
@@ -580,6 +582,7 @@ fn custom_specs_work_for_other_payloads() {
         process: 9,
         epoch: 0,
         pid: 1,
+        ..Default::default()
     })
     .expect("send");
     assert_eq!(
