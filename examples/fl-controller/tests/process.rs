@@ -7,8 +7,14 @@ use std::process::Command;
 
 use support::CIRCULAR;
 
-/// Runs the binary on `text` as its scenario; returns the exit code, stderr and the path.
-fn run_on(text: &str) -> (Option<i32>, String, String) {
+/// The shipped circular scenario with `from` (which must occur once) replaced by `to`.
+fn edited(from: &str, to: &str) -> String {
+    assert_eq!(CIRCULAR.matches(from).count(), 1, "{from}");
+    CIRCULAR.replace(from, to)
+}
+
+/// Runs the binary on `text` as its scenario and expects exit 2 with `file: {want}`.
+fn refused(text: &str, want: &str) {
     let dir = tempfile::tempdir().expect("a temporary folder");
     let path = dir.path().join("scenario.toml");
     std::fs::write(&path, text).expect("the scenario is written");
@@ -18,7 +24,35 @@ fn run_on(text: &str) -> (Option<i32>, String, String) {
         .output()
         .expect("the binary runs");
     let stderr = String::from_utf8(out.stderr).expect("UTF-8");
-    (out.status.code(), stderr, path.display().to_string())
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert_eq!(
+        stderr.trim_end(),
+        format!("asv-fl-controller: error: {}: {want}", path.display())
+    );
+}
+
+#[test]
+fn a_negative_gain_is_refused() {
+    refused(
+        &edited("kp = [4.0, 4.0, 9.0]", "kp = [4.0, -1, 9.0]"),
+        "external.feedback-linearization.kp[1]: must not be negative, got -1",
+    );
+}
+
+#[test]
+fn an_unstable_integral_gain_is_refused() {
+    refused(
+        &edited("ki = [0.0, 0.0, 0.0]", "ki = [0.0, 0.0, 60.0]"),
+        "external.feedback-linearization.ki[2]: must be below kp[2]·kd[2] = 54 for stable error dynamics, got 60",
+    );
+}
+
+#[test]
+fn an_unknown_key_is_refused() {
+    refused(
+        &edited("kd = [4.0, 4.0, 6.0]", "kd = [4.0, 4.0, 6.0]\nkdd = 1.0"),
+        "external.feedback-linearization.kdd: unknown key; expected one of \"kp\", \"kd\", \"ki\", \"bumpless_time_constant\"",
+    );
 }
 
 #[test]
@@ -26,10 +60,8 @@ fn a_scenario_without_the_table_is_refused() {
     let at = CIRCULAR
         .find("\n[external.feedback-linearization]\n")
         .expect("the shipped scenario has the table");
-    let (code, stderr, path) = run_on(&CIRCULAR[..at + 1]);
-    assert_eq!(code, Some(2), "{stderr}");
-    assert_eq!(
-        stderr.trim_end(),
-        format!("asv-fl-controller: error: {path}: external.feedback-linearization: missing table")
+    refused(
+        &CIRCULAR[..at + 1],
+        "external.feedback-linearization: missing table; the feedback-linearization controller reads its settings from it",
     );
 }

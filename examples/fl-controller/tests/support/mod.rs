@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use asv_controller::{ControlInput, Controller};
-use asv_fl_controller::{FeedbackLinearization, Table, TABLE};
+use asv_fl_controller::{FeedbackLinearization, Table, NAME};
 use asv_node::scenario::Scenario;
 use asv_plant::Plant;
 
@@ -23,20 +23,11 @@ pub struct Case {
 }
 
 impl Case {
-    /// Until the loader accepts `[external.*]` tables, the law's table (the file's last) is
-    /// cut off before the scenario is loaded, and read on its own.
+    /// The scenario as every process loads it, and the law's table in it.
     pub fn parse(text: &str) -> Case {
-        let header = format!("\n[{TABLE}]\n");
-        let at = text
-            .find(&header)
-            .expect("the scenario has the law's table");
-        let scenario = Scenario::parse(Path::new("scenario.toml"), &text[..at + 1])
-            .expect("a shipped scenario is valid");
-        let root: toml::Table = text.parse().expect("a shipped scenario parses");
-        let table = root["external"]["feedback-linearization"]
-            .clone()
-            .try_into()
-            .expect("the law's table parses");
+        let scenario =
+            Scenario::parse(Path::new("scenario.toml"), text).expect("a shipped scenario is valid");
+        let table = scenario.external(NAME).expect("the law's table is valid");
         Case { scenario, table }
     }
 
