@@ -1,0 +1,402 @@
+//! `log.csv`, the one definition of its format: one tick of a run as a row, its columns
+//! ([`Column`]), the writer that gives every mode the same bytes and the reader ([`LogReader`])
+//! that the report, the metrics and the tests read it back with.
+
+use std::fmt;
+use std::io::{self, Write};
+
+use asv_controller::{is_valid_name, tracking_error, ControllerKind};
+use asv_ipc::samples::ControllerName;
+
+mod column;
+mod reader;
+
+pub use column::{Column, LOG_HEADER};
+pub use reader::{read_rows, LogReadError, LogReader, LogRow};
+
+/// The controller instance that produced a command: its law's name and its epoch
+/// (`pid#1`, `feedback-linearization#3`). Fixed-size, so recording it allocates nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ControllerLabel {
+    /// The law's name, as it names itself (a built-in kind's name, or a user's law's).
+    pub name: ControllerName,
+    /// Its epoch: 1 for the first instance, incremented by every swap or restart.
+    pub epoch: u32,
+}
+
+impl ControllerLabel {
+    /// Epoch `epoch` of a built-in law.
+    pub fn builtin(kind: ControllerKind, epoch: u32) -> Self {
+        Self {
+            name: ControllerName::new(kind.name()).expect("built-in names are valid and fit"),
+            epoch,
+        }
+    }
+
+    /// Epoch `epoch` of the law called `name`; `None` unless `name` is a valid controller
+    /// name ([`asv_controller::is_valid_name`]).
+    pub fn named(name: &str, epoch: u32) -> Option<Self> {
+        let name = ControllerName::new(name).filter(|_| is_valid_name(name))?;
+        Some(Self { name, epoch })
+    }
+
+    /// The law's name.
+    pub fn name(&self) -> &str {
+        self.name.as_str().unwrap_or("?")
+    }
+}
+
+impl fmt::Display for ControllerLabel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}#{}", self.name(), self.epoch)
+    }
+}
+
+/// Row `k` of the log: the state at `t_k` before `cmd_k` acts, the reference and error at
+/// `t_k`, the command applied over `[t_k, t_{k+1})`, and the gains it used.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickRecord {
+    /// Tick `k`.
+    pub k: u64,
+    /// `t_k = k·dt` in s.
+    pub t: f64,
+    /// `[x, y, ψ]` at `t_k` (m, m, rad; ψ unwrapped).
+    pub eta: [f64; 3],
+    /// `[u, v, r]` at `t_k` (m/s, m/s, rad/s).
+    pub nu: [f64; 3],
+    /// `η_ref(t_k)`.
+    pub eta_ref: [f64; 3],
+    /// `e = η_ref − η`, heading wrapped.
+    pub error: [f64; 3],
+    /// The command applied over the step (N, N, N·m).
+    pub tau: [f64; 3],
+    /// Gains in log order (`kp_x, ki_x, kd_x, …`).
+    pub gains: [f64; 9],
+    /// Who produced the command.
+    pub controller: ControllerLabel,
+}
+
+impl TickRecord {
+    /// Builds a row; the error is derived from state and reference by the one shared function,
+    /// so every mode computes it identically.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        k: u64,
+        t: f64,
+        eta: [f64; 3],
+        nu: [f64; 3],
+        eta_ref: [f64; 3],
+        tau: [f64; 3],
+        gains: [f64; 9],
+        controller: ControllerLabel,
+    ) -> Self {
+        Self {
+            k,
+            t,
+            eta,
+            nu,
+            eta_ref,
+            error: tracking_error(&eta_ref, &eta),
+            tau,
+            gains,
+            controller,
+        }
+    }
+
+    /// Column `c` as a number (`tick` as f64); `controller` is not a number and gives NaN.
+    pub fn get(&self, c: Column) -> f64 {
+        use Column::*;
+        match c {
+            Tick => self.k as f64,
+            T => self.t,
+            X => self.eta[0],
+            Y => self.eta[1],
+            Psi => self.eta[2],
+            U => self.nu[0],
+            V => self.nu[1],
+            R => self.nu[2],
+            XRef => self.eta_ref[0],
+            YRef => self.eta_ref[1],
+            PsiRef => self.eta_ref[2],
+            EX => self.error[0],
+            EY => self.error[1],
+            EPsi => self.error[2],
+            TauX => self.tau[0],
+            TauY => self.tau[1],
+            TauPsi => self.tau[2],
+            KpX => self.gains[0],
+            KiX => self.gains[1],
+            KdX => self.gains[2],
+            KpY => self.gains[3],
+            KiY => self.gains[4],
+            KdY => self.gains[5],
+            KpPsi => self.gains[6],
+            KiPsi => self.gains[7],
+            KdPsi => self.gains[8],
+            Controller => f64::NAN,
+        }
+    }
+}
+
+/// Writes the header line.
+pub fn write_header(out: &mut impl Write) -> io::Result<()> {
+    writeln!(out, "{LOG_HEADER}")
+}
+
+/// Writes one row; floats in Rust's shortest round-trip form, so equal values give equal bytes.
+pub fn write_row(out: &mut impl Write, r: &TickRecord) -> io::Result<()> {
+    write!(out, "{}", r.k)?;
+    for c in &Column::ALL[Column::T.index()..Column::NUMERIC] {
+        write!(out, ",{}", r.get(*c))?;
+    }
+    writeln!(out, ",{}", r.controller)
+}
+
+/// Writes a whole log.
+pub fn write_log(out: &mut impl Write, records: &[TickRecord]) -> io::Result<()> {
+    let mut w = LogWriter::new(out)?;
+    for r in records {
+        w.row(r)?;
+    }
+    w.finish().map(|_| ())
+}
+
+/// `log.csv` written row by row as ticks complete, so a run of any length holds no rows in
+/// memory: the header on creation, then one [`write_row`] per tick.
+#[derive(Debug)]
+pub struct LogWriter<W: Write> {
+    out: W,
+    rows: u64,
+}
+
+impl<W: Write> LogWriter<W> {
+    /// Starts a log on `out` with its header.
+    pub fn new(mut out: W) -> io::Result<Self> {
+        write_header(&mut out)?;
+        Ok(Self { out, rows: 0 })
+    }
+
+    /// Appends row `r`.
+    pub fn row(&mut self, r: &TickRecord) -> io::Result<()> {
+        write_row(&mut self.out, r)?;
+        self.rows += 1;
+        Ok(())
+    }
+
+    /// Rows written so far.
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    /// Flushes and hands back the writer.
+    pub fn finish(mut self) -> io::Result<W> {
+        self.out.flush()?;
+        Ok(self.out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn header_has_27_columns_and_rows_match() {
+        assert_eq!(LOG_HEADER.split(',').count(), 27);
+        let r = TickRecord::new(
+            3,
+            0.03,
+            [1.0, 2.0, 0.5],
+            [0.1, 0.0, -0.25],
+            [1.5, 2.0, 0.5],
+            [1.0, 0.0, 0.0],
+            [1.0; 9],
+            ControllerLabel::builtin(ControllerKind::FuzzyPid, 2),
+        );
+        let mut buf = Vec::new();
+        write_row(&mut buf, &r).expect("writing to a Vec cannot fail");
+        let line = String::from_utf8(buf).expect("ASCII");
+        assert_eq!(line.trim_end().split(',').count(), 27);
+        assert!(line.starts_with("3,0.03,1,2,0.5,0.1,0,-0.25,1.5,2,0.5,0.5,0,0,"));
+        assert!(line.ends_with(",fuzzy-pid#2\n"));
+    }
+
+    #[test]
+    fn rows_read_back_bit_for_bit() {
+        let rows: Vec<TickRecord> = (0..50u64)
+            .map(|k| {
+                let f = k as f64;
+                TickRecord::new(
+                    k,
+                    f * 0.01,
+                    [f.sin(), -0.0, 1e-300 * f],
+                    [f.cos() / 3.0, 0.1 + 0.2, -f.sqrt()],
+                    [f / 7.0, f.exp(), 0.3],
+                    [f.tan(), -1e17, 5e-324],
+                    [f / 9.0; 9],
+                    ControllerLabel::builtin(ControllerKind::Pid, 1 + k as u32 / 20),
+                )
+            })
+            .collect();
+        let mut buf = Vec::new();
+        write_log(&mut buf, &rows).expect("writing to a Vec cannot fail");
+        let back: Vec<TickRecord> = read_rows(buf.as_slice())
+            .collect::<Result<_, _>>()
+            .expect("our own log parses");
+        assert_eq!(back.len(), rows.len());
+        for (a, b) in rows.iter().zip(&back) {
+            let bits = |r: &TickRecord| {
+                [r.t]
+                    .iter()
+                    .chain(&r.eta)
+                    .chain(&r.nu)
+                    .chain(&r.eta_ref)
+                    .chain(&r.error)
+                    .chain(&r.tau)
+                    .chain(&r.gains)
+                    .map(|v| v.to_bits())
+                    .collect::<Vec<u64>>()
+            };
+            assert_eq!(bits(a), bits(b));
+            assert_eq!((a.k, a.controller), (b.k, b.controller));
+        }
+    }
+
+    #[test]
+    fn garbled_rows_are_errors_naming_the_line() {
+        let text = format!("{LOG_HEADER}\n0,0,1\n");
+        let err = read_rows(text.as_bytes())
+            .next()
+            .expect("one row")
+            .expect_err("a short row is refused");
+        assert_eq!(err.to_string(), "line 2: expected 27 fields, got 3");
+        let err = read_rows("tick,t\n".as_bytes())
+            .next()
+            .expect("a header")
+            .expect_err("a wrong header is refused");
+        assert_eq!(
+            err.to_string(),
+            "line 1: not a log.csv header: 2 columns, expected 27"
+        );
+        let err = read_rows("".as_bytes())
+            .next()
+            .expect("an error")
+            .expect_err("an empty file is refused");
+        assert_eq!(
+            err.to_string(),
+            "line 1: empty file: expected the log.csv header"
+        );
+    }
+
+    fn sample() -> TickRecord {
+        TickRecord::new(
+            7,
+            0.07,
+            [1.0, 2.0, 3.0],
+            [4.0, 5.0, 6.0],
+            [7.5, 8.5, 9.5],
+            [10.0, 11.0, 12.0],
+            [13.0, 14.0, 15.0, 16.0, 17.0, 18.0, 19.0, 20.0, 21.0],
+            ControllerLabel::builtin(ControllerKind::Pid, 3),
+        )
+    }
+
+    fn log_text(rows: &[TickRecord]) -> String {
+        let mut buf = Vec::new();
+        write_log(&mut buf, rows).expect("writing to a Vec cannot fail");
+        String::from_utf8(buf).expect("ASCII")
+    }
+
+    #[test]
+    fn every_column_reads_back_as_written() {
+        let r = sample();
+        let text = log_text(&[r]);
+        let row = LogReader::new(text.as_bytes())
+            .next()
+            .expect("a row")
+            .expect("our own row parses");
+        let fields: Vec<&str> = text.lines().nth(1).expect("a row").split(',').collect();
+        for c in Column::ALL {
+            if c == Column::Controller {
+                assert!(row.get(c).is_nan() && r.get(c).is_nan());
+                assert_eq!(fields[c.index()], "pid#3");
+                continue;
+            }
+            assert_eq!(row.get(c).to_bits(), r.get(c).to_bits(), "{}", c.name());
+            assert_eq!(
+                fields[c.index()].parse::<f64>(),
+                Ok(r.get(c)),
+                "{}",
+                c.name()
+            );
+        }
+        assert_eq!(
+            row.get3(Column::GAINS[6..].try_into().expect("3")),
+            [19.0, 20.0, 21.0]
+        );
+        assert_eq!(row.to_record(), Ok(r));
+    }
+
+    #[test]
+    fn a_users_controller_name_reads_back_and_a_malformed_one_is_refused() {
+        let text = log_text(&[sample()]).replace("pid#3", "feedback-linearization#1");
+        let row = LogReader::new(text.as_bytes())
+            .next()
+            .expect("a row")
+            .expect("any controller name reads");
+        assert_eq!(row.controller, "feedback-linearization#1");
+        let back = read_rows(text.as_bytes())
+            .next()
+            .expect("a row")
+            .expect("a valid name is a record");
+        assert_eq!(back.controller.to_string(), "feedback-linearization#1");
+        assert_eq!(back.controller.name(), "feedback-linearization");
+        let bad = log_text(&[sample()]).replace("pid#3", "Fancy_Law#1");
+        let err = read_rows(bad.as_bytes())
+            .next()
+            .expect("a row")
+            .expect_err("not a controller name");
+        assert_eq!(
+            err.to_string(),
+            "line 2: controller: `Fancy_Law` is not a controller name"
+        );
+    }
+
+    #[test]
+    fn faults_are_named_by_line_and_column() {
+        let good = log_text(&[sample(), sample()]);
+        let spoil = |col: Column, with: &str| {
+            let mut lines: Vec<String> = good.lines().map(String::from).collect();
+            let mut f: Vec<String> = lines[2].split(',').map(String::from).collect();
+            f[col.index()] = with.to_string();
+            lines[2] = f.join(",");
+            let text = lines.join("\n");
+            let mut reader = LogReader::new(text.as_bytes());
+            assert!(reader.next().expect("row 1").is_ok());
+            let e = reader.next().expect("row 2").expect_err("spoiled");
+            assert!(reader.next().is_none(), "reading stops at the first fault");
+            e.to_string()
+        };
+        assert_eq!(
+            spoil(Column::Tick, "-1"),
+            "line 3: tick: `-1` is not a tick number"
+        );
+        assert_eq!(
+            spoil(Column::EY, "abc"),
+            "line 3: e_y: `abc` is not a number"
+        );
+        assert_eq!(
+            spoil(Column::X, "inf"),
+            "line 3: x: `inf` is not a finite number"
+        );
+        assert_eq!(spoil(Column::Controller, "#2"), "line 3: controller: empty");
+        let header = good.replacen("tau_y", "tau_v", 1);
+        let e = LogReader::new(header.as_bytes())
+            .next()
+            .expect("an error")
+            .expect_err("a wrong header");
+        assert_eq!(
+            e.to_string(),
+            "line 1: not a log.csv header: column 16 is `tau_v`, expected `tau_y`"
+        );
+    }
+}
