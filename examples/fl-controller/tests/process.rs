@@ -3,6 +3,8 @@
 
 mod support;
 
+use std::io::Write;
+use std::os::unix::fs::OpenOptionsExt;
 use std::process::Command;
 
 use support::CIRCULAR;
@@ -17,7 +19,14 @@ fn edited(from: &str, to: &str) -> String {
 fn refused(text: &str, want: &str) {
     let dir = tempfile::tempdir().expect("a temporary folder");
     let path = dir.path().join("scenario.toml");
-    std::fs::write(&path, text).expect("the scenario is written");
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o600)
+        .open(&path)
+        .expect("the scenario is created");
+    file.write_all(text.as_bytes())
+        .expect("the scenario is written");
     let out = Command::new(env!("CARGO_BIN_EXE_asv-fl-controller"))
         .args(["--prefix", "asv_fl_refusal_test", "--scenario"])
         .arg(&path)
