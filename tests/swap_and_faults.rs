@@ -752,3 +752,130 @@ fn restart_limit_is_a_rate_and_restarts_keep_the_instance_settings() {
     assert_eq!(t["restarts"].as_array().expect("restarts").len(), 3, "{t}");
     assert!(run_files(&prefix).is_empty());
 }
+
+/// The external controller of `examples/fl-controller`, as a user would build and start it.
+fn fl_controller() -> String {
+    let bin = support::process_binaries().join("asv-fl-controller");
+    bin.to_str().expect("utf-8 path").to_string()
+}
+
+/// `metrics.json`'s `(position RMSE, heading RMSE)`.
+fn rmse(out: &Path) -> (f64, f64) {
+    let text = std::fs::read_to_string(out.join("metrics.json")).expect("metrics.json");
+    let m: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+    let get = |axis: &str| m[axis]["rmse"].as_f64().expect("a number");
+    (get("position"), get("psi"))
+}
+
+/// `asv run --controller-bin` starts the run with a user's controller: lockstep is
+/// deterministic with it (two runs, the same bytes), the log names it, and it is a real
+/// controller — on both shipped scenarios it tracks better than the paper's PID.
+#[test]
+fn an_external_controller_runs_lockstep_deterministically_and_beats_the_pid() {
+    let fl = fl_controller();
+    for scenario in ["config/circular.toml", "config/lemniscate.toml"] {
+        let args = [scenario, "--lockstep", "--controller-bin", &fl];
+        let a = run_to_end(&args);
+        let b = run_to_end(&args);
+        assert_same_file(&a.path().join("log.csv"), &b.path().join("log.csv"));
+        let log = read_log(&a.path().join("log.csv"));
+        assert_eq!(log.rows.len(), 10_000);
+        assert!(log
+            .rows
+            .iter()
+            .all(|r| r.controller == "feedback-linearization#1"));
+        let pid = tempfile::tempdir().expect("temp dir");
+        let o = support::asv(&[
+            "simulate",
+            scenario,
+            "--controller",
+            "pid",
+            "-q",
+            "--out",
+            out_arg(pid.path()),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let ((fl_pos, fl_psi), (pid_pos, pid_psi)) = (rmse(a.path()), rmse(pid.path()));
+        assert!(
+            fl_pos < pid_pos,
+            "{scenario}: position {fl_pos} vs PID {pid_pos}"
+        );
+        assert!(
+            fl_psi < pid_psi,
+            "{scenario}: heading {fl_psi} vs PID {pid_psi}"
+        );
+    }
+}
+
+/// `asv swap --bin` to a user's controller during a realtime run, and `asv swap pid` back:
+/// every tick is recorded, the log names the three instances in order at the swap ticks.
+#[test]
+fn asv_swap_to_an_external_controller_and_back_keeps_every_tick() {
+    let fl = fl_controller();
+    let out = tempfile::tempdir().expect("temp dir");
+    let run = Running::start(&[
+        "config/circular.toml",
+        "--duration",
+        "8",
+        "--out",
+        out_arg(out.path()),
+    ]);
+    let prefix = run.prefix.clone();
+    std::thread::sleep(Duration::from_millis(1000));
+    for (args, said) in [
+        (
+            vec!["swap", "--bin", fl.as_str(), "--run", &prefix],
+            "feedback-linearization#2 active from tick",
+        ),
+        (
+            vec!["swap", "pid", "--run", &prefix],
+            "pid#3 active from tick",
+        ),
+    ] {
+        let o = support::asv(&args);
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success() && text.contains(said),
+            "{args:?}: {text} {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let o = run.finish();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let t = timing(out.path());
+    assert_eq!(
+        (t["ticks"].as_u64(), t["lost_samples"].as_u64()),
+        (Some(800), Some(0))
+    );
+    let swaps = t["swaps"].as_array().expect("swaps");
+    let at: Vec<usize> = swaps
+        .iter()
+        .map(|s| s["tick"].as_u64().expect("tick") as usize)
+        .collect();
+    assert_eq!(at.len(), 2, "{t}");
+    let log = read_log(&out.path().join("log.csv"));
+    assert!(log.rows.iter().enumerate().all(|(k, r)| r.tick == k as u64));
+    assert!(log.rows[..at[0]].iter().all(|r| r.controller == "pid#1"));
+    assert!(log.rows[at[0]..at[1]]
+        .iter()
+        .all(|r| r.controller == "feedback-linearization#2"));
+    assert!(log.rows[at[1]..].iter().all(|r| r.controller == "pid#3"));
+    assert!(run_files(&prefix).is_empty());
+}
+
+/// A `--controller-bin` that cannot be started is bad input, refused before anything starts.
+#[test]
+fn a_controller_bin_that_is_not_executable_is_refused() {
+    let o = support::asv(&[
+        "run",
+        "config/circular.toml",
+        "--controller-bin",
+        "config/circular.toml",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr),
+        "error: --controller-bin config/circular.toml: not executable\n"
+    );
+}

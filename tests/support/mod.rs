@@ -52,8 +52,8 @@ pub fn process_binaries() -> &'static Path {
     })
 }
 
-/// Further packages whose binaries the tests start.
-const PROCESS_PACKAGES_EXTRA: &[&str] = &[];
+/// Further packages whose binaries the tests start: the external controller of `examples/`.
+const PROCESS_PACKAGES_EXTRA: &[&str] = &["-p", "asv-fl-controller"];
 
 /// `asv`, with the process binaries it starts built beside it.
 pub fn asv_command() -> Command {
