@@ -9,7 +9,11 @@
 //! - [`wire`]: domain types to and from `asv-ipc`'s samples;
 //! - [`controller`]: standby, shadowing, take-over and resume of a controller instance, over
 //!   [`controller::ControllerPorts`] (iceoryx2 in the process, a fake in tests);
-//! - [`plant`] and [`reference`]: the other two loops.
+//! - [`plant`] and [`mod@reference`]: the other two loops, likewise over
+//!   [`plant::PlantPorts`] and [`reference::ReferencePorts`].
+//!
+//! Every loop takes its time from an injected [`tick::Clock`], so the unit tests drive them
+//! with [`tick::ManualClock`] without sleeping.
 //!
 //! No iceoryx2 type appears here: `asv-ipc` owns every iceoryx2 detail.
 
