@@ -4,13 +4,11 @@
 use std::collections::VecDeque;
 
 use anyhow::Result;
-use asv_controller::{
-    ControlInput, Controller, ControllerConfig, ControllerKind, FuzzyConfig, Gains,
-    PaperController, PidConfig, Predecessor, RuleBases,
-};
+use asv_controller::{ControlInput, Controller, ControllerKind, PaperController, Predecessor};
 use asv_ipc::samples::{
     AppliedSample, CommandSample, ControllerName, ReferenceSample, StateSample,
 };
+use asv_testkit::paper;
 
 use super::*;
 use crate::tick::ManualClock;
@@ -105,30 +103,6 @@ impl ControllerPorts for FakePorts {
     }
 }
 
-fn config() -> ControllerConfig {
-    ControllerConfig {
-        pid: PidConfig {
-            dt: 0.01,
-            tau_max: [20.0, 20.0, 5.0],
-            derivative_bandwidth: 20.0,
-            bumpless_time_constant: 1.0,
-        },
-        gains: Gains {
-            kp: [100.0, 100.0, 5.0],
-            ki: [1.0, 1.0, 1.0],
-            kd: [100.0, 100.0, 2.0],
-        },
-        fuzzy: FuzzyConfig {
-            error_scale: [0.5; 3],
-            error_rate_scale: [0.5; 3],
-            kp_scale: [50.0, 50.0, 4.0],
-            ki_scale: [2.0; 3],
-            kd_scale: [50.0, 50.0, 2.0],
-            rules: RuleBases::default(),
-        },
-    }
-}
-
 /// A smooth tracking situation at tick `k`: the vessel a little off a moving reference.
 fn tick(k: u64) -> (StateSample, ReferenceSample) {
     let t = k as f64 * 0.01;
@@ -219,7 +193,7 @@ fn applied(k: u64, epoch: u32, tau: [f64; 3], source: Option<&CommandSample>) ->
 /// every tick to the end.
 #[test]
 fn a_standby_takes_over_at_its_tick_without_a_bump() {
-    let cfg = config();
+    let cfg = paper::controller_config();
     let mut old = PaperController::new(ControllerKind::Pid, &cfg);
     let mut script = Vec::new();
     let mut previous: Option<CommandSample> = None;
@@ -289,7 +263,7 @@ fn a_standby_takes_over_at_its_tick_without_a_bump() {
 /// more and exits, saying at which tick and for which epoch.
 #[test]
 fn a_superseded_instance_exits() {
-    let cfg = config();
+    let cfg = paper::controller_config();
     let script: Vec<Step> = (0..8)
         .map(|k| {
             let (mut state, _) = tick(k);
@@ -318,7 +292,7 @@ fn a_superseded_instance_exits() {
 /// watching.
 #[test]
 fn a_restarted_instance_resumes_from_the_held_command() {
-    let cfg = config();
+    let cfg = paper::controller_config();
     let mut old = PaperController::new(ControllerKind::Pid, &cfg);
     let mut last = None;
     for k in 0..7 {
@@ -386,7 +360,7 @@ fn a_restarted_instance_resumes_from_the_held_command() {
 /// The supervisor's stop is seen at the next control check, not ignored.
 #[test]
 fn a_stop_ends_the_instance() {
-    let cfg = config();
+    let cfg = paper::controller_config();
     let script: Vec<Step> = (0..40)
         .map(|k| Step {
             state: tick(k).0,
@@ -411,7 +385,7 @@ fn a_stop_ends_the_instance() {
 /// Lockstep without a peer: the watchdog ends the wait with a message naming the tick.
 #[test]
 fn a_missing_plant_ends_a_lockstep_instance_with_the_watchdog() {
-    let cfg = config();
+    let cfg = paper::controller_config();
     let clock = ManualClock::at(0);
     let law = PaperController::new(ControllerKind::Pid, &cfg);
     let n = name(&law);
