@@ -299,7 +299,10 @@ mod tests {
     use crate::{ssa, RuleBases};
     use std::f64::consts::{PI, TAU};
 
-    fn config() -> ControllerConfig {
+    /// Purpose-built gains for these tests, not the paper's (those are in
+    /// `config/circular.toml`, which `asv-testkit` reads; it cannot serve here, as these unit
+    /// tests are a second copy of this crate whose types are not the testkit's).
+    fn test_config() -> ControllerConfig {
         ControllerConfig {
             pid: PidConfig {
                 dt: 0.01,
@@ -338,7 +341,7 @@ mod tests {
     #[test]
     fn fuzzy_gains_are_never_negative() {
         // Scales larger than K₀ so that K₀ + G·y would go negative without the max(0, ·).
-        let c = PaperController::new(ControllerKind::FuzzyPid, &config());
+        let c = PaperController::new(ControllerKind::FuzzyPid, &test_config());
         let mut saw_zero = false;
         for i in 0..=20 {
             for j in 0..=20 {
@@ -356,7 +359,7 @@ mod tests {
 
     #[test]
     fn pid_reports_its_nominal_gains_and_fuzzy_retunes_them() {
-        let cfg = config();
+        let cfg = test_config();
         let mut pid = PaperController::new(ControllerKind::Pid, &cfg);
         let mut fz = PaperController::new(ControllerKind::FuzzyPid, &cfg);
         let (r, x) = ([0.5, -0.3, 0.2], [0.0; 3]);
@@ -366,7 +369,7 @@ mod tests {
 
     #[test]
     fn handover_continues_bumplessly() {
-        let cfg = config();
+        let cfg = test_config();
         let mut a = PaperController::new(ControllerKind::Pid, &cfg);
         let mut b = PaperController::new(ControllerKind::Pid, &cfg);
         let x = [0.0; 3];
@@ -380,7 +383,7 @@ mod tests {
 
     #[test]
     fn bumpless_start_matches_the_last_applied_command() {
-        let cfg = config();
+        let cfg = test_config();
         let mut c = PaperController::new(ControllerKind::Pid, &cfg);
         let (r, x) = ([0.01, -0.02, 0.3], [0.0, 0.0, 0.1]);
         let last = [1.5, -0.5, 0.8];
@@ -393,7 +396,7 @@ mod tests {
 
     #[test]
     fn bumpless_start_ignores_an_earlier_offset() {
-        let cfg = config();
+        let cfg = test_config();
         let mut c = PaperController::new(ControllerKind::Pid, &cfg);
         let (r, x) = ([0.3, -0.2, 0.3], [0.0, 0.0, 0.1]);
         c.start_bumpless(&r, &x, &[5.0, -3.0, 1.0]);
@@ -410,7 +413,7 @@ mod tests {
     /// the uninterrupted controller's do: the derivative filter is warm.
     #[test]
     fn resume_after_a_failure_is_smooth() {
-        let cfg = config();
+        let cfg = test_config();
         let track = |k: usize| {
             let t = k as f64 * 0.01;
             (
@@ -470,7 +473,7 @@ mod tests {
     /// ticks, or was seeded from a hand-over, is close.
     #[test]
     fn observer_follows_the_controllers_filter() {
-        let cfg = config();
+        let cfg = test_config();
         let track = |k: usize| {
             let t = k as f64 * 0.01;
             (
@@ -515,7 +518,7 @@ mod tests {
     /// as above with `start_bumpless` shows the kick the seeding removes.
     #[test]
     fn start_without_a_seeded_filter_kicks() {
-        let cfg = config();
+        let cfg = test_config();
         let track = |k: usize| {
             let t = k as f64 * 0.01;
             ([0.5 * t, 0.3 * t, 0.2 * t], [0.0, 0.0, 0.0])
@@ -549,7 +552,7 @@ mod tests {
 
     #[test]
     fn take_over_between_kinds_is_bumpless_and_same_kind_is_exact() {
-        let cfg = config();
+        let cfg = test_config();
         let track = |k: usize| {
             let t = k as f64 * 0.01;
             (
