@@ -9,7 +9,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use support::{alive, children_of, repo, repo_file, run_files, timing, KillOnDrop};
+use support::{alive, repo, repo_file, run_files, timing, KillOnDrop};
 
 /// `asv simulate` into a fresh folder; returns the folder.
 fn simulate(scenario: &str, controller: &str, duration: Option<&str>) -> tempfile::TempDir {
@@ -164,26 +164,8 @@ fn sigint_stops_everything_and_leaves_no_files() {
     let sup = child.id();
     let mut guard = KillOnDrop(Some(child), Vec::new());
     // Wait until all three loop processes run and the loop has ticked for a while.
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let kids = loop {
-        let kids = children_of(sup);
-        if kids.len() == 3 {
-            break kids;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "the three processes did not start: {kids:?}"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let (kids, prefix) = support::wait_for_loop(sup, 3);
     guard.1 = kids.iter().map(|(p, _)| *p).collect();
-    let prefix = kids[0]
-        .1
-        .split_whitespace()
-        .skip_while(|a| *a != "--prefix")
-        .nth(1)
-        .expect("children get --prefix")
-        .to_string();
     support::wait_until_listed(&prefix, Duration::from_secs(30));
     std::thread::sleep(Duration::from_millis(1500));
     assert!(

@@ -1,13 +1,11 @@
 //! One plant tick: RK4 over the 3-DoF model, calm water and Gauss–Markov disturbance.
 
-#[path = "../tests/support/paper.rs"]
-mod paper;
-
 use asv_plant::{DisturbanceSpec, Plant, PlantOptions, VesselModel, VesselState};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 
+/// The paper's vessel, as the shipped scenario holds it.
 fn paper_model() -> VesselModel {
-    VesselModel::new(paper::paper_params()).expect("paper parameters are physical")
+    asv_testkit::paper::vessel_model()
 }
 
 fn plant_step(c: &mut Criterion) {
