@@ -75,6 +75,13 @@ fn lockstep_logs_equal_the_in_process_simulation() {
             assert_eq!(t["rejected_commands"], 0);
             assert_eq!(t["loop_latency_us"]["samples"], 10_000);
             assert!(t["swaps"].as_array().expect("array").is_empty());
+            // Host noise is recorded beside the loop's figures.
+            let steal = t["host"]["steal_percent"].as_f64().expect("a number");
+            assert!((0.0..=100.0).contains(&steal), "steal {steal} %");
+            for p in ["plant", "controller", "reference", "supervisor"] {
+                let n = &t["host"]["involuntary_context_switches"][p];
+                assert!(n.is_u64(), "{p}: {n}");
+            }
         }
     }
 }

@@ -73,6 +73,11 @@ pub struct BenchReport {
     pub ratios: Vec<BenchRatio>,
     /// Things the user should know (cyclictest missing, RT not permitted, …).
     pub notes: Vec<String>,
+    /// CPU time the hypervisor stole over the whole bench, % (`/proc/stat`), and the
+    /// realtime loop's involuntary context switches per process: a bad tail with these high
+    /// was the host's, not the loop's (absent from older reports: zeros).
+    #[serde(default)]
+    pub host: crate::run::HostNoise,
 }
 
 /// serde_json writes a NaN as `null`; this reads it back as NaN, so a report round-trips.
@@ -263,6 +268,7 @@ fn ratio(name: &str, ours: f64, base: f64, goal: &str, met: impl Fn(f64) -> bool
 pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<BenchReport> {
     let s = &opts.scenario;
     let period_us = (s.dt * 1e6).round() as u64;
+    let cpu_before = crate::host::CpuTimes::now();
     let mut notes = Vec::new();
     let mut rows = Vec::new();
     // SCHED_FIFO only where ticks are paced: spinning FIFO processes in lockstep would
@@ -307,6 +313,7 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
     });
     let rt_wake = t.wake_lateness_us;
     let rt_loop = t.loop_latency_us;
+    let rt_switches = t.host.involuntary_context_switches;
 
     progress("lockstep loops and back-to-back ping-pongs");
     let n = opts.round_trips.to_string();
@@ -434,6 +441,10 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
         "lockstep loops and back-to-back ping-pongs: median-rate run of {} interleaved repetitions",
         opts.repetitions.max(1)
     ));
+    let steal_percent = match (cpu_before, crate::host::CpuTimes::now()) {
+        (Some(a), Some(b)) => a.steal_percent_until(&b),
+        _ => 0.0,
+    };
     Ok(BenchReport {
         machine: machine(),
         policy,
@@ -441,14 +452,19 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
         rows,
         ratios,
         notes,
+        host: crate::run::HostNoise {
+            steal_percent,
+            involuntary_context_switches: rt_switches,
+        },
     })
 }
 
 /// The report as a table.
 pub fn table(r: &BenchReport) -> String {
+    let c = &r.host.involuntary_context_switches;
     let mut s = format!(
-        "{}\npolicy: {}, period {} µs\n\n",
-        r.machine, r.policy, r.period_us
+        "{}\npolicy: {}, period {} µs\nhost: steal {:.1} % of CPU time over the bench; realtime loop involuntary context switches: plant {}, controller {}, reference {}, supervisor {}\n\n",
+        r.machine, r.policy, r.period_us, r.host.steal_percent, c.plant, c.controller, c.reference, c.supervisor
     );
     s.push_str(&format!(
         "{:<58}{:>8}{:>9}{:>9}{:>9}{:>9}{:>9}{:>11}\n",
@@ -517,7 +533,30 @@ mod tests {
                 met: true,
             }],
             notes: vec!["cyclictest is not installed".into()],
+            host: crate::run::HostNoise {
+                steal_percent: 3.25,
+                involuntary_context_switches: crate::run::ContextSwitches {
+                    plant: 1,
+                    controller: 2,
+                    reference: 3,
+                    supervisor: 4,
+                },
+            },
         }
+    }
+
+    #[test]
+    fn the_table_header_says_the_machine_the_policy_and_the_host_noise() {
+        let t = table(&report());
+        let head: Vec<&str> = t.lines().take(3).collect();
+        assert_eq!(
+            head,
+            [
+                "Test CPU, 2 cores, Linux 6.1",
+                "policy: SCHED_OTHER, period 10000 µs",
+                "host: steal 3.2 % of CPU time over the bench; realtime loop involuntary context switches: plant 1, controller 2, reference 3, supervisor 4",
+            ]
+        );
     }
 
     #[test]

@@ -69,6 +69,8 @@ pub struct Child {
     pub exit: Option<Exit>,
     /// Peak resident set size in KiB (from `wait4`'s rusage once reaped, `/proc` before).
     pub max_rss_kib: u64,
+    /// Involuntary context switches so far (likewise: exact once reaped).
+    pub involuntary_switches: u64,
 }
 
 impl Child {
@@ -84,6 +86,7 @@ impl Child {
         let r = unsafe { libc::wait4(self.pid, &mut status, libc::WNOHANG, &mut usage) };
         if r == self.pid {
             self.max_rss_kib = self.max_rss_kib.max(usage.ru_maxrss as u64);
+            self.involuntary_switches = self.involuntary_switches.max(usage.ru_nivcsw as u64);
             self.exit = Some(if libc::WIFEXITED(status) {
                 Exit::Code(libc::WEXITSTATUS(status))
             } else {
@@ -98,10 +101,14 @@ impl Child {
         self.poll().is_none()
     }
 
-    /// Samples its peak resident size from `/proc` while it runs.
+    /// Samples its peak resident size and its involuntary context switches from `/proc`
+    /// while it runs.
     pub fn sample_memory(&mut self) {
         if let Some(kib) = peak_rss_kib(self.pid) {
             self.max_rss_kib = self.max_rss_kib.max(kib);
+        }
+        if let Some(n) = crate::host::involuntary_switches(self.pid) {
+            self.involuntary_switches = self.involuntary_switches.max(n);
         }
     }
 
@@ -179,5 +186,6 @@ pub fn spawn_binary(path: &Path, role: Role, epoch: u32, args: &[String]) -> Res
         pid: child.id() as i32,
         exit: None,
         max_rss_kib: 0,
+        involuntary_switches: 0,
     })
 }

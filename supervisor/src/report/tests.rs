@@ -53,6 +53,7 @@ pub(super) fn timing(wake: LatencyStats, lat: LatencyStats) -> Timing {
         wall_time_s: 5.000_123,
         ticks_per_second: 99.997_54,
         rt_priority: Some(80),
+        host: Default::default(),
     }
 }
 
@@ -519,6 +520,7 @@ fn bench_plot_draws_the_rows_with_samples() {
         ],
         ratios: Vec::new(),
         notes: Vec::new(),
+        host: Default::default(),
     };
     let out = tmp.path().join("plots");
     let files = bench_plot(&report, &out).expect("bench_plot");

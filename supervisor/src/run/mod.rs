@@ -32,7 +32,8 @@ use restart::Restarts;
 use swap_server::{Pending, SWAP_REQUEST_BUFFER};
 use tally::RecordContext;
 pub use timing::{
-    timing_table, Breakdown, LatencyStats, Memory, Mode, RestartRecord, SwapRecord, Timing,
+    timing_table, Breakdown, ContextSwitches, HostNoise, LatencyStats, Memory, Mode, RestartRecord,
+    SwapRecord, Timing,
 };
 
 /// How far ahead of the START sample tick 0 is set, so that every process has read START
@@ -134,6 +135,8 @@ struct Supervisor<'a> {
     tx_swap: asv_ipc::Sender<SwapReply>,
     /// Tick 0's absolute time, once started.
     t0: Option<u64>,
+    /// The machine's CPU times at tick 0, for the steal over the run.
+    cpu_at_t0: Option<crate::host::CpuTimes>,
 }
 
 impl<'a> Supervisor<'a> {
@@ -161,6 +164,7 @@ impl<'a> Supervisor<'a> {
             rx_swap: session.poller::<SwapRequest>(SWAP_REQUEST_BUFFER)?,
             tx_swap: session.sender::<SwapReply>()?,
             t0: None,
+            cpu_at_t0: None,
         })
     }
 
@@ -229,6 +233,7 @@ impl<'a> Supervisor<'a> {
         let t0 = monotonic_ns() + START_LEAD.as_nanos() as u64;
         self.tx_control.send(ControlSample::start(t0))?;
         self.t0 = Some(t0);
+        self.cpu_at_t0 = crate::host::CpuTimes::now();
         self.alive.start_at(t0);
         let (prefix, ticks) = (self.prefix, self.opts.scenario.ticks());
         tracing::info!(prefix = %prefix, ticks, lockstep = self.opts.lockstep, "tick 0 starts");
@@ -304,6 +309,13 @@ impl<'a> Supervisor<'a> {
             restarts: &self.restarts,
             memory: self.guard.peak_memory(),
             rt_priority: self.opts.rt_priority,
+            host: HostNoise {
+                steal_percent: match (self.cpu_at_t0, crate::host::CpuTimes::now()) {
+                    (Some(a), Some(b)) => a.steal_percent_until(&b),
+                    _ => 0.0,
+                },
+                involuntary_context_switches: self.guard.involuntary_switches(),
+            },
         };
         let timing = timing::assemble(rec.tally(), &summary);
         Ok(RunReport {

@@ -10,7 +10,7 @@ use asv_ipc::samples::{ControlSample, ReadySample};
 use asv_ipc::{monotonic_ns, termination_requested};
 
 use super::liveness::Liveness;
-use super::timing::Memory;
+use super::timing::{ContextSwitches, Memory};
 use super::Supervisor;
 use crate::children::{self, Child, Exit, Role};
 use crate::registry;
@@ -79,6 +79,23 @@ impl RunGuard {
         for c in &mut self.children {
             c.stop(grace);
         }
+    }
+
+    /// Involuntary context switches per role (controller instances together), and the
+    /// supervisor's own.
+    pub(super) fn involuntary_switches(&self) -> ContextSwitches {
+        let mut n = ContextSwitches {
+            supervisor: crate::host::own_involuntary_switches(),
+            ..ContextSwitches::default()
+        };
+        for c in &self.children {
+            *match c.role {
+                Role::Plant => &mut n.plant,
+                Role::Controller => &mut n.controller,
+                Role::Reference => &mut n.reference,
+            } += c.involuntary_switches;
+        }
+        n
     }
 
     /// Peak memory per role, and the supervisor's own.

@@ -108,6 +108,32 @@ impl std::fmt::Display for Mode {
     }
 }
 
+/// Involuntary context switches per process (`timing.json`'s
+/// `host.involuntary_context_switches`): how often the kernel took the CPU from a process that
+/// could still run — a loop that misses its deadlines while these climb was crowded out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct ContextSwitches {
+    /// `asv-plant`.
+    pub plant: u64,
+    /// `asv-controller`, all its instances together.
+    pub controller: u64,
+    /// `asv-reference`.
+    pub reference: u64,
+    /// The supervisor itself.
+    pub supervisor: u64,
+}
+
+/// What the host did to the run (`timing.json`'s `host`), so that a bad tail can be told
+/// apart from a bad loop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct HostNoise {
+    /// CPU time the hypervisor stole from the machine's virtual CPUs between tick 0 and the
+    /// end of the run, % of all CPU time then (`/proc/stat`; 0 on bare metal).
+    pub steal_percent: f64,
+    /// Per process, from its start to its end.
+    pub involuntary_context_switches: ContextSwitches,
+}
+
 /// `timing.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Timing {
@@ -146,6 +172,10 @@ pub struct Timing {
     pub ticks_per_second: f64,
     /// SCHED_FIFO priority asked for.
     pub rt_priority: Option<i32>,
+    /// Steal time and involuntary context switches over the run (absent from files written
+    /// before they were recorded: read as zeros).
+    #[serde(default)]
+    pub host: HostNoise,
 }
 
 /// What `timing.json` says beyond the recorded ticks: how the run went as a whole.
@@ -161,6 +191,7 @@ pub(super) struct RunSummary<'a> {
     pub(super) restarts: &'a [RestartRecord],
     pub(super) memory: Memory,
     pub(super) rt_priority: Option<i32>,
+    pub(super) host: HostNoise,
 }
 
 /// `timing.json` from the tally of the written ticks and the run's summary.
@@ -196,6 +227,7 @@ pub(super) fn assemble(tally: &Tally, run: &RunSummary<'_>) -> Timing {
             0.0
         },
         rt_priority: run.rt_priority,
+        host: run.host,
     }
 }
 
@@ -233,6 +265,12 @@ pub fn timing_table(t: &Timing) -> String {
         "peak RSS [KiB]: plant {}, controller {}, reference {}, supervisor {}\n",
         m.plant, m.controller, m.reference, m.supervisor
     ));
+    let h = &t.host;
+    let c = &h.involuntary_context_switches;
+    s.push_str(&format!(
+        "host: steal {:.1} % of CPU time; involuntary context switches: plant {}, controller {}, reference {}, supervisor {}\n",
+        h.steal_percent, c.plant, c.controller, c.reference, c.supervisor
+    ));
     s
 }
 
@@ -266,6 +304,15 @@ mod tests {
                 supervisor: 4,
             },
             rt_priority: Some(30),
+            host: HostNoise {
+                steal_percent: 12.5,
+                involuntary_context_switches: ContextSwitches {
+                    plant: 5,
+                    controller: 6,
+                    reference: 7,
+                    supervisor: 8,
+                },
+            },
         }
     }
 
@@ -331,6 +378,23 @@ mod tests {
     }
 
     #[test]
+    fn host_noise_is_carried_through_and_older_files_read_it_as_zeros() {
+        let tally = Tally::new(crate::record::ControllerLabel::builtin(
+            ControllerKind::Pid,
+            1,
+        ));
+        let t = assemble(&tally, &summary(&[]));
+        assert_eq!(t.host.steal_percent, 12.5);
+        assert_eq!(t.host.involuntary_context_switches.controller, 6);
+        let mut json: serde_json::Value = serde_json::to_value(&t).expect("serialises");
+        let back: Timing = serde_json::from_value(json.clone()).expect("reads back");
+        assert_eq!(back, t);
+        json.as_object_mut().expect("an object").remove("host");
+        let old: Timing = serde_json::from_value(json).expect("a file without host reads");
+        assert_eq!(old.host, HostNoise::default());
+    }
+
+    #[test]
     fn a_run_that_ended_at_tick_zero_has_no_rate() {
         let tally = Tally::new(crate::record::ControllerLabel::builtin(
             ControllerKind::Pid,
@@ -367,12 +431,13 @@ loop (state→cmd)           1000      0.5      0.9      1.0      1.0       1.0
   controller compute          0      0.0      0.0      0.0      0.0       0.0
   command→plant               0      0.0      0.0      0.0      0.0       0.0
 peak RSS [KiB]: plant 1, controller 2, reference 3, supervisor 4
+host: steal 12.5 % of CPU time; involuntary context switches: plant 5, controller 6, reference 7, supervisor 8
 ";
         assert_eq!(timing_table(&t), want);
         // Without wake-up samples (lockstep) there is no wake-up row.
         tally.wake = Histogram::<u64>::new(3).expect("3 significant digits is valid");
         let lockstep = timing_table(&assemble(&tally, &summary(&[])));
         assert!(!lockstep.contains("wake-up lateness"), "{lockstep}");
-        assert_eq!(lockstep.lines().count(), 7);
+        assert_eq!(lockstep.lines().count(), 8);
     }
 }

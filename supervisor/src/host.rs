@@ -1,0 +1,120 @@
+//! Host noise over a run: the CPU time the hypervisor stole (`/proc/stat`) and the involuntary
+//! context switches of each process (`/proc/<pid>/status`, or `wait4`'s rusage once reaped),
+//! so that a bad tail can be told apart from a bad loop.
+
+/// The machine's CPU time so far, in clock ticks (`USER_HZ`), summed over all CPUs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CpuTimes {
+    /// Every state: user, nice, system, idle, iowait, irq, softirq, steal.
+    pub total: u64,
+    /// Time a virtual CPU was runnable but the hypervisor ran something else.
+    pub steal: u64,
+}
+
+impl CpuTimes {
+    /// Now, from `/proc/stat`; `None` where it cannot be read.
+    pub fn now() -> Option<Self> {
+        parse_proc_stat(&std::fs::read_to_string("/proc/stat").ok()?)
+    }
+
+    /// The steal time between `self` (earlier) and `later`, as a percentage of all CPU time
+    /// then (0 when no time passed).
+    pub fn steal_percent_until(&self, later: &CpuTimes) -> f64 {
+        let total = later.total.saturating_sub(self.total);
+        let steal = later.steal.saturating_sub(self.steal);
+        if total == 0 {
+            0.0
+        } else {
+            100.0 * steal as f64 / total as f64
+        }
+    }
+}
+
+/// The aggregate `cpu` line of `/proc/stat`: `cpu user nice system idle iowait irq softirq
+/// steal guest guest_nice` (guest time is already counted in user time, so it is left out).
+pub fn parse_proc_stat(text: &str) -> Option<CpuTimes> {
+    let line = text.lines().find(|l| l.starts_with("cpu "))?;
+    let fields: Vec<u64> = line
+        .split_whitespace()
+        .skip(1)
+        .take(8)
+        .map(|f| f.parse().ok())
+        .collect::<Option<_>>()?;
+    if fields.len() < 8 {
+        return None;
+    }
+    Some(CpuTimes {
+        total: fields.iter().sum(),
+        steal: fields[7],
+    })
+}
+
+/// `nonvoluntary_ctxt_switches` of `/proc/<pid>/status`: how often the kernel took the CPU
+/// from the process while it could still run.
+pub fn parse_involuntary_switches(status: &str) -> Option<u64> {
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("nonvoluntary_ctxt_switches:"))
+        .and_then(|v| v.trim().parse().ok())
+}
+
+/// The involuntary context switches of a running process so far.
+pub fn involuntary_switches(pid: i32) -> Option<u64> {
+    parse_involuntary_switches(&std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?)
+}
+
+/// This process's involuntary context switches so far.
+pub fn own_involuntary_switches() -> u64 {
+    // SAFETY: rusage is plain data; getrusage only writes it.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: a valid pointer to a rusage.
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) } == 0 {
+        usage.ru_nivcsw as u64
+    } else {
+        0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn proc_stat_gives_total_and_steal() {
+        let text = "cpu  100 5 50 800 10 1 2 32 7 0\ncpu0 50 2 25 400 5 0 1 16 3 0\nintr 1\n";
+        let t = parse_proc_stat(text).expect("parses");
+        assert_eq!(
+            t,
+            CpuTimes {
+                total: 1000,
+                steal: 32
+            }
+        );
+        let later = CpuTimes {
+            total: 2000,
+            steal: 132,
+        };
+        assert_eq!(t.steal_percent_until(&later), 10.0);
+        assert_eq!(t.steal_percent_until(&t), 0.0);
+        assert_eq!(
+            parse_proc_stat("cpu  1 2 3\n"),
+            None,
+            "a kernel without steal"
+        );
+        assert_eq!(parse_proc_stat("intr 1\n"), None);
+    }
+
+    #[test]
+    fn status_gives_the_involuntary_switches() {
+        let status =
+            "Name:\tasv-plant\nvoluntary_ctxt_switches:\t1200\nnonvoluntary_ctxt_switches:\t37\n";
+        assert_eq!(parse_involuntary_switches(status), Some(37));
+        assert_eq!(parse_involuntary_switches("Name:\tx\n"), None);
+        let me = std::process::id() as i32;
+        assert!(
+            involuntary_switches(me).is_some(),
+            "this process has a status"
+        );
+        assert!(CpuTimes::now().is_some_and(|t| t.total > 0 && t.steal <= t.total));
+    }
+}
