@@ -29,6 +29,12 @@ pub fn handover_from_wire(h: &HandoverState) -> PidState {
     }
 }
 
+/// `name` as the wire carries a law's name; `None` unless it is a controller name
+/// ([`asv_controller::is_valid_name`]) — the one check every process and the log make.
+pub fn law_name(name: &str) -> Option<ControllerName> {
+    ControllerName::new(name).filter(|_| asv_controller::is_valid_name(name))
+}
+
 /// A command sample for tick `k` from controller `epoch`, whose law is `name` (a name
 /// [`asv_controller::is_valid_name`] accepts, so it fits).
 pub fn command_to_wire(
@@ -55,7 +61,7 @@ pub fn command_to_wire(
 /// A received command as the plant's gate sees it. A command without a valid controller name
 /// is malformed: its force is made non-finite, so the gate rejects (and counts) it.
 pub fn command_from_wire(c: &CommandSample) -> IncomingCommand {
-    let named = c.name.as_str().is_some_and(asv_controller::is_valid_name);
+    let named = c.name.as_str().and_then(law_name).is_some();
     IncomingCommand {
         k: c.k,
         epoch: c.epoch,

@@ -116,6 +116,10 @@ pub fn check_scenario(path: &Path) -> Result<(), String> {
 /// `SwapRequest::kind` of a request without a kind: the `--bin` names its own law.
 pub const NO_KIND: u32 = 0;
 
+/// Why a swap request without a kind and without a `--bin` is refused (by the client and,
+/// for a client that skipped that check, by the supervisor).
+const NEITHER_KIND_NOR_BIN: &str = "name a controller kind, or a --bin that names its own";
+
 /// `SwapRequest::kind` for a controller kind ([`NO_KIND`] is "none").
 pub fn kind_to_wire(kind: ControllerKind) -> u32 {
     match kind {
@@ -169,7 +173,7 @@ pub fn check_request(r: &SwapRequest) -> Result<CheckedSwap, String> {
         return Err(format!("--bin {}: {why}", bin.unwrap_or_default()));
     }
     if kind.is_none() && bin.is_none() {
-        return Err("name a controller kind, or a --bin that names its own".into());
+        return Err(NEITHER_KIND_NOR_BIN.into());
     }
     let scenario = text(&r.scenario, r.scenario_len, "--scenario")?;
     if let Some(s) = &scenario {
@@ -217,9 +221,7 @@ pub fn request_swap(
         ..SwapRequest::default()
     };
     if kind.is_none() && bin.is_none() {
-        return Err(
-            BadInput("name a controller kind, or a --bin that names its own".into()).into(),
-        );
+        return Err(BadInput(NEITHER_KIND_NOR_BIN.into()).into());
     }
     if let Some(b) = bin {
         let abs = controller_bin(b, "--bin")?;

@@ -29,8 +29,7 @@ mod tests;
 use std::process::ExitCode;
 
 use anyhow::Result;
-use asv_controller::{is_valid_name, Controller};
-use asv_ipc::samples::ControllerName;
+use asv_controller::Controller;
 use clap::{Args, FromArgMatches, Parser};
 
 use crate::args::{BadInput, NodeArgs};
@@ -118,9 +117,7 @@ where
     let scenario = args.node.load_scenario()?;
     let law = make(&scenario, &args.extra)?;
     let name = law.name();
-    let wire_name = ControllerName::new(name)
-        .filter(|_| is_valid_name(name))
-        .ok_or_else(|| {
+    let wire_name = crate::wire::law_name(name).ok_or_else(|| {
             BadInput(format!(
                 "controller name `{name}`: must be 1 to 32 lowercase letters, digits or `-`, starting with a letter"
             ))

@@ -22,6 +22,17 @@ struct Step {
     applied: Vec<AppliedSample>,
 }
 
+impl Step {
+    /// A state with nothing on the watch ports.
+    fn only(state: StateSample) -> Self {
+        Self {
+            state,
+            commands: vec![],
+            applied: vec![],
+        }
+    }
+}
+
 /// The run as a script: one state per look at the state port, the references all there.
 #[derive(Default)]
 struct FakePorts {
@@ -156,15 +167,11 @@ fn options(epoch: u32, lockstep: bool) -> InstanceOptions {
 }
 
 fn final_state(k: u64) -> Step {
-    Step {
-        state: StateSample {
-            k,
-            flags: StateSample::FLAG_FINAL,
-            ..Default::default()
-        },
-        commands: vec![],
-        applied: vec![],
-    }
+    Step::only(StateSample {
+        k,
+        flags: StateSample::FLAG_FINAL,
+        ..Default::default()
+    })
 }
 
 fn ports(script: Vec<Step>, ticks: u64) -> FakePorts {
@@ -268,11 +275,7 @@ fn a_superseded_instance_exits() {
         .map(|k| {
             let (mut state, _) = tick(k);
             state.active_epoch = if k < 5 { 1 } else { 2 };
-            Step {
-                state,
-                commands: vec![],
-                applied: vec![],
-            }
+            Step::only(state)
         })
         .collect();
     let clock = ManualClock::at(0);
@@ -361,13 +364,7 @@ fn a_restarted_instance_resumes_from_the_held_command() {
 #[test]
 fn a_stop_ends_the_instance() {
     let cfg = paper::controller_config();
-    let script: Vec<Step> = (0..40)
-        .map(|k| Step {
-            state: tick(k).0,
-            commands: vec![],
-            applied: vec![],
-        })
-        .collect();
+    let script: Vec<Step> = (0..40).map(|k| Step::only(tick(k).0)).collect();
     let clock = ManualClock::at(0);
     let law = PaperController::new(ControllerKind::Pid, &cfg);
     let n = name(&law);

@@ -433,9 +433,8 @@ impl Scenario {
                 format!("missing table; the {name} controller reads its settings from it"),
             ));
         };
-        let tree = table.clone();
-        serde_path_to_error::deserialize(tree.clone()).map_err(|e| {
-            let (key, reason) = plain_error(&tree, e.path(), e.inner().message());
+        serde_path_to_error::deserialize(table.clone()).map_err(|e| {
+            let (key, reason) = plain_error(table, e.path(), e.inner().message());
             let key = if key == "(top level)" {
                 table_key.clone()
             } else {

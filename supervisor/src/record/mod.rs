@@ -5,7 +5,7 @@
 use std::fmt;
 use std::io::{self, Write};
 
-use asv_controller::{is_valid_name, tracking_error, ControllerKind};
+use asv_controller::{tracking_error, ControllerKind};
 use asv_ipc::samples::ControllerName;
 
 mod column;
@@ -34,10 +34,12 @@ impl ControllerLabel {
     }
 
     /// Epoch `epoch` of the law called `name`; `None` unless `name` is a valid controller
-    /// name ([`asv_controller::is_valid_name`]).
+    /// name ([`crate::wire::law_name`]).
     pub fn named(name: &str, epoch: u32) -> Option<Self> {
-        let name = ControllerName::new(name).filter(|_| is_valid_name(name))?;
-        Some(Self { name, epoch })
+        Some(Self {
+            name: crate::wire::law_name(name)?,
+            epoch,
+        })
     }
 
     /// The law's name.

@@ -32,8 +32,8 @@ use restart::Restarts;
 use swap_server::{Pending, SWAP_REQUEST_BUFFER};
 use tally::RecordContext;
 pub use timing::{
-    timing_table, Breakdown, ContextSwitches, HostNoise, LatencyStats, Memory, Mode, RestartRecord,
-    SwapRecord, Timing,
+    timing_table, Breakdown, ContextSwitches, HostNoise, LatencyStats, Memory, Mode, PerProcess,
+    RestartRecord, SwapRecord, Timing,
 };
 
 /// How far ahead of the START sample tick 0 is set, so that every process has read START

@@ -10,7 +10,7 @@ use asv_ipc::samples::{ControlSample, ReadySample};
 use asv_ipc::{monotonic_ns, termination_requested};
 
 use super::liveness::Liveness;
-use super::timing::{ContextSwitches, Memory};
+use super::timing::{ContextSwitches, Memory, PerProcess};
 use super::Supervisor;
 use crate::children::{self, Child, Exit, Role};
 use crate::registry;
@@ -84,35 +84,37 @@ impl RunGuard {
     /// Involuntary context switches per role (controller instances together), and the
     /// supervisor's own.
     pub(super) fn involuntary_switches(&self) -> ContextSwitches {
-        let mut n = ContextSwitches {
-            supervisor: crate::host::own_involuntary_switches(),
-            ..ContextSwitches::default()
-        };
-        for c in &self.children {
-            *match c.role {
-                Role::Plant => &mut n.plant,
-                Role::Controller => &mut n.controller,
-                Role::Reference => &mut n.reference,
-            } += c.involuntary_switches;
-        }
-        n
+        let own = crate::host::own_involuntary_switches();
+        self.per_role(own, |c| c.involuntary_switches, |a, b| a + b)
     }
 
     /// Peak memory per role, and the supervisor's own.
     pub(super) fn peak_memory(&self) -> Memory {
-        let mut memory = Memory {
-            supervisor: children::peak_rss_kib(std::process::id() as i32).unwrap_or(0),
-            ..Memory::default()
+        let own = children::peak_rss_kib(std::process::id() as i32).unwrap_or(0);
+        self.per_role(own, |c| c.max_rss_kib, u64::max)
+    }
+
+    /// `value` of every child, combined per role (several controller instances), beside the
+    /// supervisor's `own`.
+    fn per_role(
+        &self,
+        own: u64,
+        value: impl Fn(&Child) -> u64,
+        combine: impl Fn(u64, u64) -> u64,
+    ) -> PerProcess {
+        let mut p = PerProcess {
+            supervisor: own,
+            ..PerProcess::default()
         };
         for c in &self.children {
             let slot = match c.role {
-                Role::Plant => &mut memory.plant,
-                Role::Controller => &mut memory.controller,
-                Role::Reference => &mut memory.reference,
+                Role::Plant => &mut p.plant,
+                Role::Controller => &mut p.controller,
+                Role::Reference => &mut p.reference,
             };
-            *slot = (*slot).max(c.max_rss_kib);
+            *slot = combine(*slot, value(c));
         }
-        memory
+        p
     }
 }
 

@@ -76,18 +76,22 @@ pub struct Breakdown {
     pub command_to_plant: LatencyStats,
 }
 
-/// Peak resident set size per process, KiB.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-pub struct Memory {
+/// A count per process of the run (`timing.json`'s `memory_kib` and
+/// `host.involuntary_context_switches`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct PerProcess {
     /// `asv-plant`.
     pub plant: u64,
-    /// `asv-controller` (largest of its instances).
+    /// `asv-controller`: the largest of its instances for a peak, their sum for a count.
     pub controller: u64,
     /// `asv-reference`.
     pub reference: u64,
     /// The supervisor itself.
     pub supervisor: u64,
 }
+
+/// Peak resident set size per process, KiB.
+pub type Memory = PerProcess;
 
 /// How a run paces its ticks (`timing.json`'s `mode`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -108,20 +112,10 @@ impl std::fmt::Display for Mode {
     }
 }
 
-/// Involuntary context switches per process (`timing.json`'s
-/// `host.involuntary_context_switches`): how often the kernel took the CPU from a process that
-/// could still run — a loop that misses its deadlines while these climb was crowded out.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-pub struct ContextSwitches {
-    /// `asv-plant`.
-    pub plant: u64,
-    /// `asv-controller`, all its instances together.
-    pub controller: u64,
-    /// `asv-reference`.
-    pub reference: u64,
-    /// The supervisor itself.
-    pub supervisor: u64,
-}
+/// Involuntary context switches per process: how often the kernel took the CPU from a
+/// process that could still run — a loop that misses its deadlines while these climb was
+/// crowded out.
+pub type ContextSwitches = PerProcess;
 
 /// What the host did to the run (`timing.json`'s `host`), so that a bad tail can be told
 /// apart from a bad loop.
