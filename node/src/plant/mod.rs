@@ -32,7 +32,8 @@ struct Args {
     /// Realtime: how long to busy-poll for `cmd_k` after publishing `state_k`, µs.
     #[arg(long, default_value_t = 1000)]
     spin_us: u64,
-    /// Realtime: wake this many µs before each tick and spin to its start (0: timer only).
+    /// Realtime: wake this many µs before each tick and spin to its start, at first: then the
+    /// margin follows the timer's measured lateness (50 µs to 2 ms; 0: timer only).
     #[arg(long, default_value_t = 200)]
     wake_early_us: u64,
 }

@@ -7,7 +7,7 @@ use asv_ipc::samples::{AppliedSample, ControlSample, StateSample};
 use asv_plant::Plant;
 
 use super::ports::PlantPorts;
-use crate::tick::{Clock, CommandGate, IncomingCommand, Pacer, TickSchedule, Verdict};
+use crate::tick::{Clock, CommandGate, IncomingCommand, Pacer, TickSchedule, Verdict, WakeMargin};
 use crate::wire::{command_from_wire, handover_to_wire};
 
 /// Lockstep: run control is looked at every this many ticks (a port access the tick path can
@@ -31,7 +31,8 @@ pub struct PlantLoopOptions {
     pub command_deadline: f64,
     /// Lockstep: no pacing, wait for the command however long it takes.
     pub lockstep: bool,
-    /// Realtime: wake this long before each tick and spin to its start, ns.
+    /// Realtime: wake this long before each tick at first and spin to its start, then as
+    /// long as the timer's measured lateness asks for; ns (0: sleep right up to the tick).
     pub wake_early_ns: u64,
     /// Realtime: busy-poll this long for `cmd_k` after publishing `state_k`, ns.
     pub spin_ns: u64,
@@ -80,7 +81,11 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
     pub fn run(&mut self) -> Result<()> {
         let t0 = self.ports.wait_for_start()?;
         let schedule = TickSchedule::new(t0, self.opts.dt, self.opts.command_deadline);
-        let pacer = Pacer::with_early_wake(self.clock, schedule, self.opts.wake_early_ns);
+        let margin = match self.opts.wake_early_ns {
+            0 => WakeMargin::fixed(0),
+            ns => WakeMargin::adaptive(ns),
+        };
+        let mut pacer = Pacer::with_margin(self.clock, schedule, margin);
         let lockstep = self.opts.lockstep;
         let mut skipped_since: Option<u64> = None;
         for k in 0..self.opts.ticks {
@@ -177,6 +182,8 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
             misses = self.gate.deadline_misses(),
             rejected = self.gate.rejected(),
             skipped = self.gate.skipped(),
+            wake_margin_us = pacer.margin().margin_ns() / 1_000,
+            wake_overshoot_p999_us = pacer.margin().quantile_ns() / 1_000,
             "plant done"
         );
         Ok(())
