@@ -71,6 +71,8 @@ pub struct Child {
     pub max_rss_kib: u64,
     /// Involuntary context switches so far (likewise: exact once reaped).
     pub involuntary_switches: u64,
+    /// User plus system CPU time so far, ns (likewise).
+    pub cpu_ns: u64,
 }
 
 impl Child {
@@ -87,6 +89,7 @@ impl Child {
         if r == self.pid {
             self.max_rss_kib = self.max_rss_kib.max(usage.ru_maxrss as u64);
             self.involuntary_switches = self.involuntary_switches.max(usage.ru_nivcsw as u64);
+            self.cpu_ns = self.cpu_ns.max(crate::host::rusage_cpu_ns(&usage));
             self.exit = Some(if libc::WIFEXITED(status) {
                 Exit::Code(libc::WEXITSTATUS(status))
             } else {
@@ -101,14 +104,17 @@ impl Child {
         self.poll().is_none()
     }
 
-    /// Samples its peak resident size and its involuntary context switches from `/proc`
-    /// while it runs.
+    /// Samples its peak resident size, its involuntary context switches and its CPU time
+    /// from `/proc` while it runs.
     pub fn sample_memory(&mut self) {
         if let Some(kib) = peak_rss_kib(self.pid) {
             self.max_rss_kib = self.max_rss_kib.max(kib);
         }
         if let Some(n) = crate::host::involuntary_switches(self.pid) {
             self.involuntary_switches = self.involuntary_switches.max(n);
+        }
+        if let Some(ns) = crate::host::cpu_ns(self.pid) {
+            self.cpu_ns = self.cpu_ns.max(ns);
         }
     }
 
@@ -187,5 +193,6 @@ pub fn spawn_binary(path: &Path, role: Role, epoch: u32, args: &[String]) -> Res
         exit: None,
         max_rss_kib: 0,
         involuntary_switches: 0,
+        cpu_ns: 0,
     })
 }

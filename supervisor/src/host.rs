@@ -75,6 +75,50 @@ pub fn own_involuntary_switches() -> u64 {
     }
 }
 
+/// User plus system CPU time from a `/proc/<pid>/stat` line, ns (fields 14 and 15, in clock
+/// ticks; the command name in parentheses may hold spaces, so fields count from its `)`).
+pub fn parse_cpu_ns(stat: &str) -> Option<u64> {
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let mut fields = rest.split_whitespace().skip(11);
+    let utime: u64 = fields.next()?.parse().ok()?;
+    let stime: u64 = fields.next()?.parse().ok()?;
+    Some((utime + stime) * (1_000_000_000 / clock_ticks_per_second()))
+}
+
+/// `USER_HZ`: the unit of `/proc`'s CPU times.
+fn clock_ticks_per_second() -> u64 {
+    // SAFETY: sysconf has no memory preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    if hz > 0 {
+        hz as u64
+    } else {
+        100
+    }
+}
+
+/// The CPU time of a running process so far, ns.
+pub fn cpu_ns(pid: i32) -> Option<u64> {
+    parse_cpu_ns(&std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?)
+}
+
+/// User plus system time of a `rusage`, ns.
+pub fn rusage_cpu_ns(u: &libc::rusage) -> u64 {
+    let ns = |t: libc::timeval| t.tv_sec as u64 * 1_000_000_000 + t.tv_usec as u64 * 1_000;
+    ns(u.ru_utime) + ns(u.ru_stime)
+}
+
+/// This process's CPU time so far, ns.
+pub fn own_cpu_ns() -> u64 {
+    // SAFETY: rusage is plain data; getrusage only writes it.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: a valid pointer to a rusage.
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) } == 0 {
+        rusage_cpu_ns(&usage)
+    } else {
+        0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -102,6 +146,16 @@ mod tests {
             "a kernel without steal"
         );
         assert_eq!(parse_proc_stat("intr 1\n"), None);
+    }
+
+    #[test]
+    fn stat_gives_user_plus_system_time() {
+        let hz = clock_ticks_per_second();
+        // Field 14 (utime) 250, field 15 (stime) 50 clock ticks; a name with a `) (` in it.
+        let stat = "42 (asv) (x) S 1 42 42 0 -1 4194560 100 0 0 0 250 50 0 0 20 0 1 0 5 0 0\n";
+        assert_eq!(parse_cpu_ns(stat), Some(300 * 1_000_000_000 / hz));
+        assert_eq!(parse_cpu_ns("42 (asv) S 1"), None);
+        assert!(cpu_ns(std::process::id() as i32).is_some());
     }
 
     #[test]

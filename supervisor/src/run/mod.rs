@@ -32,8 +32,8 @@ use restart::Restarts;
 use swap_server::{Pending, SWAP_REQUEST_BUFFER};
 use tally::RecordContext;
 pub use timing::{
-    timing_table, Breakdown, ContextSwitches, HostNoise, LatencyStats, Memory, Mode, PerProcess,
-    RestartRecord, SwapRecord, Timing,
+    timing_table, Breakdown, ContextSwitches, CpuPercent, HostNoise, LatencyStats, Memory, Mode,
+    PerProcess, RestartRecord, SwapRecord, Timing,
 };
 
 /// How far ahead of the START sample tick 0 is set, so that every process has read START
@@ -308,6 +308,7 @@ impl<'a> Supervisor<'a> {
             t_end,
             restarts: &self.restarts,
             memory: self.guard.peak_memory(),
+            cpu: self.guard.cpu_percent(),
             rt_priority: self.opts.rt_priority,
             host: HostNoise {
                 steal_percent: match (self.cpu_at_t0, crate::host::CpuTimes::now()) {

@@ -10,7 +10,7 @@ use asv_ipc::samples::{ControlSample, ReadySample};
 use asv_ipc::{monotonic_ns, termination_requested};
 
 use super::liveness::Liveness;
-use super::timing::{ContextSwitches, Memory, PerProcess};
+use super::timing::{ContextSwitches, CpuPercent, Memory, PerProcess};
 use super::Supervisor;
 use crate::children::{self, Child, Exit, Role};
 use crate::registry;
@@ -61,6 +61,10 @@ pub(super) struct RunGuard {
     pub(super) prefix: String,
     pub(super) children: Vec<Child>,
     pub(super) registry: Option<PathBuf>,
+    /// When the run began (before its first process), CLOCK_MONOTONIC ns, and the
+    /// supervisor's CPU time then: the span CPU use is a share of.
+    started_ns: u64,
+    own_cpu_at_start_ns: u64,
 }
 
 impl RunGuard {
@@ -69,6 +73,8 @@ impl RunGuard {
             prefix: prefix.to_string(),
             children: Vec::new(),
             registry: None,
+            started_ns: monotonic_ns(),
+            own_cpu_at_start_ns: crate::host::own_cpu_ns(),
         }
     }
 
@@ -92,6 +98,15 @@ impl RunGuard {
     pub(super) fn peak_memory(&self) -> Memory {
         let own = children::peak_rss_kib(std::process::id() as i32).unwrap_or(0);
         self.per_role(own, |c| c.max_rss_kib, u64::max)
+    }
+
+    /// CPU time per role from the run's start until now, % of one core (controller
+    /// instances together), and the supervisor's own.
+    pub(super) fn cpu_percent(&self) -> CpuPercent {
+        let own = crate::host::own_cpu_ns().saturating_sub(self.own_cpu_at_start_ns);
+        let wall = monotonic_ns().saturating_sub(self.started_ns).max(1);
+        self.per_role(own, |c| c.cpu_ns, |a, b| a + b)
+            .map(|ns| 100.0 * ns as f64 / wall as f64)
     }
 
     /// `value` of every child, combined per role (several controller instances), beside the

@@ -76,19 +76,35 @@ pub struct Breakdown {
     pub command_to_plant: LatencyStats,
 }
 
-/// A count per process of the run (`timing.json`'s `memory_kib` and
+/// A value per process of the run (`timing.json`'s `memory_kib`, `cpu_percent` and
 /// `host.involuntary_context_switches`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-pub struct PerProcess {
+pub struct PerProcess<T = u64> {
     /// `asv-plant`.
-    pub plant: u64,
+    pub plant: T,
     /// `asv-controller`: the largest of its instances for a peak, their sum for a count.
-    pub controller: u64,
+    pub controller: T,
     /// `asv-reference`.
-    pub reference: u64,
+    pub reference: T,
     /// The supervisor itself.
-    pub supervisor: u64,
+    pub supervisor: T,
 }
+
+impl<T: Copy> PerProcess<T> {
+    /// `f` of every process's value.
+    pub fn map<U>(&self, f: impl Fn(T) -> U) -> PerProcess<U> {
+        PerProcess {
+            plant: f(self.plant),
+            controller: f(self.controller),
+            reference: f(self.reference),
+            supervisor: f(self.supervisor),
+        }
+    }
+}
+
+/// CPU time (user + system) per process over the run, % of one core: what spinning costs
+/// (controller instances together).
+pub type CpuPercent = PerProcess<f64>;
 
 /// Peak resident set size per process, KiB.
 pub type Memory = PerProcess;
@@ -160,6 +176,9 @@ pub struct Timing {
     pub breakdown_us: Breakdown,
     /// Peak memory per process.
     pub memory_kib: Memory,
+    /// CPU time per process over the run, % of one core (absent from older files: zeros).
+    #[serde(default)]
+    pub cpu_percent: CpuPercent,
     /// Wall-clock time from tick 0 to the last recorded tick, s.
     pub wall_time_s: f64,
     /// Ticks per second of wall-clock time.
@@ -184,6 +203,7 @@ pub(super) struct RunSummary<'a> {
     pub(super) t_end: u64,
     pub(super) restarts: &'a [RestartRecord],
     pub(super) memory: Memory,
+    pub(super) cpu: CpuPercent,
     pub(super) rt_priority: Option<i32>,
     pub(super) host: HostNoise,
 }
@@ -214,6 +234,7 @@ pub(super) fn assemble(tally: &Tally, run: &RunSummary<'_>) -> Timing {
             command_to_plant: LatencyStats::from_ns(&tally.c2p),
         },
         memory_kib: run.memory,
+        cpu_percent: run.cpu,
         wall_time_s: wall,
         ticks_per_second: if wall > 0.0 {
             tally.rows as f64 / wall
@@ -259,6 +280,11 @@ pub fn timing_table(t: &Timing) -> String {
         "peak RSS [KiB]: plant {}, controller {}, reference {}, supervisor {}\n",
         m.plant, m.controller, m.reference, m.supervisor
     ));
+    let c = &t.cpu_percent;
+    s.push_str(&format!(
+        "CPU [% of a core]: plant {:.1}, controller {:.1}, reference {:.1}, supervisor {:.1}\n",
+        c.plant, c.controller, c.reference, c.supervisor
+    ));
     let h = &t.host;
     let c = &h.involuntary_context_switches;
     s.push_str(&format!(
@@ -296,6 +322,12 @@ mod tests {
                 controller: 2,
                 reference: 3,
                 supervisor: 4,
+            },
+            cpu: CpuPercent {
+                plant: 12.3,
+                controller: 9.5,
+                reference: 0.5,
+                supervisor: 3.0,
             },
             rt_priority: Some(30),
             host: HostNoise {
@@ -372,7 +404,7 @@ mod tests {
     }
 
     #[test]
-    fn host_noise_is_carried_through_and_older_files_read_it_as_zeros() {
+    fn host_noise_and_cpu_are_carried_through_and_older_files_read_them_as_zeros() {
         let tally = Tally::new(crate::record::ControllerLabel::builtin(
             ControllerKind::Pid,
             1,
@@ -383,9 +415,13 @@ mod tests {
         let mut json: serde_json::Value = serde_json::to_value(&t).expect("serialises");
         let back: Timing = serde_json::from_value(json.clone()).expect("reads back");
         assert_eq!(back, t);
-        json.as_object_mut().expect("an object").remove("host");
+        assert_eq!(t.cpu_percent.plant, 12.3);
+        let fields = json.as_object_mut().expect("an object");
+        fields.remove("host");
+        fields.remove("cpu_percent");
         let old: Timing = serde_json::from_value(json).expect("a file without host reads");
         assert_eq!(old.host, HostNoise::default());
+        assert_eq!(old.cpu_percent, CpuPercent::default());
     }
 
     #[test]
@@ -425,6 +461,7 @@ loop (state→cmd)           1000      0.5      0.9      1.0      1.0       1.0
   controller compute          0      0.0      0.0      0.0      0.0       0.0
   command→plant               0      0.0      0.0      0.0      0.0       0.0
 peak RSS [KiB]: plant 1, controller 2, reference 3, supervisor 4
+CPU [% of a core]: plant 12.3, controller 9.5, reference 0.5, supervisor 3.0
 host: steal 12.5 % of CPU time; involuntary context switches: plant 5, controller 6, reference 7, supervisor 8
 ";
         assert_eq!(timing_table(&t), want);
@@ -432,6 +469,6 @@ host: steal 12.5 % of CPU time; involuntary context switches: plant 5, controlle
         tally.wake = Histogram::<u64>::new(3).expect("3 significant digits is valid");
         let lockstep = timing_table(&assemble(&tally, &summary(&[])));
         assert!(!lockstep.contains("wake-up lateness"), "{lockstep}");
-        assert_eq!(lockstep.lines().count(), 8);
+        assert_eq!(lockstep.lines().count(), 9);
     }
 }
