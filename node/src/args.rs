@@ -61,6 +61,9 @@ pub struct NodeArgs {
     /// Lockstep watchdog: give up when a peer has said nothing for this many seconds.
     #[arg(long, default_value_t = 5.0)]
     pub watchdog: f64,
+    /// Run only on these CPUs (comma-separated; `asv run --cpu` validated them).
+    #[arg(long, value_delimiter = ',')]
+    pub cpu: Vec<usize>,
 }
 
 impl NodeArgs {
@@ -71,6 +74,17 @@ impl NodeArgs {
             Some(d) => Ok(s.with_duration(d).map_err(BadInput::from)?),
             None => Ok(s),
         }
+    }
+
+    /// Pins this process to `--cpu`, if given (a CPU it may not run on is bad input).
+    pub fn apply_cpu(&self, who: &str) -> Result<()> {
+        if self.cpu.is_empty() {
+            return Ok(());
+        }
+        let on =
+            crate::process::pin_to_cpus(&self.cpu).map_err(|e| BadInput(format!("--cpu: {e}")))?;
+        tracing::info!("{who}: pinned to CPUs {on:?}");
+        Ok(())
     }
 
     /// `ns`, or 0 with `--no-spin`.

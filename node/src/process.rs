@@ -82,3 +82,49 @@ pub fn apply_rt_priority(priority: Option<i32>, who: &str) {
         );
     }
 }
+
+/// The CPUs this process may run on (`sched_getaffinity`), ascending.
+pub fn allowed_cpus() -> std::io::Result<Vec<usize>> {
+    // SAFETY: cpu_set_t is plain data; all zeros is the empty set.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: a valid pointer to a set of the size given; pid 0 is the calling thread.
+    if unsafe { libc::sched_getaffinity(0, std::mem::size_of_val(&set), &mut set) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok((0..libc::CPU_SETSIZE as usize)
+        // SAFETY: CPU_ISSET reads the set only, within its size.
+        .filter(|&c| unsafe { libc::CPU_ISSET(c, &set) })
+        .collect())
+}
+
+/// Pins every thread of this process (so those it starts later too) to `cpus`; returns the
+/// CPUs it then may run on, as the kernel reads them back.
+pub fn pin_to_cpus(cpus: &[usize]) -> std::io::Result<Vec<usize>> {
+    // SAFETY: cpu_set_t is plain data; all zeros is the empty set.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    for &c in cpus {
+        if c >= libc::CPU_SETSIZE as usize {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("CPU {c} is beyond the largest this system numbers"),
+            ));
+        }
+        // SAFETY: c is within the set's size (checked above).
+        unsafe { libc::CPU_SET(c, &mut set) };
+    }
+    // Every thread: one started before this call (a runtime's helper) would otherwise stay
+    // where it was.
+    let mut tids: Vec<libc::pid_t> = std::fs::read_dir("/proc/self/task")?
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
+        .collect();
+    if tids.is_empty() {
+        tids.push(0);
+    }
+    for tid in tids {
+        // SAFETY: a valid pointer to a set of the size given.
+        if unsafe { libc::sched_setaffinity(tid, std::mem::size_of_val(&set), &set) } != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    allowed_cpus()
+}

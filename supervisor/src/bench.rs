@@ -30,6 +30,8 @@ pub struct BenchOptions {
     /// with the median rate is reported, since a shared machine's noise moves single runs
     /// by 2× and more.
     pub repetitions: usize,
+    /// CPU pins and the controller's wait for the loop runs (`--cpu`, `--controller-wait`).
+    pub tuning: crate::run::Tuning,
 }
 
 /// One measured row.
@@ -283,6 +285,7 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
         progress: false,
         no_spin,
         fault: None,
+        tuning: opts.tuning.clone(),
     };
 
     progress("realtime loop");

@@ -18,7 +18,7 @@ use asv_ipc::samples::{
 
 use super::ports::ControllerPorts;
 use super::ring::RefRing;
-use crate::tick::{Clock, TickSchedule};
+use crate::tick::{sleep_before, Clock, TickSchedule, WakeMargin};
 use crate::wire::{command_to_wire, handover_from_wire};
 
 /// Run control (stop) is looked at every this many ticks, not every tick: it is a port
@@ -34,6 +34,24 @@ pub const STANDBY_SLICE: Duration = Duration::from_millis(20);
 pub const LOCKSTEP_SPIN: Duration = Duration::from_micros(50);
 /// Polling for a late reference, before blocking.
 pub const REFERENCE_SPIN: Duration = Duration::from_micros(20);
+/// Realtime, [`StateWait::Hybrid`]: poll for the state until this long after `t_k`, then
+/// block on its event (the plant publishes within a few µs of `t_k` unless it is late
+/// itself, and then polling would only burn the CPU it needs).
+pub const HYBRID_SPIN: Duration = Duration::from_micros(200);
+
+/// How a realtime controller waits for `state_k` (`--wait`; docs/realtime.md compares them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum StateWait {
+    /// Block on the state's event from the end of the previous tick: no early wake-up, no
+    /// spin; the least CPU, the plant's notification wakes it.
+    Block,
+    /// Sleep until an adaptive margin before `t_k`, then poll until the state comes (up to
+    /// half a tick, then block).
+    Poll,
+    /// Sleep until an adaptive margin before `t_k`, poll until [`HYBRID_SPIN`] after it,
+    /// then block.
+    Hybrid,
+}
 
 /// How an instance is run (from its arguments and the scenario).
 #[derive(Debug, Clone, Copy)]
@@ -46,8 +64,11 @@ pub struct InstanceOptions {
     pub lockstep: bool,
     /// Never busy-poll.
     pub no_spin: bool,
-    /// Realtime: wake this long before each tick and poll for the state, ns (0: no spin).
+    /// Realtime: wake this long before each tick and poll for the state at first, then as
+    /// long as the timer's measured lateness asks for, ns (0: no spin).
     pub wake_early_ns: u64,
+    /// Realtime: how to wait for the state.
+    pub wait: StateWait,
     /// Give up when a peer has said nothing for this long, ns.
     pub watchdog_ns: u64,
     /// Say "alive" at least this often while waiting, ns.
@@ -127,6 +148,8 @@ pub struct Instance<'a, C: Controller, P: ControllerPorts, K: Clock> {
     refs: RefRing,
     watch: Watch,
     last_heartbeat_ns: u64,
+    /// Realtime: the early wake-up before each tick, learnt from the timer's overshoot.
+    margin: WakeMargin,
 }
 
 impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
@@ -147,6 +170,10 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
             refs: RefRing::default(),
             watch: Watch::default(),
             last_heartbeat_ns: 0,
+            margin: match opts.wake_early_ns {
+                0 => WakeMargin::fixed(0),
+                ns => WakeMargin::adaptive(ns),
+            },
         }
     }
 
@@ -164,14 +191,10 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
         let mut resyncing = false;
         let mut next_k = 0u64;
         loop {
-            if active && !self.opts.lockstep {
+            if active && !self.opts.lockstep && self.opts.wait != StateWait::Block {
                 // Every process knows the schedule: wake just before t_k and poll, instead of
                 // being woken from sleep by the plant's notification.
-                self.clock.sleep_until_ns(
-                    schedule
-                        .tick_start_ns(next_k)
-                        .saturating_sub(self.opts.wake_early_ns),
-                );
+                sleep_before(self.clock, &mut self.margin, schedule.tick_start_ns(next_k));
             }
             let state = if self.ports.watching() && !active {
                 self.standby_state()?
@@ -180,7 +203,12 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
             };
             let t_receive_state = self.clock.now_ns();
             if state.is_final() {
-                tracing::info!(epoch, "final state received; controller done");
+                tracing::info!(
+                    epoch,
+                    wake_margin_us = self.margin.margin_ns() / 1_000,
+                    wake_overshoot_p999_us = self.margin.quantile_ns() / 1_000,
+                    "final state received; controller done"
+                );
                 return Ok(Exit::Final);
             }
             if state.active_epoch > epoch {
@@ -353,9 +381,9 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
         }
     }
 
-    /// Waits for the next state: lockstep spins briefly then blocks; realtime polls from just
-    /// before `t_k` for up to half a tick, then blocks, with a heartbeat every
-    /// `heartbeat_ns`. Gives up after the watchdog's silence (lockstep).
+    /// Waits for the next state: lockstep spins briefly then blocks; realtime polls as
+    /// [`StateWait`] says, then blocks, with a heartbeat every `heartbeat_ns`. Gives up after
+    /// the watchdog's silence (lockstep).
     fn wait_state(&mut self, schedule: &TickSchedule, k: u64) -> Result<StateSample> {
         let start = self.clock.now_ns();
         let spin_until = if self.opts.no_spin {
@@ -363,7 +391,12 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
         } else if self.opts.lockstep {
             start + LOCKSTEP_SPIN.as_nanos() as u64
         } else {
-            schedule.tick_start_ns(k) + schedule.period_ns / 2
+            let t_k = schedule.tick_start_ns(k);
+            match self.opts.wait {
+                StateWait::Block => 0,
+                StateWait::Poll => t_k + schedule.period_ns / 2,
+                StateWait::Hybrid => t_k + HYBRID_SPIN.as_nanos() as u64,
+            }
         };
         let give_up = start + self.opts.watchdog_ns;
         let mut first = true;

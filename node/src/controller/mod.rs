@@ -35,7 +35,7 @@ use clap::{Args, FromArgMatches, Parser};
 use crate::args::{BadInput, NodeArgs};
 use crate::scenario::Scenario;
 use crate::tick::MonotonicClock;
-pub use instance::{Exit, Instance, InstanceOptions};
+pub use instance::{Exit, Instance, InstanceOptions, StateWait};
 pub use ports::{ControllerPorts, IpcPorts};
 
 /// The arguments the supervisor gives every controller process, besides [`NodeArgs`].
@@ -48,11 +48,15 @@ pub struct ControllerArgs {
     /// before).
     #[arg(long)]
     pub activate_at: Option<u64>,
-    /// Realtime: wake this many µs before each tick and poll for the state. More than the
-    /// plant's own early wake-up plus the timer's usual lateness, so that the controller is
-    /// already polling when the state comes (about 10 % of a core at 10 ms ticks).
+    /// Realtime: wake this many µs before each tick and poll for the state, at first; then
+    /// the margin follows the timer's measured lateness (50 µs to 2 ms), so that the
+    /// controller is already polling when the state comes.
     #[arg(long, default_value_t = 1000)]
     pub wake_early_us: u64,
+    /// Realtime: how to wait for the state — `block` on its event, `poll` from the early
+    /// wake-up, or `hybrid` (poll briefly past the tick's start, then block).
+    #[arg(long, value_enum, default_value_t = StateWait::Poll)]
+    pub wait: StateWait,
     /// Test-only misbehaviour: `crash-at=N`, `hang-at=N` or `nan-at=N` (tick N).
     #[cfg(feature = "fault-injection")]
     #[arg(long, hide = true, value_parser = fault::parse_fault)]
@@ -114,6 +118,7 @@ where
     C: Controller,
     F: FnOnce(&Scenario, &A) -> Result<C>,
 {
+    args.node.apply_cpu("controller")?;
     let scenario = args.node.load_scenario()?;
     let law = make(&scenario, &args.extra)?;
     let name = law.name();
@@ -131,6 +136,7 @@ where
         lockstep: args.node.lockstep,
         no_spin: args.node.no_spin,
         wake_early_ns: args.node.spin_ns(args.controller.wake_early_us * 1_000),
+        wait: args.controller.wait,
         watchdog_ns: args.node.watchdog_ns(),
         heartbeat_ns: heartbeat_ns(scenario.realtime.hang_timeout),
         dt: scenario.dt,

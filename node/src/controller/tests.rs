@@ -157,6 +157,7 @@ fn options(epoch: u32, lockstep: bool) -> InstanceOptions {
         lockstep,
         no_spin: false,
         wake_early_ns: 1_000_000,
+        wait: StateWait::Poll,
         watchdog_ns: 5_000_000_000,
         heartbeat_ns: heartbeat_ns(1.0),
         dt: 0.01,

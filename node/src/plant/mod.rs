@@ -58,6 +58,7 @@ pub fn main() -> ExitCode {
 }
 
 fn run(args: &Args) -> Result<()> {
+    args.node.apply_cpu("plant")?;
     let scenario = args.node.load_scenario()?;
     let ports = IpcPlantPorts::open(&args.node.prefix)?;
     apply_rt_priority(args.node.rt_priority, "plant");

@@ -47,6 +47,7 @@ pub fn main() -> ExitCode {
 }
 
 fn run(args: &Args) -> Result<()> {
+    args.node.apply_cpu("reference")?;
     let scenario = args.node.load_scenario()?;
     let ports = IpcReferencePorts::open(&args.node.prefix)?;
     apply_rt_priority(args.node.rt_priority, "reference");

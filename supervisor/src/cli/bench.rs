@@ -27,6 +27,12 @@ pub struct Args {
     /// Repetitions of each lockstep run and back-to-back ping-pong (median reported).
     #[arg(long, default_value_t = 5)]
     repetitions: usize,
+    /// Pin the loop's processes to CPUs, as `asv run --cpu` (e.g. `plant=0,controller=1`).
+    #[arg(long, value_name = "ROLE=CPU,...")]
+    cpu: Option<String>,
+    /// How the realtime controller waits for each state, as `asv run --controller-wait`.
+    #[arg(long, value_enum, value_name = "HOW")]
+    controller_wait: Option<asv_node::controller::StateWait>,
     /// Also write the report as JSON to this file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -55,6 +61,10 @@ pub fn run(args: Args) -> Result<()> {
         bin_dir,
         round_trips: args.round_trips.max(MIN_ROUND_TRIPS),
         repetitions: args.repetitions,
+        tuning: asv::run::Tuning {
+            cpu: super::run::cpu_pins(args.cpu.as_deref())?,
+            controller_wait: args.controller_wait,
+        },
     };
     let report = asv::bench::bench(&opts, |stage| eprintln!("asv bench: {stage}…"))?;
     print!("{}", asv::bench::table(&report));

@@ -2,8 +2,8 @@
 
 use anyhow::Result;
 use asv::metrics;
-use asv::output::{Interrupted, OutPlan, RunOutput};
-use asv::run::{run_into, timing_table, RunOptions};
+use asv::output::{BadInput, Interrupted, OutPlan, RunOutput};
+use asv::run::{run_into, timing_table, CpuPins, RunOptions, Tuning};
 
 use super::{bin_dir_or_default, draw_plots, push_row, ScenarioArgs};
 
@@ -21,6 +21,15 @@ pub struct Args {
     /// Never busy-poll: every wait blocks on its event (a baseline for benchmarks).
     #[arg(long)]
     no_spin: bool,
+    /// Pin processes to CPUs, e.g. `plant=0,controller=1` (roles: plant, controller,
+    /// reference, supervisor; a restarted or swapped-in controller gets the controller's).
+    #[arg(long, value_name = "ROLE=CPU,...")]
+    cpu: Option<String>,
+    /// Realtime: how the controller waits for each state — `poll` from an early wake-up
+    /// that follows the timer's lateness, `block` on the state's event, or `hybrid`
+    /// (docs/realtime.md compares them).
+    #[arg(long, value_enum, value_name = "HOW")]
+    controller_wait: Option<asv_node::controller::StateWait>,
     /// Test-only: make the first controller fail (`crash-at=N`, `hang-at=N`, `nan-at=N`).
     #[arg(long, hide = true)]
     inject_fault: Option<String>,
@@ -39,6 +48,16 @@ pub struct Args {
     quiet: bool,
 }
 
+/// `--cpu`, checked against the CPUs this process may run on (none: no pins).
+pub(super) fn cpu_pins(text: Option<&str>) -> Result<CpuPins> {
+    let Some(text) = text else {
+        return Ok(CpuPins::default());
+    };
+    let allowed = asv_node::process::allowed_cpus()
+        .map_err(|e| BadInput(format!("--cpu: cannot read the CPUs allowed: {e}")))?;
+    Ok(CpuPins::parse(text, &allowed).map_err(|e| BadInput(format!("--cpu: {e}")))?)
+}
+
 /// What a run stopped by a signal before its first tick says (it leaves no folder).
 const INTERRUPTED_BEFORE_TICK_0: &str =
     "interrupted (SIGINT/SIGTERM) before tick 0; nothing written";
@@ -46,6 +65,7 @@ const INTERRUPTED_BEFORE_TICK_0: &str =
 /// Starts and supervises the processes, then writes the run folder (partial if the run
 /// failed or was interrupted).
 pub fn run(args: Args) -> Result<()> {
+    let cpu = cpu_pins(args.cpu.as_deref())?;
     let scenario = args.scenario.load()?;
     let controller_bin = match &args.controller_bin {
         Some(p) => Some(asv::swap::controller_bin(p, "--controller-bin")?),
@@ -77,6 +97,10 @@ pub fn run(args: Args) -> Result<()> {
         progress: !args.quiet,
         no_spin: args.no_spin,
         fault: args.inject_fault,
+        tuning: Tuning {
+            cpu,
+            controller_wait: args.controller_wait,
+        },
     };
     supervise(&opts, &plan, args.plots, args.quiet)
 }

@@ -25,6 +25,7 @@ use asv_ipc::{monotonic_ns, termination_requested, Session};
 use crate::record::{ControllerLabel, TickRecord};
 use crate::scenario::Scenario;
 use liveness::{Health, Liveness};
+pub use processes::{wait_name, CpuPins, CpuPinsError, Tuning};
 use processes::{Epoch, RunGuard};
 use progress::Progress;
 use recorder::{Inputs, Recorder};
@@ -77,6 +78,8 @@ pub struct RunOptions {
     /// Test-only: a deliberate failure of the first controller (`crash-at=N`, `hang-at=N`,
     /// `nan-at=N`).
     pub fault: Option<String>,
+    /// CPU pins and the controller's wait (`--cpu`, `--controller-wait`).
+    pub tuning: Tuning,
 }
 
 /// What a run produced; `failure` is set (and the log partial) when it did not complete.
