@@ -71,6 +71,21 @@ fn compare_matches_the_two_simulations() {
     assert!(out.path().join("plots").join("path.svg").is_file());
 }
 
+/// The `name` of every entry of a JSON array.
+fn names_in(list: &serde_json::Value) -> Vec<&str> {
+    list.as_array()
+        .expect("an array")
+        .iter()
+        .map(|r| r["name"].as_str().expect("name"))
+        .collect()
+}
+
+fn assert_has_all(names: &[&str], wanted: &[&str]) {
+    for want in wanted {
+        assert!(names.contains(want), "{want} not in {names:?}");
+    }
+}
+
 #[test]
 fn bench_measures_the_loop_and_its_baselines() {
     let out = tempfile::tempdir().expect("temp dir");
@@ -83,29 +98,31 @@ fn bench_measures_the_loop_and_its_baselines() {
         "300",
         "--repetitions",
         "1",
+        "--command-ticks",
+        "1000",
         "--json",
         file.to_str().expect("utf-8"),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let b = json(&file);
     let rows = b["rows"].as_array().expect("rows");
-    let names: Vec<&str> = rows
-        .iter()
-        .map(|r| r["name"].as_str().expect("name"))
-        .collect();
-    for want in [
-        "loop realtime: wake-up lateness",
-        "loop realtime: state→cmd",
-        "iceoryx2 ping-pong, blocking: RTT",
-        "unix-socket ping-pong: RTT",
-    ] {
-        assert!(names.contains(&want), "{names:?}");
-    }
-    let realtime = &rows[names
-        .iter()
-        .position(|n| *n == "loop realtime: state→cmd")
-        .expect("row")];
-    assert!(realtime["samples"].as_u64().expect("samples") > 50);
+    let names = names_in(&b["rows"]);
+    assert_has_all(
+        &names,
+        &[
+            "loop realtime: wake-up lateness",
+            "loop realtime: state→cmd",
+            "iceoryx2 ping-pong, blocking: RTT",
+            "unix-socket ping-pong: RTT",
+        ],
+    );
+    let row = |name: &str| &rows[names.iter().position(|n| *n == name).expect(name)];
+    assert!(
+        row("loop realtime: state→cmd")["samples"]
+            .as_u64()
+            .expect("samples")
+            > 50
+    );
     for r in rows {
         let (p50, p99, max) = (
             r["p50"].as_f64().expect("p50"),
@@ -114,7 +131,19 @@ fn bench_measures_the_loop_and_its_baselines() {
         );
         assert!(p50 <= p99 && p99 <= max, "{r}");
     }
-    assert!(b["ratios"].as_array().expect("ratios").len() >= 5);
+    assert_has_all(
+        &names_in(&b["ratios"]),
+        &[
+            "loop realtime state→cmd p99 / iceoryx2 blocking ping-pong p99",
+            "loop realtime state→cmd p99 / unix-socket ping-pong every 10000 µs p99",
+            "loop lockstep (spin-then-block) ticks/s / 200,000",
+            "loop lockstep (blocking) ticks/s / iceoryx2 blocking ping-pong round trips/s",
+            "asv run --lockstep (1000 ticks, spawn to exit) ticks/s / 150,000",
+        ],
+    );
+    // The whole command ran its 1000 ticks: it has a rate.
+    let command = row("asv run --lockstep, whole command, 1000 ticks");
+    assert!(command["rate_per_s"].as_f64().expect("a rate") > 0.0);
     // The percentile plot lands beside the JSON.
     let svg = std::fs::read_to_string(out.path().join("bench.svg")).expect("bench.svg");
     assert!(svg.contains("unix-socket"), "the plot names its rows");

@@ -32,6 +32,8 @@ pub struct BenchOptions {
     pub repetitions: usize,
     /// CPU pins and the controller's wait for the loop runs (`--cpu`, `--controller-wait`).
     pub tuning: crate::run::Tuning,
+    /// Ticks of each whole-command lockstep run ([`COMMAND_TICKS`] by default).
+    pub command_ticks: u64,
 }
 
 /// One measured row.
@@ -266,6 +268,147 @@ fn ratio(name: &str, ours: f64, base: f64, goal: &str, met: impl Fn(f64) -> bool
     }
 }
 
+/// SCHED_FIFO priority of the wake-up comparison's FIFO pass when `--rt-priority` is not
+/// given (cyclictest's usual choice).
+pub const WAKE_FIFO_PRIORITY: i32 = 80;
+/// Ticks of the whole-command lockstep measurement (the issue's goal is stated for these).
+pub const COMMAND_TICKS: u64 = 100_000;
+/// Goals of the issue, judged in the ratios.
+pub const LOCKSTEP_TICKS_GOAL: f64 = 200_000.0;
+/// Ticks per second of the whole `asv run --lockstep` command.
+pub const COMMAND_TICKS_GOAL: f64 = 150_000.0;
+/// Median time from `asv run` to tick 0, ms.
+pub const STARTUP_GOAL_MS: f64 = 50.0;
+
+/// The median of `values` (the mean of the middle two for an even count); NaN for none.
+pub fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
+    }
+}
+
+/// The start-up goal from the time to tick 0 of repeated runs (`timing.json`
+/// `startup_ms.total`, ms): their median against [`STARTUP_GOAL_MS`]; `None` without runs.
+pub fn startup_ratio(totals_ms: &[f64]) -> Option<BenchRatio> {
+    if totals_ms.is_empty() {
+        return None;
+    }
+    let m = median(totals_ms);
+    Some(BenchRatio {
+        name: format!(
+            "start-up to tick 0, median of {} runs, ms / {STARTUP_GOAL_MS}",
+            totals_ms.len()
+        ),
+        ratio: m / STARTUP_GOAL_MS,
+        goal: "≤ 1".into(),
+        met: m <= STARTUP_GOAL_MS,
+    })
+}
+
+/// Whether this process may use SCHED_FIFO (root or CAP_SYS_NICE): `chrt` says.
+fn fifo_permitted() -> bool {
+    Command::new("chrt")
+        .args(["-f", "1", "true"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// One policy's interleaved pairs of (realtime loop, cyclictest).
+struct WakePass {
+    /// The realtime runs' timing, in order.
+    runs: Vec<run::Timing>,
+    /// cyclictest of each pair (`None`: not installed).
+    cyclictest: Vec<BenchRow>,
+}
+
+impl WakePass {
+    /// Median over the pairs of ours / cyclictest's p99.9 (NaN without cyclictest).
+    fn ratio(&self) -> f64 {
+        let r: Vec<f64> = self
+            .runs
+            .iter()
+            .zip(&self.cyclictest)
+            .map(|(t, c)| t.wake_lateness_us.p999 / c.latency.p999)
+            .collect();
+        median(&r)
+    }
+
+    /// The run of median wake-up p99.9, for the rows.
+    fn median_run(&self) -> &run::Timing {
+        let mut i: Vec<usize> = (0..self.runs.len()).collect();
+        i.sort_by(|a, b| {
+            self.runs[*a]
+                .wake_lateness_us
+                .p999
+                .total_cmp(&self.runs[*b].wake_lateness_us.p999)
+        });
+        &self.runs[i[i.len() / 2]]
+    }
+
+    /// The median of the realtime runs' state→cmd p99.
+    fn loop_p99(&self) -> f64 {
+        median(
+            &self
+                .runs
+                .iter()
+                .map(|t| t.loop_latency_us.p99)
+                .collect::<Vec<_>>(),
+        )
+    }
+}
+
+/// Times the whole `asv run --lockstep` command for `ticks` ticks, from spawn to exit, as a
+/// child process; ticks per second.
+fn whole_command(opts: &BenchOptions, ticks: u64, scratch: &Path, i: usize) -> Result<f64> {
+    let exe = std::env::current_exe().context("locating the asv binary")?;
+    let out = scratch.join(format!("run-{i}"));
+    let duration = ticks as f64 * opts.scenario.dt;
+    let started = std::time::Instant::now();
+    let o = Command::new(exe)
+        .arg("run")
+        .arg(&opts.scenario.source)
+        .args(["--lockstep", "-q", "--duration", &format!("{duration}")])
+        .arg("--bin-dir")
+        .arg(&opts.bin_dir)
+        .arg("--out")
+        .arg(&out)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .output()
+        .context("running asv run --lockstep")?;
+    let elapsed = started.elapsed().as_secs_f64();
+    let _ = std::fs::remove_dir_all(&out);
+    if !o.status.success() {
+        return Err(anyhow!(
+            "asv run --lockstep failed: {}",
+            String::from_utf8_lossy(&o.stderr)
+        ));
+    }
+    Ok(ticks as f64 / elapsed)
+}
+
+/// A fresh folder only this process uses, for the whole-command runs' output.
+fn scratch_dir() -> Result<PathBuf> {
+    use std::os::unix::fs::DirBuilderExt;
+    let dir = std::env::temp_dir().join(format!(
+        "asv-bench-{}-{}",
+        std::process::id(),
+        asv_ipc::monotonic_ns()
+    ));
+    // Not there before (create, not open): nobody else's folder or link is written into.
+    std::fs::DirBuilder::new()
+        .mode(0o700)
+        .create(&dir)
+        .with_context(|| format!("creating {}", dir.display()))?;
+    Ok(dir)
+}
+
 /// Runs the whole suite.
 pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<BenchReport> {
     let s = &opts.scenario;
@@ -273,52 +416,104 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
     let cpu_before = crate::host::CpuTimes::now();
     let mut notes = Vec::new();
     let mut rows = Vec::new();
+    let reps = opts.repetitions.max(1);
     // SCHED_FIFO only where ticks are paced: spinning FIFO processes in lockstep would
     // starve everyone else on a 2-core machine.
-    let run_opts = |scenario: Scenario, lockstep: bool, no_spin: bool| RunOptions {
-        scenario,
-        controller: Some(ControllerKind::Pid),
-        controller_bin: None,
-        lockstep,
-        rt_priority: if lockstep { None } else { opts.rt_priority },
-        bin_dir: opts.bin_dir.clone(),
-        progress: false,
-        no_spin,
-        fault: None,
-        tuning: opts.tuning.clone(),
-    };
+    let run_opts =
+        |scenario: Scenario, lockstep: bool, no_spin: bool, rt: Option<i32>| RunOptions {
+            scenario,
+            controller: Some(ControllerKind::Pid),
+            controller_bin: None,
+            lockstep,
+            rt_priority: if lockstep { None } else { rt },
+            bin_dir: opts.bin_dir.clone(),
+            progress: false,
+            no_spin,
+            fault: None,
+            tuning: opts.tuning.clone(),
+        };
+    let paced_n = ((opts.duration * 1e6) / period_us as f64).round().max(10.0) as u64;
 
-    progress("realtime loop");
+    // (a) The wake-up against cyclictest, per policy: interleaved pairs, so that both see
+    // the same host.
     let rt_scenario = s
         .clone()
         .with_duration(opts.duration)
         .map_err(|e| anyhow!("{e}"))?;
-    let rt = run::run(&run_opts(rt_scenario, false, false))?;
-    if let Some(f) = &rt.failure {
-        return Err(anyhow!("realtime loop failed: {f}"));
+    let fifo = fifo_permitted();
+    let fifo_priority = opts.rt_priority.unwrap_or(WAKE_FIFO_PRIORITY);
+    let mut policies = vec![("SCHED_OTHER", None)];
+    if fifo {
+        policies.push(("SCHED_FIFO", Some(fifo_priority)));
+    } else {
+        notes.push(
+            "SCHED_FIFO is not permitted (needs root or CAP_SYS_NICE): no SCHED_FIFO wake-up comparison"
+                .into(),
+        );
     }
-    let t = &rt.timing;
-    if t.deadline_misses > 0 {
+    let mut passes = Vec::new();
+    let mut misses = 0;
+    let mut cyclictest_missing = false;
+    for (policy, rt) in &policies {
+        progress(&format!(
+            "realtime loop and cyclictest under {policy}, {reps} interleaved pairs"
+        ));
+        let mut pass = WakePass {
+            runs: Vec::new(),
+            cyclictest: Vec::new(),
+        };
+        for _ in 0..reps {
+            let r = run::run(&run_opts(rt_scenario.clone(), false, false, *rt))?;
+            if let Some(f) = &r.failure {
+                return Err(anyhow!("realtime loop failed: {f}"));
+            }
+            misses += r.timing.deadline_misses;
+            pass.runs.push(r.timing);
+            match cyclictest(period_us, paced_n, *rt)? {
+                Some(c) => pass.cyclictest.push(c),
+                None => cyclictest_missing = true,
+            }
+        }
+        passes.push((*policy, pass));
+    }
+    if misses > 0 {
         notes.push(format!(
-            "realtime loop: {} deadline misses",
-            t.deadline_misses
+            "realtime loops: {misses} deadline misses in {} runs",
+            reps * passes.len()
         ));
     }
-    rows.push(BenchRow {
-        name: "loop realtime: wake-up lateness".into(),
-        latency: t.wake_lateness_us,
-        rate_per_s: None,
-    });
-    rows.push(BenchRow {
-        name: "loop realtime: state→cmd".into(),
-        latency: t.loop_latency_us,
-        rate_per_s: Some(t.ticks_per_second),
-    });
-    let rt_wake = t.wake_lateness_us;
-    let rt_loop = t.loop_latency_us;
-    let rt_switches = t.host.involuntary_context_switches;
+    // The rows and the latency ratios come from the pass of the paced measurements' policy.
+    let main = if opts.rt_priority.is_some() && fifo {
+        1
+    } else {
+        0
+    };
+    for (policy, pass) in &passes {
+        let t = pass.median_run();
+        let tag = if *policy == "SCHED_OTHER" {
+            String::new()
+        } else {
+            format!(" ({policy})")
+        };
+        rows.push(BenchRow {
+            name: format!("loop realtime{tag}: wake-up lateness"),
+            latency: t.wake_lateness_us,
+            rate_per_s: None,
+        });
+        rows.push(BenchRow {
+            name: format!("loop realtime{tag}: state→cmd"),
+            latency: t.loop_latency_us,
+            rate_per_s: Some(t.ticks_per_second),
+        });
+    }
+    let rt_loop_p99 = passes[main].1.loop_p99();
+    let rt_switches = passes[main]
+        .1
+        .median_run()
+        .host
+        .involuntary_context_switches;
 
-    progress("lockstep loops and back-to-back ping-pongs");
+    progress("lockstep loops, whole lockstep commands and back-to-back ping-pongs");
     let n = opts.round_trips.to_string();
     let back_to_back = [
         "--round-trips".to_string(),
@@ -326,31 +521,47 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
         "--warmup".into(),
         "1000".into(),
     ];
-    let mut reps: [Vec<BenchRow>; 5] = Default::default();
-    for _ in 0..opts.repetitions.max(1) {
-        for (i, no_spin) in [(0, false), (1, true)] {
-            let r = run::run(&run_opts(s.clone(), true, no_spin))?;
-            if let Some(f) = &r.failure {
-                return Err(anyhow!("lockstep loop failed: {f}"));
+    let scratch = scratch_dir()?;
+    let mut reps_rows: [Vec<BenchRow>; 5] = Default::default();
+    let mut command_rates = Vec::new();
+    let measured = (|| -> Result<()> {
+        for i in 0..reps {
+            for (j, no_spin) in [(0, false), (1, true)] {
+                let r = run::run(&run_opts(s.clone(), true, no_spin, None))?;
+                if let Some(f) = &r.failure {
+                    return Err(anyhow!("lockstep loop failed: {f}"));
+                }
+                reps_rows[j].push(BenchRow {
+                    name: String::new(),
+                    latency: r.timing.loop_latency_us,
+                    rate_per_s: Some(r.timing.ticks_per_second),
+                });
             }
-            reps[i].push(BenchRow {
-                name: String::new(),
-                latency: r.timing.loop_latency_us,
-                rate_per_s: Some(r.timing.ticks_per_second),
-            });
+            command_rates.push(whole_command(opts, opts.command_ticks, &scratch, i)?);
+            for (j, t) in [(2, "iox-block"), (3, "iox-spin"), (4, "uds")] {
+                reps_rows[j].push(pingpong(&opts.bin_dir, t, &back_to_back, None)?);
+            }
         }
-        for (i, t) in [(2, "iox-block"), (3, "iox-spin"), (4, "uds")] {
-            reps[i].push(pingpong(&opts.bin_dir, t, &back_to_back, None)?);
-        }
-    }
-    let [ls_spin, ls_block, iox_block, iox_spin, uds] = reps.map(median_by_rate);
+        Ok(())
+    })();
+    let _ = std::fs::remove_dir_all(&scratch);
+    measured?;
+    let [ls_spin, ls_block, iox_block, iox_spin, uds] = reps_rows.map(median_by_rate);
     let lockstep_rates = [
         ls_spin.rate_per_s.unwrap_or(0.0),
         ls_block.rate_per_s.unwrap_or(0.0),
     ];
+    let command_rate = median(&command_rates);
     rows.push(row("loop lockstep (spin-then-block): state→cmd", ls_spin));
     rows.push(row("loop lockstep (blocking): state→cmd", ls_block));
-    let paced_n = ((opts.duration * 1e6) / period_us as f64).round().max(10.0) as u64;
+    rows.push(BenchRow {
+        name: format!(
+            "asv run --lockstep, whole command, {} ticks",
+            opts.command_ticks
+        ),
+        latency: LatencyStats::default(),
+        rate_per_s: Some(command_rate),
+    });
     let paced = [
         "--round-trips".to_string(),
         paced_n.to_string(),
@@ -373,49 +584,61 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
         &format!("unix-socket ping-pong, every {period_us} µs: RTT"),
         uds_paced.clone(),
     ));
-
-    progress("cyclictest");
-    let ct = cyclictest(period_us, paced_n, opts.rt_priority)?;
-    match &ct {
-        Some(c) => rows.push(row(
-            &format!("cyclictest -i {period_us}: wake-up latency"),
-            c.clone(),
-        )),
-        None => notes.push(
+    if cyclictest_missing {
+        notes.push(
             "cyclictest is not installed (Debian package rt-tests): no timer baseline".into(),
-        ),
+        );
+    }
+    for (policy, pass) in &passes {
+        if let Some(c) = pass.cyclictest.get(pass.cyclictest.len() / 2) {
+            let tag = if *policy == "SCHED_OTHER" {
+                String::new()
+            } else {
+                format!(" ({policy})")
+            };
+            rows.push(row(
+                &format!("cyclictest -i {period_us}{tag}: wake-up latency"),
+                c.clone(),
+            ));
+        }
     }
 
-    let mut ratios = vec![
+    let mut ratios = Vec::new();
+    for (policy, pass) in &passes {
+        if !pass.cyclictest.is_empty() {
+            ratios.push(BenchRatio {
+                name: format!(
+                    "loop wake-up lateness p99.9 / cyclictest p99.9, {policy}, median of {reps} pairs"
+                ),
+                ratio: pass.ratio(),
+                goal: "≤ 1.25".into(),
+                met: pass.ratio() <= 1.25,
+            });
+        }
+    }
+    ratios.extend([
         ratio(
             "loop realtime state→cmd p99 / iceoryx2 blocking ping-pong p99",
-            rt_loop.p99,
+            rt_loop_p99,
             iox_block.latency.p99,
             "≤ 2",
             |r| r <= 2.0,
         ),
         ratio(
-            "loop realtime state→cmd p99 / unix-socket ping-pong p99",
-            rt_loop.p99,
-            uds.latency.p99,
-            "< 1",
-            |r| r < 1.0,
-        ),
-        ratio(
             &format!(
                 "loop realtime state→cmd p99 / unix-socket ping-pong every {period_us} µs p99"
             ),
-            rt_loop.p99,
+            rt_loop_p99,
             uds_paced.latency.p99,
             "< 1",
             |r| r < 1.0,
         ),
         ratio(
-            "loop lockstep (spin) ticks/s / iceoryx2 blocking ping-pong round trips/s",
+            "loop lockstep (spin-then-block) ticks/s / 200,000",
             lockstep_rates[0],
-            iox_block.rate_per_s.unwrap_or(0.0),
-            "ticks/s ≥ 100,000",
-            |_| lockstep_rates[0] >= 100_000.0,
+            LOCKSTEP_TICKS_GOAL,
+            "≥ 1",
+            |r| r >= 1.0,
         ),
         ratio(
             "loop lockstep (blocking) ticks/s / iceoryx2 blocking ping-pong round trips/s",
@@ -424,16 +647,22 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
             "≥ 0.8",
             |r| r >= 0.8,
         ),
-    ];
-    if let Some(c) = &ct {
-        ratios.push(ratio(
-            "loop wake-up lateness p99.9 / cyclictest p99.9",
-            rt_wake.p999,
-            c.latency.p999,
-            "≤ 1.25",
-            |r| r <= 1.25,
-        ));
-    }
+        ratio(
+            &format!(
+                "asv run --lockstep ({} ticks, spawn to exit) ticks/s / 150,000",
+                opts.command_ticks
+            ),
+            command_rate,
+            COMMAND_TICKS_GOAL,
+            "≥ 1",
+            |r| r >= 1.0,
+        ),
+    ]);
+    // Start-up to tick 0 ≤ 50 ms (median of 20 runs): `startup_ratio` judges it once
+    // timing.json records `startup_ms.total`; until then there are no values to judge.
+    notes.push(
+        "start-up to tick 0 (goal ≤ 50 ms, median of 20 runs): not measured by this build".into(),
+    );
     let policy = match opts.rt_priority {
         Some(p) => format!(
             "SCHED_FIFO {p} (where permitted) for the paced measurements; lockstep and back-to-back runs use SCHED_OTHER"
@@ -441,8 +670,7 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
         None => "SCHED_OTHER".into(),
     };
     notes.push(format!(
-        "lockstep loops and back-to-back ping-pongs: median-rate run of {} interleaved repetitions",
-        opts.repetitions.max(1)
+        "realtime loops: the median of {reps} pairs interleaved with cyclictest per policy (SCHED_FIFO at priority {fifo_priority}); lockstep loops, whole commands and back-to-back ping-pongs: the median of {reps} interleaved repetitions"
     ));
     let steal_percent = match (cpu_before, crate::host::CpuTimes::now()) {
         (Some(a), Some(b)) => a.steal_percent_until(&b),
@@ -580,6 +808,33 @@ mod tests {
         let back: BenchReport = serde_json::from_str(&text).expect("reading back");
         assert!(back.ratios[0].ratio.is_nan());
         assert_eq!(serde_json::to_string(&back).expect("serialising"), text);
+    }
+
+    #[test]
+    fn medians_and_the_start_up_goal() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert!(median(&[]).is_nan());
+        assert_eq!(startup_ratio(&[]), None);
+        let mut runs: Vec<f64> = (1..=20).map(|i| 30.0 + i as f64).collect();
+        runs.reverse();
+        // The middle two of 31..=50 ms are 40 and 41.
+        let r = startup_ratio(&runs).expect("20 runs");
+        assert_eq!(
+            r,
+            BenchRatio {
+                name: "start-up to tick 0, median of 20 runs, ms / 50".into(),
+                ratio: 40.5 / 50.0,
+                goal: "≤ 1".into(),
+                met: true,
+            }
+        );
+        runs.push(400.0);
+        runs.push(400.0);
+        runs.push(400.0);
+        assert_eq!(startup_ratio(&runs).map(|r| r.ratio), Some(42.0 / 50.0));
+        let slow = startup_ratio(&[60.0, 70.0, 55.0]).expect("3 runs");
+        assert_eq!((slow.ratio, slow.met), (60.0 / 50.0, false));
     }
 
     #[test]

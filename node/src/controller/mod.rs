@@ -53,9 +53,10 @@ pub struct ControllerArgs {
     /// controller is already polling when the state comes.
     #[arg(long, default_value_t = 1000)]
     pub wake_early_us: u64,
-    /// Realtime: how to wait for the state — `block` on its event, `poll` from the early
-    /// wake-up, or `hybrid` (poll briefly past the tick's start, then block).
-    #[arg(long, value_enum, default_value_t = StateWait::Poll)]
+    /// Realtime: how to wait for the state — `block` on its event (measured best on a busy
+    /// host: docs/realtime.md), `poll` from the early wake-up, or `hybrid` (poll briefly
+    /// past the tick's start, then block).
+    #[arg(long, value_enum, default_value_t = StateWait::Block)]
     pub wait: StateWait,
     /// Test-only misbehaviour: `crash-at=N`, `hang-at=N` or `nan-at=N` (tick N).
     #[cfg(feature = "fault-injection")]

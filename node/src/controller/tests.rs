@@ -11,7 +11,7 @@ use asv_ipc::samples::{
 use asv_testkit::paper;
 
 use super::*;
-use crate::tick::ManualClock;
+use crate::tick::{Clock, ManualClock};
 use crate::wire::{command_to_wire, handover_to_wire};
 
 /// One tick of the script: the state the plant publishes, and what the watch ports show once
@@ -46,6 +46,8 @@ struct FakePorts {
     heartbeats: u32,
     stop_at_tick: Option<u64>,
     last_k: u64,
+    /// Until when each wait for a state was to poll before blocking.
+    spin_until: Vec<u64>,
 }
 
 impl FakePorts {
@@ -68,7 +70,8 @@ impl ControllerPorts for FakePorts {
         }
         Ok(())
     }
-    fn recv_state(&mut self, _: u64, _: u64) -> Result<Option<StateSample>> {
+    fn recv_state(&mut self, spin_until_ns: u64, _: u64) -> Result<Option<StateSample>> {
+        self.spin_until.push(spin_until_ns);
         Ok(self.next_state())
     }
     fn drain_references(&mut self, f: &mut dyn FnMut(ReferenceSample)) -> Result<()> {
@@ -399,4 +402,47 @@ fn a_missing_plant_ends_a_lockstep_instance_with_the_watchdog() {
         e.to_string().contains("state_0") || e.to_string().contains("tick 0"),
         "{e}"
     );
+}
+
+/// Realtime: `block` never wakes early and never polls; `poll` sleeps to the early wake-up and
+/// polls until half a tick; `hybrid` sleeps likewise and polls only briefly past `t_k`.
+#[test]
+fn each_realtime_wait_polls_as_long_as_it_says() {
+    const T0: u64 = 1_000_000_000; // the fake's START
+    const PERIOD: u64 = 10_000_000;
+    let cfg = paper::controller_config();
+    for (wait, spin_after_t_k, sleeps) in [
+        (StateWait::Block, None, false),
+        (StateWait::Poll, Some(PERIOD / 2), true),
+        (
+            StateWait::Hybrid,
+            Some(instance::HYBRID_SPIN.as_nanos() as u64),
+            true,
+        ),
+    ] {
+        let mut script: Vec<Step> = (0..4).map(|k| Step::only(tick(k).0)).collect();
+        script.push(final_state(4));
+        let mut p = ports(script, 4);
+        p.watching = false;
+        let clock = ManualClock::at(0);
+        let law = PaperController::new(ControllerKind::Pid, &cfg);
+        let n = name(&law);
+        let opts = InstanceOptions {
+            wait,
+            ..options(1, false)
+        };
+        let mut instance = Instance::new(law, n, p, &clock, opts);
+        assert_eq!(instance.run().expect("runs"), Exit::Final, "{wait:?}");
+        let want: Vec<u64> = (0..5)
+            .map(|k| spin_after_t_k.map_or(0, |s| T0 + k * PERIOD + s))
+            .collect();
+        assert_eq!(instance.ports().spin_until, want, "{wait:?}");
+        // Sleeping to the early wake-up before the final state (tick 4), 1 ms ahead at first.
+        let slept_to = if sleeps {
+            T0 + 4 * PERIOD - 1_000_000
+        } else {
+            0
+        };
+        assert_eq!(clock.now_ns(), slept_to, "{wait:?}");
+    }
 }

@@ -9,14 +9,16 @@ use super::{bin_dir_or_default, load_scenario};
 
 /// Fewest round trips of a back-to-back ping-pong, whatever --round-trips says.
 const MIN_ROUND_TRIPS: u64 = 100;
+/// Fewest ticks of a whole-command lockstep run, whatever --command-ticks says.
+const MIN_COMMAND_TICKS: u64 = 100;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Scenario whose loop is measured.
     #[arg(default_value = "config/circular.toml")]
     scenario: PathBuf,
-    /// Seconds of realtime loop (and of each paced baseline and of cyclictest).
-    #[arg(long, default_value_t = 20.0)]
+    /// Seconds of each realtime loop (and of each paced baseline and of each cyclictest).
+    #[arg(long, default_value_t = 10.0)]
     duration: f64,
     /// SCHED_FIFO priority for everything measured, where permitted.
     #[arg(long, value_parser = clap::value_parser!(i32).range(1..=99))]
@@ -24,9 +26,14 @@ pub struct Args {
     /// Round trips of each back-to-back ping-pong.
     #[arg(long, default_value_t = 20_000)]
     round_trips: u64,
-    /// Repetitions of each lockstep run and back-to-back ping-pong (median reported).
-    #[arg(long, default_value_t = 5)]
+    /// Repetitions of every measurement but the paced ping-pongs, interleaved (medians
+    /// reported): realtime loop and cyclictest pairs per policy, lockstep runs, whole
+    /// lockstep commands and back-to-back ping-pongs.
+    #[arg(long, default_value_t = 3)]
     repetitions: usize,
+    /// Ticks of each whole `asv run --lockstep` command timed from spawn to exit.
+    #[arg(long, default_value_t = asv::bench::COMMAND_TICKS)]
+    command_ticks: u64,
     /// Pin the loop's processes to CPUs, as `asv run --cpu` (e.g. `plant=0,controller=1`).
     #[arg(long, value_name = "ROLE=CPU,...")]
     cpu: Option<String>,
@@ -54,6 +61,11 @@ pub fn run(args: Args) -> Result<()> {
         .clone()
         .with_duration(duration)
         .map_err(BadInput::from)?;
+    let command_ticks = args.command_ticks.max(MIN_COMMAND_TICKS);
+    scenario
+        .clone()
+        .with_duration(command_ticks as f64 * scenario.dt)
+        .map_err(|e| BadInput(format!("--command-ticks: {e}")))?;
     let opts = asv::bench::BenchOptions {
         scenario,
         duration,
@@ -61,6 +73,7 @@ pub fn run(args: Args) -> Result<()> {
         bin_dir,
         round_trips: args.round_trips.max(MIN_ROUND_TRIPS),
         repetitions: args.repetitions,
+        command_ticks,
         tuning: asv::run::Tuning {
             cpu: super::run::cpu_pins(args.cpu.as_deref())?,
             controller_wait: args.controller_wait,

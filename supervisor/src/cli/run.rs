@@ -25,9 +25,9 @@ pub struct Args {
     /// reference, supervisor; a restarted or swapped-in controller gets the controller's).
     #[arg(long, value_name = "ROLE=CPU,...")]
     cpu: Option<String>,
-    /// Realtime: how the controller waits for each state — `poll` from an early wake-up
-    /// that follows the timer's lateness, `block` on the state's event, or `hybrid`
-    /// (docs/realtime.md compares them).
+    /// Realtime: how the controller waits for each state — `block` on the state's event
+    /// (the default), `poll` from an early wake-up that follows the timer's lateness, or
+    /// `hybrid` (docs/realtime.md compares them).
     #[arg(long, value_enum, value_name = "HOW")]
     controller_wait: Option<asv_node::controller::StateWait>,
     /// Test-only: make the first controller fail (`crash-at=N`, `hang-at=N`, `nan-at=N`).
