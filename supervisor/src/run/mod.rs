@@ -25,6 +25,7 @@ use asv_ipc::{monotonic_ns, termination_requested, Session};
 use crate::record::{ControllerLabel, TickRecord};
 use crate::scenario::Scenario;
 use liveness::{Health, Liveness};
+pub use processes::{wait_name, CpuPins, CpuPinsError, Tuning};
 use processes::{Epoch, RunGuard};
 use progress::Progress;
 use recorder::{Inputs, Recorder};
@@ -32,8 +33,8 @@ use restart::Restarts;
 use swap_server::{Pending, SWAP_REQUEST_BUFFER};
 use tally::RecordContext;
 pub use timing::{
-    timing_table, Breakdown, ContextSwitches, HostNoise, LatencyStats, Memory, Mode, PerProcess,
-    RestartRecord, SwapRecord, Timing,
+    timing_table, Breakdown, ContextSwitches, CpuPercent, HostNoise, LatencyStats, Memory, Mode,
+    PerProcess, RestartRecord, SwapRecord, Timing,
 };
 
 /// How far ahead of the START sample tick 0 is set, so that every process has read START
@@ -77,6 +78,8 @@ pub struct RunOptions {
     /// Test-only: a deliberate failure of the first controller (`crash-at=N`, `hang-at=N`,
     /// `nan-at=N`).
     pub fault: Option<String>,
+    /// CPU pins and the controller's wait (`--cpu`, `--controller-wait`).
+    pub tuning: Tuning,
 }
 
 /// What a run produced; `failure` is set (and the log partial) when it did not complete.
@@ -308,6 +311,7 @@ impl<'a> Supervisor<'a> {
             t_end,
             restarts: &self.restarts,
             memory: self.guard.peak_memory(),
+            cpu: self.guard.cpu_percent(),
             rt_priority: self.opts.rt_priority,
             host: HostNoise {
                 steal_percent: match (self.cpu_at_t0, crate::host::CpuTimes::now()) {
