@@ -24,7 +24,10 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 
 use crate::metrics::{Accumulator, Metrics};
-use crate::record::{read_rows, write_log, LogWriter, TickRecord};
+use crate::record::histograms::{to_hdr, HDR_SUFFIX, HISTOGRAMS_DIR};
+use crate::record::{
+    read_rows, write_log, LogWriter, TickRecord, TickTiming, TimingHistograms, TimingWriter,
+};
 
 /// Input the user must fix (a bad scenario or argument): `asv` exits with code 2.
 pub use asv_node::BadInput;
@@ -55,9 +58,11 @@ fn write_err<'a>(path: &'a Path, what: &'static str) -> impl FnOnce(io::Error) -
 }
 
 /// The files a run writes into its folder: all `--force` deletes.
-const RUN_FILES: [&str; 3] = ["log.csv", "metrics.json", "timing.json"];
+const RUN_FILES: [&str; 4] = ["log.csv", "metrics.json", "timing.json", TIMING_CSV];
 /// The plots folder of `--plots`.
 const PLOTS: &str = "plots";
+/// `asv run`'s per-tick timing.
+pub const TIMING_CSV: &str = "timing.csv";
 /// Suffix of a file still being written.
 const PARTIAL: &str = ".partial";
 /// Default folder names tried before giving up (`runs/NAME`, `runs/NAME-2`, …).
@@ -186,23 +191,25 @@ fn check_out(dir: &Path, force: bool) -> Result<Option<Vec<std::ffi::OsString>>>
     Ok(Some(entries))
 }
 
-/// Whether `--force` may delete `path`: a run file, a `.partial`, or a plots folder holding
-/// nothing but figures.
+/// Whether `--force` may delete `path`: a run file, a `.partial`, a plots folder holding
+/// nothing but figures, or a histograms folder holding nothing but `.hdr` files.
 fn is_run_entry(path: &Path, name: &OsStr) -> bool {
     let name = name.to_string_lossy();
     if RUN_FILES.contains(&name.as_ref()) || name.ends_with(PARTIAL) {
         return !path.is_dir() || path.is_symlink();
     }
-    if name != PLOTS {
-        return false;
-    }
+    let suffixes: &[&str] = match name.as_ref() {
+        PLOTS => &[".svg", ".png", PARTIAL],
+        HISTOGRAMS_DIR => &[HDR_SUFFIX, PARTIAL],
+        _ => return false,
+    };
     match fs::symlink_metadata(path) {
         Ok(m) if m.is_dir() => fs::read_dir(path).is_ok_and(|entries| {
             entries.into_iter().all(|e| {
                 e.is_ok_and(|e| {
                     let n = e.file_name().to_string_lossy().into_owned();
                     e.file_type().is_ok_and(|t| !t.is_dir())
-                        && [".svg", ".png", PARTIAL].iter().any(|s| n.ends_with(s))
+                        && suffixes.iter().any(|s| n.ends_with(s))
                 })
             })
         }),
@@ -322,12 +329,60 @@ fn log_write_error(dir: &Path, cause: io::Error) -> WriteError {
 }
 
 /// The output of one run as it streams: the folder, `log.csv.partial` growing row by row and
-/// the metrics accumulated from the same rows.
+/// the metrics accumulated from the same rows; for rows that carry their timing (`asv run`),
+/// `timing.csv.partial` beside it and the histograms of the same values.
 #[derive(Debug)]
 pub struct RunOutput {
     dir: PathBuf,
     log: LogWriter<BufWriter<File>>,
     metrics: Accumulator,
+    timing: Option<TimingOutput>,
+}
+
+/// `timing.csv.partial` as it grows, and the histograms of its rows.
+#[derive(Debug)]
+struct TimingOutput {
+    csv: TimingWriter<BufWriter<File>>,
+    hist: TimingHistograms,
+}
+
+impl TimingOutput {
+    fn create(dir: &Path) -> Result<Self, WriteError> {
+        let (path, file) = create_partial(dir, TIMING_CSV)?;
+        let csv = TimingWriter::new(BufWriter::with_capacity(1 << 16, file))
+            .map_err(write_err(&path, "writing"))?;
+        Ok(Self {
+            csv,
+            hist: TimingHistograms::default(),
+        })
+    }
+
+    fn push(&mut self, dir: &Path, t: &TickTiming) -> Result<(), WriteError> {
+        self.csv
+            .row(t)
+            .map_err(write_err(&partial_path(dir, TIMING_CSV), "writing"))?;
+        self.hist.record(t);
+        Ok(())
+    }
+
+    /// `histograms/NAME.hdr` (folder 0700, files 0600, each atomically), then `timing.csv`.
+    fn finish(self, dir: &Path) -> Result<(), WriteError> {
+        let path = partial_path(dir, TIMING_CSV);
+        self.csv
+            .finish()
+            .and_then(|w| w.into_inner().map_err(|e| e.into_error()))
+            .and_then(|f| f.sync_all())
+            .map_err(write_err(&path, "writing"))?;
+        let hdr_dir = dir.join(HISTOGRAMS_DIR);
+        DirBuilder::new()
+            .mode(0o700)
+            .create(&hdr_dir)
+            .map_err(write_err(&hdr_dir, "creating the folder"))?;
+        for (name, h) in self.hist.named() {
+            write_file(&hdr_dir, &format!("{name}{HDR_SUFFIX}"), &to_hdr(h))?;
+        }
+        commit(dir, TIMING_CSV)
+    }
 }
 
 impl RunOutput {
@@ -345,6 +400,7 @@ impl RunOutput {
             dir,
             log,
             metrics: Accumulator::new(dt, planned),
+            timing: None,
         })
     }
 
@@ -353,12 +409,20 @@ impl RunOutput {
         &self.dir
     }
 
-    /// Appends a row to the log and the metrics.
+    /// Appends a row to the log and the metrics, and its timing (if it has one) to
+    /// `timing.csv`, which the first such row creates.
     pub fn push(&mut self, r: &TickRecord) -> Result<(), WriteError> {
         if let Err(source) = self.log.row(r) {
             return Err(self.log_error(source));
         }
         self.metrics.push(r);
+        if let Some(t) = &r.timing {
+            let out = match &mut self.timing {
+                Some(o) => o,
+                None => self.timing.insert(TimingOutput::create(&self.dir)?),
+            };
+            out.push(&self.dir, t)?;
+        }
         Ok(())
     }
 
@@ -371,8 +435,9 @@ impl RunOutput {
         self.log.rows()
     }
 
-    /// Finishes the run's files: `timing` (if any) and `metrics.json` (marked incomplete
-    /// unless `complete`), then `log.csv` last. Returns the metrics.
+    /// Finishes the run's files: `timing.csv` and the histograms (if rows had timing),
+    /// `timing` (if any) and `metrics.json` (marked incomplete unless `complete`), then
+    /// `log.csv` last. Returns the metrics.
     pub fn finish(
         self,
         scenario: &str,
@@ -383,6 +448,7 @@ impl RunOutput {
             dir,
             log,
             mut metrics,
+            timing: timing_rows,
         } = self;
         let file = match log.finish() {
             Ok(w) => w.into_inner().map_err(|e| e.into_error()),
@@ -398,6 +464,9 @@ impl RunOutput {
             metrics
                 .retail(read_rows(BufReader::with_capacity(1 << 16, file)))
                 .with_context(|| format!("{}: reading back", path.display()))?;
+        }
+        if let Some(t) = timing_rows {
+            t.finish(&dir)?;
         }
         if let Some(t) = timing {
             write_json(&dir.join("timing.json"), t)?;

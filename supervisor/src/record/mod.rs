@@ -9,10 +9,14 @@ use asv_controller::{tracking_error, ControllerKind};
 use asv_ipc::samples::ControllerName;
 
 mod column;
+pub mod histograms;
 mod reader;
+pub mod timing_csv;
 
 pub use column::{Column, LOG_HEADER};
+pub use histograms::TimingHistograms;
 pub use reader::{read_rows, LogReadError, LogReader, LogRow};
+pub use timing_csv::{TickTiming, TimingReader, TimingWriter, Verdict};
 
 /// The controller instance that produced a command: its law's name and its epoch
 /// (`pid#1`, `feedback-linearization#3`). Fixed-size, so recording it allocates nothing.
@@ -76,6 +80,8 @@ pub struct TickRecord {
     pub gains: [f64; 9],
     /// Who produced the command.
     pub controller: ControllerLabel,
+    /// The tick's row of `timing.csv` (multi-process runs only; not a column of the log).
+    pub timing: Option<TickTiming>,
 }
 
 impl TickRecord {
@@ -102,6 +108,15 @@ impl TickRecord {
             tau,
             gains,
             controller,
+            timing: None,
+        }
+    }
+
+    /// The row with its timing (`timing.csv`), as the recorder measured it.
+    pub fn with_timing(self, timing: TickTiming) -> Self {
+        Self {
+            timing: Some(timing),
+            ..self
         }
     }
 
@@ -140,11 +155,6 @@ impl TickRecord {
     }
 }
 
-/// Writes the header line.
-pub fn write_header(out: &mut impl Write) -> io::Result<()> {
-    writeln!(out, "{LOG_HEADER}")
-}
-
 /// Writes one row; floats in Rust's shortest round-trip form, so equal values give equal bytes.
 pub fn write_row(out: &mut impl Write, r: &TickRecord) -> io::Result<()> {
     write!(out, "{}", r.k)?;
@@ -163,24 +173,54 @@ pub fn write_log(out: &mut impl Write, records: &[TickRecord]) -> io::Result<()>
     w.finish().map(|_| ())
 }
 
-/// `log.csv` written row by row as ticks complete, so a run of any length holds no rows in
-/// memory: the header on creation, then one [`write_row`] per tick.
-#[derive(Debug)]
-pub struct LogWriter<W: Write> {
-    out: W,
-    rows: u64,
+/// A CSV format of ours: its header and how one row is written.
+pub trait RowFormat {
+    /// What one row holds.
+    type Row;
+    /// The header line, without its newline.
+    const HEADER: &'static str;
+    /// Writes one row with its newline.
+    fn write(out: &mut impl Write, row: &Self::Row) -> io::Result<()>;
 }
 
-impl<W: Write> LogWriter<W> {
-    /// Starts a log on `out` with its header.
+/// `log.csv`'s format.
+#[derive(Debug)]
+pub struct LogFormat;
+
+impl RowFormat for LogFormat {
+    type Row = TickRecord;
+    const HEADER: &'static str = LOG_HEADER;
+    fn write(out: &mut impl Write, row: &TickRecord) -> io::Result<()> {
+        write_row(out, row)
+    }
+}
+
+/// A file of format `F` written row by row as ticks complete, so a run of any length holds
+/// no rows in memory: the header on creation, then one row per tick.
+#[derive(Debug)]
+pub struct RowWriter<W: Write, F> {
+    out: W,
+    rows: u64,
+    format: std::marker::PhantomData<F>,
+}
+
+/// `log.csv` as it streams.
+pub type LogWriter<W> = RowWriter<W, LogFormat>;
+
+impl<W: Write, F: RowFormat> RowWriter<W, F> {
+    /// Starts the file on `out` with its header.
     pub fn new(mut out: W) -> io::Result<Self> {
-        write_header(&mut out)?;
-        Ok(Self { out, rows: 0 })
+        writeln!(out, "{}", F::HEADER)?;
+        Ok(Self {
+            out,
+            rows: 0,
+            format: std::marker::PhantomData,
+        })
     }
 
     /// Appends row `r`.
-    pub fn row(&mut self, r: &TickRecord) -> io::Result<()> {
-        write_row(&mut self.out, r)?;
+    pub fn row(&mut self, r: &F::Row) -> io::Result<()> {
+        F::write(&mut self.out, r)?;
         self.rows += 1;
         Ok(())
     }

@@ -68,6 +68,7 @@ impl LogRow {
             tau: self.get3(Column::TAU),
             gains: Column::GAINS.map(|c| self.get(c)),
             controller,
+            timing: None,
         })
     }
 

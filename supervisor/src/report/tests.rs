@@ -51,6 +51,7 @@ pub(super) fn timing(wake: LatencyStats, lat: LatencyStats) -> Timing {
             supervisor: 9000,
         },
         wall_time_s: 5.000_123,
+        command_deadline_us: Some(8_000.0),
         ticks_per_second: 99.997_54,
         rt_priority: Some(80),
         host: Default::default(),

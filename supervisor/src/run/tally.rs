@@ -1,13 +1,13 @@
 //! What the written ticks add up to: latency histograms, incident counts, swaps, and the
 //! label and gains each row carries forward (`timing.json` is assembled from it).
 
-use asv_ipc::samples::AppliedSample;
-use hdrhistogram::Histogram;
+use asv_node::tick::TickSchedule;
 
 use super::processes::{Epoch, Origin};
 use super::recorder::Slot;
 use super::timing::SwapRecord;
-use crate::record::{ControllerLabel, TickRecord};
+use crate::record::timing_csv::verdict_of_status;
+use crate::record::{ControllerLabel, TickRecord, TickTiming, TimingHistograms, Verdict};
 use crate::scenario::Scenario;
 
 /// At most this many skipped ranges are listed in `timing.json` (a host that stalls all the
@@ -16,11 +16,10 @@ pub(super) const MAX_SKIPPED_RANGES: usize = 1000;
 
 /// Running totals of the ticks written so far (`timing.json`).
 pub(super) struct Tally {
-    pub(super) wake: Histogram<u64>,
-    pub(super) lat: Histogram<u64>,
-    pub(super) s2c: Histogram<u64>,
-    pub(super) comp: Histogram<u64>,
-    pub(super) c2p: Histogram<u64>,
+    /// The latencies of the written rows, as `timing.csv` holds them.
+    pub(super) hist: TimingHistograms,
+    /// `command_deadline · dt` in ns, once a tick is written.
+    pub(super) command_budget_ns: Option<u64>,
     pub(super) rows: u64,
     pub(super) lost: u64,
     pub(super) misses: u64,
@@ -45,13 +44,9 @@ pub(super) struct RecordContext<'a> {
 impl Tally {
     /// Nothing written yet; rows before the first command are labelled `first`.
     pub(super) fn new(first: ControllerLabel) -> Self {
-        let hist = || Histogram::<u64>::new(3).expect("3 significant digits is valid");
         Self {
-            wake: hist(),
-            lat: hist(),
-            s2c: hist(),
-            comp: hist(),
-            c2p: hist(),
+            hist: TimingHistograms::default(),
+            command_budget_ns: None,
             rows: 0,
             lost: 0,
             misses: 0,
@@ -65,7 +60,9 @@ impl Tally {
         }
     }
 
-    /// Adds one tick; its row, unless a sample of it was lost.
+    /// Adds one tick; its row (with its `timing.csv` row), unless a sample of it was lost.
+    /// The histograms are filled from that same timing row, so `timing.csv` and
+    /// `timing.json` hold the same values.
     pub(super) fn add(&mut self, slot: &Slot, ctx: &RecordContext<'_>) -> Option<TickRecord> {
         let s = ctx.scenario;
         let k = slot.k;
@@ -80,10 +77,18 @@ impl Tally {
             .count() as u64;
             return None;
         };
-        match a.status {
-            AppliedSample::STATUS_FAILSAFE_DEADLINE_MISS => self.misses += 1,
-            AppliedSample::STATUS_FAILSAFE_REJECTED => self.rejected += 1,
-            AppliedSample::STATUS_SKIPPED => {
+        // Our plant sends no other status: an applied sample that says something else is
+        // not one we can record.
+        let Some(verdict) = verdict_of_status(a.status) else {
+            self.lost += 1;
+            return None;
+        };
+        let schedule = TickSchedule::new(ctx.t0, s.dt, s.realtime.command_deadline);
+        self.command_budget_ns = Some(schedule.command_budget_ns);
+        match verdict {
+            Verdict::DeadlineMiss => self.misses += 1,
+            Verdict::Rejected => self.rejected += 1,
+            Verdict::Skipped => {
                 self.skipped += 1;
                 let n = self.skipped_ranges.len();
                 match self.skipped_ranges.last_mut() {
@@ -92,9 +97,19 @@ impl Tally {
                     _ => {} // counted in `skipped` only
                 }
             }
-            _ => {}
+            Verdict::Applied => {}
         }
-        if a.status == AppliedSample::STATUS_APPLIED {
+        let mut timing = TickTiming {
+            tick: k,
+            wake_lateness_ns: (!ctx.lockstep).then(|| schedule.lateness_ns(k, a.t_wake_ns)),
+            state_to_controller_ns: None,
+            compute_ns: None,
+            command_to_plant_ns: None,
+            state_to_cmd_ns: None,
+            verdict,
+            epoch: a.epoch,
+        };
+        if verdict == Verdict::Applied {
             match slot.commands.iter().flatten().find(|c| c.epoch == a.epoch) {
                 Some(c) => {
                     self.last_gains = c.gains;
@@ -121,39 +136,153 @@ impl Tally {
                         });
                     }
                     self.last_label = label;
-                    let _ = self
-                        .s2c
-                        .record(c.t_receive_ns.saturating_sub(a.t_state_publish_ns));
-                    let _ = self
-                        .comp
-                        .record(c.t_publish_ns.saturating_sub(c.t_receive_ns));
-                    let _ = self
-                        .c2p
-                        .record(a.t_command_ns.saturating_sub(c.t_publish_ns));
+                    timing.state_to_controller_ns =
+                        Some(c.t_receive_ns.saturating_sub(a.t_state_publish_ns));
+                    timing.compute_ns = Some(c.t_publish_ns.saturating_sub(c.t_receive_ns));
+                    timing.command_to_plant_ns =
+                        Some(a.t_command_ns.saturating_sub(c.t_publish_ns));
                 }
                 None => self.lost += 1,
             }
-            let _ = self
-                .lat
-                .record(a.t_command_ns.saturating_sub(a.t_state_publish_ns));
+            timing.state_to_cmd_ns = Some(a.t_command_ns.saturating_sub(a.t_state_publish_ns));
         }
-        if !ctx.lockstep {
-            let period_ns = (s.dt * 1e9).round() as u64;
-            let _ = self
-                .wake
-                .record(a.t_wake_ns.saturating_sub(ctx.t0 + a.k * period_ns));
-        }
+        self.hist.record(&timing);
         self.last_tau = Some(a.tau);
         self.rows += 1;
-        Some(TickRecord::new(
+        Some(
+            TickRecord::new(
+                k,
+                s.time_of(k),
+                st.eta,
+                st.nu,
+                r.eta_ref,
+                a.tau,
+                self.last_gains,
+                self.last_label,
+            )
+            .with_timing(timing),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::recorder::CommandSlot;
+    use super::*;
+    use asv_ipc::samples::{AppliedSample, ControllerName, ReferenceSample, StateSample};
+    use std::path::Path;
+
+    const PERIOD: u64 = 10_000_000;
+
+    /// Tick `k` as the plant and the controller stamp it: state at `t_k + 100`, command
+    /// received 1 µs later, published 2 µs after that, held by the plant 3 µs after that.
+    fn slot(k: u64, status: u32, command: bool) -> Slot {
+        let t_k = 1_000 + k * PERIOD;
+        let applied = status == AppliedSample::STATUS_APPLIED;
+        Slot {
             k,
-            s.time_of(k),
-            st.eta,
-            st.nu,
-            r.eta_ref,
-            a.tau,
-            self.last_gains,
-            self.last_label,
-        ))
+            state: Some(StateSample {
+                k,
+                ..StateSample::default()
+            }),
+            reference: Some(ReferenceSample {
+                k,
+                ..ReferenceSample::default()
+            }),
+            applied: Some(AppliedSample {
+                k,
+                epoch: 1,
+                status,
+                t_wake_ns: t_k + 50 + k,
+                t_state_publish_ns: t_k + 100,
+                t_command_ns: if applied { t_k + 6_100 } else { 0 },
+                ..AppliedSample::default()
+            }),
+            commands: [
+                command.then_some(CommandSlot {
+                    epoch: 1,
+                    name: ControllerName::new("pid").expect("a valid name"),
+                    gains: [0.0; 9],
+                    t_receive_ns: t_k + 1_100,
+                    t_publish_ns: t_k + 3_100,
+                }),
+                None,
+            ],
+        }
+    }
+
+    #[test]
+    fn each_row_carries_the_values_its_histograms_got_and_its_verdict() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/circular.toml");
+        let s = Scenario::load(&path).expect("the shipped scenario loads");
+        let ctx = RecordContext {
+            scenario: &s,
+            epochs: &[],
+            lockstep: false,
+            t0: 1_000,
+        };
+        let mut tally = Tally::new(ControllerLabel::builtin(
+            asv_controller::ControllerKind::Pid,
+            1,
+        ));
+        let slots = [
+            slot(0, AppliedSample::STATUS_APPLIED, true),
+            slot(1, AppliedSample::STATUS_APPLIED, false),
+            slot(2, AppliedSample::STATUS_FAILSAFE_DEADLINE_MISS, false),
+            slot(3, AppliedSample::STATUS_SKIPPED, false),
+            slot(4, AppliedSample::STATUS_FAILSAFE_REJECTED, true),
+            slot(5, 99, true),
+        ];
+        let rows: Vec<TickTiming> = slots
+            .iter()
+            .filter_map(|sl| tally.add(sl, &ctx))
+            .map(|r| r.timing.expect("a recorded row has its timing"))
+            .collect();
+        let none = TickTiming {
+            tick: 0,
+            wake_lateness_ns: None,
+            state_to_controller_ns: None,
+            compute_ns: None,
+            command_to_plant_ns: None,
+            state_to_cmd_ns: None,
+            verdict: Verdict::Applied,
+            epoch: 1,
+        };
+        let failsafe = |tick, verdict| TickTiming {
+            tick,
+            wake_lateness_ns: Some(50 + tick),
+            verdict,
+            ..none
+        };
+        assert_eq!(
+            rows,
+            vec![
+                TickTiming {
+                    wake_lateness_ns: Some(50),
+                    state_to_controller_ns: Some(1_000),
+                    compute_ns: Some(2_000),
+                    command_to_plant_ns: Some(3_000),
+                    state_to_cmd_ns: Some(6_000),
+                    ..none
+                },
+                // Applied, but its command never reached the recorder.
+                TickTiming {
+                    tick: 1,
+                    wake_lateness_ns: Some(51),
+                    state_to_cmd_ns: Some(6_000),
+                    ..none
+                },
+                failsafe(2, Verdict::DeadlineMiss),
+                failsafe(3, Verdict::Skipped),
+                failsafe(4, Verdict::Rejected),
+            ],
+            "tick 5's status is not one the plant sends: not recorded"
+        );
+        let mut from_rows = TimingHistograms::default();
+        rows.iter().for_each(|r| from_rows.record(r));
+        assert_eq!(tally.hist, from_rows);
+        assert_eq!((tally.misses, tally.skipped, tally.rejected), (1, 1, 1));
+        assert_eq!((tally.rows, tally.lost), (5, 2));
+        assert_eq!(tally.command_budget_ns, Some(8_000_000));
     }
 }

@@ -162,6 +162,10 @@ pub struct Timing {
     pub memory_kib: Memory,
     /// Wall-clock time from tick 0 to the last recorded tick, s.
     pub wall_time_s: f64,
+    /// How long after `t_k` the plant waits for `cmd_k` (`command_deadline · dt`), µs;
+    /// absent from files written before it was recorded.
+    #[serde(default)]
+    pub command_deadline_us: Option<f64>,
     /// Ticks per second of wall-clock time.
     pub ticks_per_second: f64,
     /// SCHED_FIFO priority asked for.
@@ -204,17 +208,18 @@ pub(super) fn assemble(tally: &Tally, run: &RunSummary<'_>) -> Timing {
         rejected_commands: tally.rejected,
         skipped_ticks: tally.skipped,
         skipped_ranges: tally.skipped_ranges.clone(),
-        wake_lateness_us: LatencyStats::from_ns(&tally.wake),
-        loop_latency_us: LatencyStats::from_ns(&tally.lat),
+        wake_lateness_us: LatencyStats::from_ns(&tally.hist.wake_lateness),
+        loop_latency_us: LatencyStats::from_ns(&tally.hist.state_to_cmd),
         swaps: tally.swaps.clone(),
         restarts: run.restarts.to_vec(),
         breakdown_us: Breakdown {
-            state_to_controller: LatencyStats::from_ns(&tally.s2c),
-            controller_compute: LatencyStats::from_ns(&tally.comp),
-            command_to_plant: LatencyStats::from_ns(&tally.c2p),
+            state_to_controller: LatencyStats::from_ns(&tally.hist.state_to_controller),
+            controller_compute: LatencyStats::from_ns(&tally.hist.compute),
+            command_to_plant: LatencyStats::from_ns(&tally.hist.command_to_plant),
         },
         memory_kib: run.memory,
         wall_time_s: wall,
+        command_deadline_us: tally.command_budget_ns.map(|ns| ns as f64 / 1_000.0),
         ticks_per_second: if wall > 0.0 {
             tally.rows as f64 / wall
         } else {
@@ -340,7 +345,7 @@ mod tests {
         tally.rejected = 2;
         tally.skipped = 5;
         tally.skipped_ranges = vec![[10, 12], [20, 21]];
-        tally.lat = one_to_a_thousand_ns();
+        tally.hist.state_to_cmd = one_to_a_thousand_ns();
         tally.swaps.push(SwapRecord {
             tick: 100,
             from: "pid#1".into(),
@@ -413,8 +418,8 @@ mod tests {
         ));
         tally.rows = 1000;
         tally.misses = 1;
-        tally.wake = one_to_a_thousand_ns();
-        tally.lat = one_to_a_thousand_ns();
+        tally.hist.wake_lateness = one_to_a_thousand_ns();
+        tally.hist.state_to_cmd = one_to_a_thousand_ns();
         let t = assemble(&tally, &summary(&[]));
         let want = "\
 realtime run: 1000 ticks in 2.00 s (500 ticks/s), deadline misses 1, skipped ticks 0, lost samples 0, rejected commands 0
@@ -429,7 +434,7 @@ host: steal 12.5 % of CPU time; involuntary context switches: plant 5, controlle
 ";
         assert_eq!(timing_table(&t), want);
         // Without wake-up samples (lockstep) there is no wake-up row.
-        tally.wake = Histogram::<u64>::new(3).expect("3 significant digits is valid");
+        tally.hist.wake_lateness = Histogram::<u64>::new(3).expect("3 significant digits is valid");
         let lockstep = timing_table(&assemble(&tally, &summary(&[])));
         assert!(!lockstep.contains("wake-up lateness"), "{lockstep}");
         assert_eq!(lockstep.lines().count(), 8);
