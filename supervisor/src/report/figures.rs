@@ -11,7 +11,7 @@ use super::draw::{
     Line, REFERENCE,
 };
 use super::inputs::Run;
-use super::{latency, Drawing};
+use super::{latency, timeline, Drawing};
 use crate::record::Column;
 
 /// Largest number of points a path line gets (uniform stride beyond).
@@ -26,16 +26,18 @@ pub(super) enum Figure {
     Commands,
     Gains,
     Latency,
+    Timing,
 }
 
 impl Figure {
-    pub(super) const ALL: [Figure; 6] = [
+    pub(super) const ALL: [Figure; 7] = [
         Figure::Path,
         Figure::Pose,
         Figure::Errors,
         Figure::Commands,
         Figure::Gains,
         Figure::Latency,
+        Figure::Timing,
     ];
 
     /// File stem.
@@ -47,6 +49,7 @@ impl Figure {
             Figure::Commands => "commands",
             Figure::Gains => "gains",
             Figure::Latency => "latency",
+            Figure::Timing => "timing",
         }
     }
 
@@ -57,6 +60,7 @@ impl Figure {
             Figure::Pose | Figure::Errors | Figure::Commands => (1000, 900),
             Figure::Gains => (1200, 900),
             Figure::Latency => (1000, 480),
+            Figure::Timing => (1200, 800),
         }
     }
 
@@ -68,6 +72,7 @@ impl Figure {
             Figure::Commands => "Control commands",
             Figure::Gains => "Controller gains",
             Figure::Latency => "Loop timing (percentiles)",
+            Figure::Timing => "Loop timing per tick",
         }
     }
 }
@@ -97,6 +102,7 @@ impl Drawing for FigureOf<'_> {
         let mut entries = Vec::new();
         let shown: Vec<&Run> = match fig {
             Figure::Latency => runs.iter().filter(|r| r.timing.is_some()).collect(),
+            Figure::Timing => runs.iter().filter(|r| r.ticks.is_some()).collect(),
             _ => runs.iter().collect(),
         };
         if with_reference {
@@ -120,6 +126,9 @@ impl Drawing for FigureOf<'_> {
                 });
             }
         }
+        if fig == Figure::Timing {
+            entries.extend(timeline::legend());
+        }
         let body = header(root, &title, &entries)?;
         let three = |cols: [Column; 3], descs: [&str; 3], captions: [&str; 3]| -> Vec<Series> {
             (0..3)
@@ -133,6 +142,7 @@ impl Drawing for FigureOf<'_> {
         let (grid, series, references) = match fig {
             Figure::Path => return draw_path(&body, runs, bitmap),
             Figure::Latency => return latency::draw_latency(&body, &shown),
+            Figure::Timing => return timeline::draw_timeline(&body, &shown, bitmap),
             // Fig. 6/10: x, y, ψ and their references against time.
             Figure::Pose => (
                 (3, 1),

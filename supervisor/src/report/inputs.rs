@@ -10,8 +10,10 @@ use plotters::style::RGBColor;
 use serde::de::DeserializeOwned;
 
 use super::draw::PALETTE;
+use super::timeline::{read_ticks, TickSeries};
 use super::ReportError;
 use crate::metrics::{self, Metrics};
+use crate::output::TIMING_CSV;
 use crate::record::{Column, LogReadError, LogReader};
 use crate::run::Timing;
 
@@ -24,6 +26,8 @@ pub(super) struct Run {
     /// The numeric columns of `log.csv`, column-major, by [`Column::index`].
     cols: Vec<Vec<f64>>,
     pub timing: Option<Timing>,
+    /// `timing.csv`, as the timing figure draws it (absent from older runs' folders).
+    pub ticks: Option<TickSeries>,
     pub color: RGBColor,
 }
 
@@ -56,6 +60,14 @@ pub(super) fn read_run(dir: &Path) -> Result<Run, ReportError> {
     let (cols, controllers) = read_log(&dir.join("log.csv"))?;
     let metrics = read_optional_json::<Metrics>(&dir.join("metrics.json"))?;
     let timing = read_optional_json::<Timing>(&dir.join("timing.json"))?;
+    let rows = cols[Column::Tick.index()].len() as u64;
+    let ticks = read_ticks(&dir.join(TIMING_CSV), rows)?;
+    if ticks.is_none() && timing.is_some() {
+        tracing::warn!(
+            "{}: no {TIMING_CSV} (a run written before per-tick timing was recorded): no timing figure for it",
+            dir.display()
+        );
+    }
     let dir_name = dir
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -77,6 +89,7 @@ pub(super) fn read_run(dir: &Path) -> Result<Run, ReportError> {
         scenario,
         cols,
         timing,
+        ticks,
         color: PALETTE[0],
     })
 }
@@ -99,20 +112,29 @@ pub(super) fn label_runs(runs: &mut [Run], dirs: &[PathBuf]) {
     }
 }
 
+/// Opens `path`, or `None` when it does not exist (an optional file of a run folder).
+pub(super) fn open_optional(path: &Path) -> Result<Option<fs::File>, ReportError> {
+    match fs::File::open(path) {
+        Ok(f) => Ok(Some(f)),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(None),
+        Err(source) => Err(ReportError::Read {
+            path: path.to_path_buf(),
+            source,
+        }),
+    }
+}
+
 /// Reads `path` as `T`, or `None` when it does not exist.
 pub(super) fn read_optional_json<T: DeserializeOwned>(
     path: &Path,
 ) -> Result<Option<T>, ReportError> {
-    let text = match fs::read_to_string(path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
-        Err(source) => {
-            return Err(ReportError::Read {
-                path: path.to_path_buf(),
-                source,
-            })
-        }
+    let Some(file) = open_optional(path)? else {
+        return Ok(None);
     };
+    let text = io::read_to_string(file).map_err(|source| ReportError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
     serde_json::from_str(&text)
         .map(Some)
         .map_err(|e| ReportError::Json {
@@ -140,6 +162,21 @@ fn count_rows(path: &Path) -> Result<u64, ReportError> {
     }
 }
 
+/// A fault reading `path` (`log.csv` or `timing.csv`), naming the file and the line.
+pub(super) fn line_error(path: &Path, e: LogReadError) -> ReportError {
+    match e {
+        LogReadError::Io(source) => ReportError::Read {
+            path: path.to_path_buf(),
+            source,
+        },
+        LogReadError::Line { line, reason } => ReportError::Log {
+            path: path.to_path_buf(),
+            line,
+            reason,
+        },
+    }
+}
+
 /// Each controller instance of a log (`pid#1`) with its first tick.
 type Timeline = Vec<(u64, String)>;
 
@@ -154,17 +191,7 @@ fn read_log(path: &Path) -> Result<(Vec<Vec<f64>>, Timeline), ReportError> {
     let mut cols: Vec<Vec<f64>> = vec![Vec::new(); numeric.len()];
     let mut timeline = Timeline::new();
     for row in LogReader::new(io::BufReader::with_capacity(1 << 16, file)) {
-        let row = row.map_err(|e| match e {
-            LogReadError::Io(source) => ReportError::Read {
-                path: path.to_path_buf(),
-                source,
-            },
-            LogReadError::Line { line, reason } => ReportError::Log {
-                path: path.to_path_buf(),
-                line,
-                reason,
-            },
-        })?;
+        let row = row.map_err(|e| line_error(path, e))?;
         for (col, c) in cols.iter_mut().zip(numeric) {
             col.push(row.get(*c));
         }

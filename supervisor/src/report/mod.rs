@@ -2,8 +2,9 @@
 //! overlaid, as SVG and PNG.
 //!
 //! A run folder holds `log.csv` (required), `metrics.json` (optional: names the run's
-//! scenario and controller) and `timing.json` (optional: multi-process runs; gives the
-//! latency figure). Every file is checked: a missing or garbled one is an error naming the file
+//! scenario and controller), `timing.json` (optional: multi-process runs; gives the
+//! latency figure) and `timing.csv` (optional, read through its own reader: gives the
+//! timing figure, every tick against the command deadline). Every file is checked: a missing or garbled one is an error naming the file
 //! and, for `log.csv`, the line.
 //!
 //! Text in the PNGs is drawn with DejaVu Sans, shipped in `assets/` and compiled in, so no
@@ -11,7 +12,8 @@
 //! the viewer.
 //!
 //! Where things are: [`inputs`] reads run folders, [`figures`] says what each figure shows,
-//! [`draw`] holds the drawing primitives, [`latency`] the latency and benchmark bars; this
+//! [`draw`] holds the drawing primitives, [`latency`] the latency and benchmark bars,
+//! [`timeline`] the per-tick timing figure; this
 //! file the entry points and how a figure becomes two files.
 
 use std::fs;
@@ -27,6 +29,7 @@ mod inputs;
 mod latency;
 #[cfg(test)]
 mod tests;
+mod timeline;
 
 use figures::{Figure, FigureOf};
 use latency::BenchFigure;
@@ -100,7 +103,8 @@ impl ReportError {
 }
 
 /// Draws the figures of the runs in `dirs` into `out` (created if missing): `path`, `pose`,
-/// `errors`, `commands`, `gains` and, when any run has `timing.json`, `latency`, each as
+/// `errors`, `commands`, `gains`, when any run has `timing.json` `latency`, and when any
+/// has `timing.csv` `timing` (per tick; a folder without it gets a warning), each as
 /// `.svg` and `.png`. With several runs the figures overlay them, one colour per run, labelled
 /// `controller / scenario`. Returns the files written, in order.
 pub fn report(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, ReportError> {
@@ -117,6 +121,9 @@ pub fn report(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, ReportError>
     let mut written = Vec::new();
     for fig in Figure::ALL {
         if fig == Figure::Latency && runs.iter().all(|r| r.timing.is_none()) {
+            continue;
+        }
+        if fig == Figure::Timing && runs.iter().all(|r| r.ticks.is_none()) {
             continue;
         }
         let size = fig.size();

@@ -561,3 +561,92 @@ fn bench_plot_draws_the_rows_with_samples() {
         );
     }
 }
+
+/// Writes `timing.csv` into `dir` for ticks `0..n` of a realtime run: every 50th tick a
+/// deadline miss, every 70th skipped, the rest applied.
+fn write_timing_csv(dir: &Path, n: u64) {
+    use crate::record::{TickTiming, TimingWriter, Verdict};
+    let mut w = TimingWriter::new(Vec::new()).expect("a Vec accepts");
+    for k in 0..n {
+        let verdict = match k {
+            k if k % 50 == 49 => Verdict::DeadlineMiss,
+            k if k % 70 == 69 => Verdict::Skipped,
+            _ => Verdict::Applied,
+        };
+        let applied = verdict == Verdict::Applied;
+        w.row(&TickTiming {
+            tick: k,
+            wake_lateness_ns: Some(1_000 + 37 * k),
+            state_to_controller_ns: applied.then_some(5_000),
+            compute_ns: applied.then_some(2_000),
+            command_to_plant_ns: applied.then_some(4_000 + k),
+            state_to_cmd_ns: applied.then_some(11_000 + k),
+            verdict,
+            epoch: 1,
+        })
+        .expect("a Vec accepts");
+    }
+    fs::write(dir.join("timing.csv"), w.finish().expect("flushes")).expect("writing timing.csv");
+}
+
+#[test]
+fn timing_csv_adds_the_timing_figure_with_the_deadline_and_the_failsafes() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dirs = both_runs(tmp.path());
+    write_json(
+        &dirs[0].join("timing.json"),
+        &timing(stats(3.5), stats(11.0)),
+    )
+    .expect("writing timing.json");
+    write_timing_csv(&dirs[0], 500);
+    let out = tmp.path().join("plots");
+    let files = report(&dirs, &out).expect("report");
+    let mut want = expected_files(&out, true);
+    want.extend(["timing.svg", "timing.png"].map(|f| out.join(f)));
+    assert_eq!(files, want);
+    let texts = svg_texts(&out.join("timing.svg"));
+    for t in [
+        "pid / circular",
+        "command deadline (realtime)",
+        "deadline miss / rejected command",
+        "skipped tick",
+        "Wake-up lateness per tick (after t₀ + k·T)",
+        "Loop latency per tick (state_k → cmd_k)",
+        "tick",
+        // The deadline (8000 µs) sets the top of the log axis.
+        "5000",
+    ] {
+        assert!(texts.iter().any(|x| x == t), "timing.svg lacks `{t}`");
+    }
+    // Only the run with timing.csv is in its legend.
+    assert!(!texts.iter().any(|x| x == "fuzzy-pid / circular"));
+    let (size, colours) = png_colours(&out.join("timing.png"));
+    assert_eq!(size, size_of("timing"));
+    assert!(
+        colours.contains(&[200, 0, 0]),
+        "no deadline line or miss marks"
+    );
+    assert!(colours.contains(&[PALETTE[0].0, PALETTE[0].1, PALETTE[0].2]));
+}
+
+#[test]
+fn a_malformed_timing_csv_is_an_error_naming_its_line() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let s = scenario();
+    let dir = write_run(tmp.path(), &s, ControllerKind::Pid);
+    write_timing_csv(&dir, 10);
+    let path = dir.join("timing.csv");
+    let text = fs::read_to_string(&path).expect("reading timing.csv");
+    fs::write(&path, text.replacen(",applied,", ",late,", 2)).expect("writing");
+    let e = report(std::slice::from_ref(&dir), &tmp.path().join("plots"))
+        .expect_err("a spoiled timing.csv must be refused");
+    assert!(e.is_bad_input(), "{e}");
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "{}: line 2: verdict: `late` is not a verdict; expected one of `applied`, \
+             `deadline-miss`, `rejected`, `skipped`",
+            path.display()
+        )
+    );
+}

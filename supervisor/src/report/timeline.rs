@@ -1,0 +1,246 @@
+//! The timing figure: every tick's wake-up lateness and state→cmd latency (`timing.csv`)
+//! against the tick, on a log scale, with the command deadline as a line and the ticks the
+//! plant did not apply a command at marked along the bottom.
+//!
+//! A run is read into buckets of consecutive ticks (their minimum and maximum, and whether a
+//! failsafe fell in them), so a run of any length draws from bounded memory and a single late
+//! tick still shows.
+
+use std::io;
+use std::path::Path;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use super::draw::{centred_note, draw_lines, log_axis, stacked, text_style, tick_label, Line};
+use super::draw::{Entry, TIME_BUCKETS};
+use super::inputs::{line_error, open_optional, Run};
+use super::ReportError;
+use crate::record::{TimingReader, Verdict};
+use crate::run::Mode;
+
+/// The deadline line and the marks of deadline misses and rejected commands.
+const FAILSAFE: RGBColor = RGBColor(200, 0, 0);
+/// The marks of skipped ticks.
+const SKIPPED: RGBColor = RGBColor(0, 0, 0);
+
+/// The legend entries the figure adds to its runs'.
+pub(super) fn legend() -> [Entry; 3] {
+    let entry = |label: &str, color, dashed| Entry {
+        label: label.into(),
+        color,
+        dashed,
+    };
+    [
+        entry("command deadline (realtime)", FAILSAFE, true),
+        entry("deadline miss / rejected command", FAILSAFE, false),
+        entry("skipped tick", SKIPPED, false),
+    ]
+}
+
+/// A value at a tick.
+type At = (u64, f64);
+
+/// One latency over a run: per bucket of ticks, its smallest and largest value with their
+/// ticks.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Envelope {
+    /// `(bucket, (tick, min), (tick, max))`, buckets ascending.
+    buckets: Vec<(u64, At, At)>,
+}
+
+impl Envelope {
+    fn add(&mut self, bucket: u64, tick: u64, v: f64) {
+        match self.buckets.last_mut() {
+            Some((b, lo, hi)) if *b == bucket => {
+                if v < lo.1 {
+                    *lo = (tick, v);
+                }
+                if v > hi.1 {
+                    *hi = (tick, v);
+                }
+            }
+            _ => self.buckets.push((bucket, (tick, v), (tick, v))),
+        }
+    }
+
+    /// The points to draw, in tick order.
+    fn points(&self) -> Vec<(f64, f64)> {
+        let mut out = Vec::with_capacity(2 * self.buckets.len());
+        for (_, lo, hi) in &self.buckets {
+            let (a, b) = if lo.0 <= hi.0 { (lo, hi) } else { (hi, lo) };
+            out.push((a.0 as f64, a.1));
+            if a.0 != b.0 {
+                out.push((b.0 as f64, b.1));
+            }
+        }
+        out
+    }
+
+    fn values(&self) -> impl Iterator<Item = f64> + '_ {
+        self.buckets.iter().flat_map(|(_, lo, hi)| [lo.1, hi.1])
+    }
+}
+
+/// What the figure shows of one run's `timing.csv`.
+#[derive(Debug, Clone, Default)]
+pub(super) struct TickSeries {
+    /// Wake-up lateness, µs.
+    wake: Envelope,
+    /// state→cmd, µs.
+    latency: Envelope,
+    /// The first tick of every bucket holding a deadline miss or a rejected command.
+    failsafe: Vec<u64>,
+    /// The first tick of every bucket holding a skipped tick.
+    skipped: Vec<u64>,
+    /// One past the last tick.
+    end: u64,
+}
+
+/// Notes `tick` in `marks` unless its bucket is noted already.
+fn mark(marks: &mut Vec<u64>, size: u64, tick: u64) {
+    if marks.last().is_none_or(|m| m / size != tick / size) {
+        marks.push(tick);
+    }
+}
+
+/// Reads `path` (`timing.csv`) of a run of about `rows` ticks; `None` if it does not exist
+/// (a run written before it was recorded, or not a multi-process run).
+pub(super) fn read_ticks(path: &Path, rows: u64) -> Result<Option<TickSeries>, ReportError> {
+    let Some(file) = open_optional(path)? else {
+        return Ok(None);
+    };
+    let size = rows.div_ceil(TIME_BUCKETS as u64).max(1);
+    let mut s = TickSeries::default();
+    for row in TimingReader::new(io::BufReader::with_capacity(1 << 16, file)) {
+        let t = row.map_err(|e| line_error(path, e))?;
+        let (k, bucket) = (t.tick, t.tick / size);
+        if let Some(v) = t.wake_lateness_ns {
+            s.wake.add(bucket, k, v as f64 / 1e3);
+        }
+        if let Some(v) = t.state_to_cmd_ns {
+            s.latency.add(bucket, k, v as f64 / 1e3);
+        }
+        match t.verdict {
+            Verdict::DeadlineMiss | Verdict::Rejected => mark(&mut s.failsafe, size, k),
+            Verdict::Skipped => mark(&mut s.skipped, size, k),
+            Verdict::Applied => {}
+        }
+        s.end = k + 1;
+    }
+    Ok(Some(s))
+}
+
+/// The two panels: wake-up lateness, then state→cmd, of every run with `timing.csv`.
+pub(super) fn draw_timeline<'a, DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    runs: &[&'a Run],
+    bitmap: bool,
+) -> DrawResult<(), DB> {
+    let titles = [
+        "Wake-up lateness per tick (after t₀ + k·T)",
+        "Loop latency per tick (state_k → cmd_k)",
+    ];
+    let series: Vec<(&Run, &'a TickSeries)> = runs
+        .iter()
+        .filter_map(|r| Some((*r, r.ticks.as_ref()?)))
+        .collect();
+    let end = series.iter().map(|(_, s)| s.end).max().unwrap_or(1).max(1) as f64;
+    // The deadline applies to paced runs only: lockstep waits for every command.
+    let deadlines: Vec<f64> = series
+        .iter()
+        .filter_map(|(r, _)| {
+            let t = r.timing.as_ref().filter(|t| t.mode == Mode::Realtime)?;
+            t.command_deadline_us
+        })
+        .collect();
+    stacked(area, (2, 1), |m, panel, bottom| {
+        let envelope = |s: &'a TickSeries| if m == 0 { &s.wake } else { &s.latency };
+        let (lo, hi) = series
+            .iter()
+            .flat_map(|(_, s)| envelope(s).values())
+            .filter(|v| *v > 0.0 && v.is_finite())
+            .fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            });
+        if !lo.is_finite() {
+            panel.draw(&Text::new(
+                titles[m],
+                (panel.dim_in_pixel().0 as i32 / 2, 12),
+                text_style(16).pos(Pos::new(HPos::Center, VPos::Top)),
+            ))?;
+            return centred_note(panel, "no samples (lockstep runs are not paced)");
+        }
+        let hi = deadlines.iter().copied().fold(hi, f64::max);
+        let (floor, top) = (lo / 2.0, hi * 2.0);
+        let mut chart = ChartBuilder::on(panel)
+            .margin(8)
+            .margin_right(20)
+            .caption(titles[m], text_style(16))
+            .x_label_area_size(if bottom { 42 } else { 26 })
+            .y_label_area_size(70)
+            .build_cartesian_2d(0.0..end, log_axis(floor, top))?;
+        let mut mesh = chart.configure_mesh();
+        mesh.light_line_style(RGBColor(235, 235, 235))
+            .bold_line_style(RGBColor(205, 205, 205))
+            .label_style(text_style(13))
+            .axis_desc_style(text_style(14))
+            .y_desc("latency [µs] (log scale)")
+            .x_label_formatter(&tick_label)
+            .y_label_formatter(&tick_label);
+        if bottom {
+            mesh.x_desc("tick");
+        }
+        mesh.draw()?;
+        let mut lines: Vec<Line> = series
+            .iter()
+            .map(|(r, s)| Line {
+                // A 0 µs value sits on the axis' floor.
+                points: envelope(s)
+                    .points()
+                    .into_iter()
+                    .map(|(x, y)| (x, y.max(floor)))
+                    .collect(),
+                color: r.color,
+                dashed: false,
+            })
+            .collect();
+        lines.extend(deadlines.iter().map(|d| Line {
+            points: vec![(0.0, *d), (end, *d)],
+            color: FAILSAFE,
+            dashed: true,
+        }));
+        draw_lines(&mut chart, &lines, bitmap)?;
+        // Marks rise from the floor a fifth of a decade.
+        let mark_top = floor * 10f64.powf(0.2);
+        for (_, s) in &series {
+            for (ticks, color) in [(&s.failsafe, FAILSAFE), (&s.skipped, SKIPPED)] {
+                chart.draw_series(ticks.iter().map(|k| {
+                    let x = *k as f64;
+                    PathElement::new(vec![(x, floor), (x, mark_top)], color.stroke_width(2))
+                }))?;
+            }
+        }
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_envelope_keeps_each_buckets_extremes_in_tick_order() {
+        let mut e = Envelope::default();
+        for (k, v) in [(0, 5.0), (1, 1.0), (2, 9.0), (3, 4.0), (4, 4.0)] {
+            e.add(k / 3, k, v);
+        }
+        assert_eq!(e.points(), vec![(1.0, 1.0), (2.0, 9.0), (3.0, 4.0)]);
+        let mut marks = Vec::new();
+        for k in [0, 2, 3, 7, 8] {
+            mark(&mut marks, 3, k);
+        }
+        assert_eq!(marks, vec![0, 3, 7]);
+    }
+}
