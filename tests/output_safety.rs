@@ -111,6 +111,9 @@ fn force_replaces_a_runs_files_and_nothing_else() {
     fs::write(out.join("timing.json"), "{\"stale\": true}\n").expect("stale timing.json");
     fs::write(out.join("log.csv"), "stale").expect("stale log.csv");
     fs::write(out.join("plots/path.svg"), "<svg/>").expect("stale plot");
+    fs::write(out.join("timing.csv"), "stale").expect("stale timing.csv");
+    fs::create_dir_all(out.join("histograms")).expect("out/histograms");
+    fs::write(out.join("histograms/state_to_cmd.hdr"), "stale").expect("stale .hdr");
     let o = simulate_into(&out, &["--duration", "1", "--force"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let mut names: Vec<String> = fs::read_dir(&out)
@@ -131,6 +134,18 @@ fn force_replaces_a_runs_files_and_nothing_else() {
     );
     assert_exit(&o, 2, &want);
     assert!(out.join("log.csv").is_file() && out.join("notes.txt").is_file());
+
+    // A histograms folder holding anything but .hdr files is not a run's either.
+    fs::remove_file(out.join("notes.txt")).expect("removing notes.txt");
+    fs::create_dir_all(out.join("histograms")).expect("out/histograms");
+    fs::write(out.join("histograms/notes.txt"), "mine").expect("a foreign file");
+    let o = simulate_into(&out, &["--duration", "1", "--force"]);
+    let want = format!(
+        "error: --out: {}: holds `histograms`, which is not a file of a run; refusing to empty it\n",
+        out.display()
+    );
+    assert_exit(&o, 2, &want);
+    assert!(out.join("histograms/notes.txt").is_file());
 }
 
 #[test]

@@ -11,7 +11,8 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use support::{
-    alive, asv_run, child_pid, kill, read_log, run_files, timing, wait_for_loop, KillOnDrop,
+    alive, asv_run, child_pid, kill, read_log, run_files, run_to_end, timing, wait_for_loop,
+    KillOnDrop,
 };
 
 fn out_arg(dir: &Path) -> &str {
@@ -22,20 +23,6 @@ fn assert_same_file(a: &Path, b: &Path) {
     let x = std::fs::read(a).unwrap_or_else(|e| panic!("{}: {e}", a.display()));
     let y = std::fs::read(b).unwrap_or_else(|e| panic!("{}: {e}", b.display()));
     assert!(x == y, "{} and {} differ", a.display(), b.display());
-}
-
-/// Runs `asv run` to its end; returns the output folder.
-fn run_to_end(args: &[&str]) -> tempfile::TempDir {
-    let out = tempfile::tempdir().expect("temp dir");
-    let mut all = args.to_vec();
-    all.extend(["--out", out_arg(out.path())]);
-    let o = asv_run(&all).output().expect("asv run starts");
-    assert!(
-        o.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    out
 }
 
 /// Largest per-tick command change `max_i |τ_k − τ_{k−1}|` over `rows[from..to]`.

@@ -47,6 +47,20 @@ pub fn asv_run(args: &[&str]) -> Command {
     c
 }
 
+/// Runs `asv run ARGS --out <temp>` to its end, which must succeed; returns the folder.
+pub fn run_to_end(args: &[&str]) -> tempfile::TempDir {
+    let out = tempfile::tempdir().expect("temp dir");
+    let mut all = args.to_vec();
+    all.extend(["--out", out.path().to_str().expect("utf-8 temp path")]);
+    let o = asv_run(&all).output().expect("asv run starts");
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    out
+}
+
 /// Waits until `asv status` lists the run `prefix` (see the testkit's `wait_until_listed`).
 pub fn wait_until_listed(prefix: &str, within: std::time::Duration) {
     asv_testkit::process::wait_until_listed(|| asv(&["status"]), prefix, within)

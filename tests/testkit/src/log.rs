@@ -50,3 +50,11 @@ pub fn read_log(path: &Path) -> Log {
         .collect();
     Log { header, rows }
 }
+
+/// Reads `timing.csv` through its own reader; panics naming the file and line of any fault.
+pub fn read_timing(path: &Path) -> Vec<asv::record::TickTiming> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    asv::record::TimingReader::new(text.as_bytes())
+        .map(|r| r.unwrap_or_else(|e| panic!("{}: {e}", path.display())))
+        .collect()
+}
