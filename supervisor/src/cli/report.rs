@@ -9,7 +9,7 @@ use super::draw_plots;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Run folders (each with log.csv, metrics.json, optionally timing.json).
+    /// Run folders (each with log.csv, metrics.json, optionally timing.json and timing.csv).
     #[arg(required = true)]
     dirs: Vec<PathBuf>,
     /// Output folder (default: DIR/plots for one folder, runs/report-<n> for several).

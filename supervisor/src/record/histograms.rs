@@ -125,4 +125,37 @@ mod tests {
         let e = from_hdr(b"not a histogram").expect_err("refused");
         assert!(e.starts_with("not an HdrHistogram V2 histogram"), "{e}");
     }
+
+    /// The snippet of docs/file-formats.md ("Merging runs"), as written there.
+    fn merged(runs: &[&str]) -> Result<Histogram<u64>, Box<dyn std::error::Error>> {
+        let mut total = Histogram::<u64>::new(3)?;
+        for dir in runs {
+            let bytes = std::fs::read(format!("{dir}/histograms/state_to_cmd.hdr"))?;
+            let h: Histogram<u64> = Deserializer::new().deserialize(&mut bytes.as_slice())?;
+            total.add(&h)?;
+        }
+        Ok(total)
+    }
+
+    #[test]
+    fn the_documented_merge_adds_the_runs_files() {
+        let tmp = tempfile::tempdir().expect("temp dir");
+        let mut dirs = Vec::new();
+        for (i, values) in [[10_000u64, 20_000], [30_000, 9_000_000]]
+            .iter()
+            .enumerate()
+        {
+            let mut h = Histogram::<u64>::new(3).expect("valid");
+            values.iter().for_each(|v| h.record(*v).expect("in range"));
+            let dir = tmp.path().join(format!("run{i}"));
+            std::fs::create_dir_all(dir.join(HISTOGRAMS_DIR)).expect("folder");
+            std::fs::write(dir.join("histograms/state_to_cmd.hdr"), to_hdr(&h)).expect("write");
+            dirs.push(dir.to_str().expect("utf-8").to_string());
+        }
+        let names: Vec<&str> = dirs.iter().map(String::as_str).collect();
+        let total = merged(&names).expect("both files merge");
+        assert_eq!(total.len(), 4);
+        assert!(total.equivalent(total.max(), 9_000_000));
+        assert!(merged(&["/nonexistent"]).is_err());
+    }
 }
