@@ -78,6 +78,15 @@ impl Envelope {
         out
     }
 
+    /// Halves the resolution: buckets `2i` and `2i + 1` become bucket `i`.
+    fn coarsen(&mut self) {
+        let old = std::mem::take(&mut self.buckets);
+        for (b, lo, hi) in old {
+            self.add(b / 2, lo.0, lo.1);
+            self.add(b / 2, hi.0, hi.1);
+        }
+    }
+
     fn values(&self) -> impl Iterator<Item = f64> + '_ {
         self.buckets.iter().flat_map(|(_, lo, hi)| [lo.1, hi.1])
     }
@@ -96,6 +105,8 @@ pub(super) struct TickSeries {
     skipped: Vec<u64>,
     /// One past the last tick.
     end: u64,
+    /// Ticks per bucket.
+    size: u64,
 }
 
 /// Notes `tick` in `marks` unless its bucket is noted already.
@@ -105,17 +116,36 @@ fn mark(marks: &mut Vec<u64>, size: u64, tick: u64) {
     }
 }
 
+impl TickSeries {
+    /// Doubles the bucket size once a file holds more ticks than its log said (a folder
+    /// whose files do not belong together), so memory stays bounded whatever the file.
+    fn coarsen(&mut self) {
+        self.size *= 2;
+        self.wake.coarsen();
+        self.latency.coarsen();
+        for marks in [&mut self.failsafe, &mut self.skipped] {
+            let old = std::mem::take(marks);
+            old.into_iter().for_each(|k| mark(marks, self.size, k));
+        }
+    }
+}
+
 /// Reads `path` (`timing.csv`) of a run of about `rows` ticks; `None` if it does not exist
 /// (a run written before it was recorded, or not a multi-process run).
 pub(super) fn read_ticks(path: &Path, rows: u64) -> Result<Option<TickSeries>, ReportError> {
     let Some(file) = open_optional(path)? else {
         return Ok(None);
     };
-    let size = rows.div_ceil(TIME_BUCKETS as u64).max(1);
-    let mut s = TickSeries::default();
+    let mut s = TickSeries {
+        size: rows.div_ceil(TIME_BUCKETS as u64).max(1),
+        ..TickSeries::default()
+    };
     for row in TimingReader::new(io::BufReader::with_capacity(1 << 16, file)) {
         let t = row.map_err(|e| line_error(path, e))?;
-        let (k, bucket) = (t.tick, t.tick / size);
+        while t.tick / s.size >= 2 * TIME_BUCKETS as u64 {
+            s.coarsen();
+        }
+        let (k, bucket, size) = (t.tick, t.tick / s.size, s.size);
         if let Some(v) = t.wake_lateness_ns {
             s.wake.add(bucket, k, v as f64 / 1e3);
         }
@@ -242,5 +272,41 @@ mod tests {
             mark(&mut marks, 3, k);
         }
         assert_eq!(marks, vec![0, 3, 7]);
+    }
+
+    #[test]
+    fn a_file_longer_than_its_log_is_read_into_bounded_buckets() {
+        use crate::record::{TickTiming, TimingWriter};
+        let tmp = tempfile::tempdir().expect("temp dir");
+        let path = tmp.path().join("timing.csv");
+        let mut w = TimingWriter::new(Vec::new()).expect("a Vec accepts");
+        let n = 100 * TIME_BUCKETS as u64;
+        for k in 0..n {
+            w.row(&TickTiming {
+                tick: k,
+                wake_lateness_ns: Some(k),
+                state_to_controller_ns: None,
+                compute_ns: None,
+                command_to_plant_ns: None,
+                state_to_cmd_ns: None,
+                verdict: if k % 2 == 0 {
+                    Verdict::Skipped
+                } else {
+                    Verdict::Rejected
+                },
+                epoch: 1,
+            })
+            .expect("a Vec accepts");
+        }
+        std::fs::write(&path, w.finish().expect("flushes")).expect("writing");
+        // The log said 10 rows: buckets of one tick, until the file proves longer.
+        let s = read_ticks(&path, 10).expect("reads").expect("exists");
+        let limit = 2 * TIME_BUCKETS;
+        assert!(s.wake.buckets.len() <= limit, "{}", s.wake.buckets.len());
+        assert!(s.failsafe.len() <= limit && s.skipped.len() <= limit);
+        assert_eq!(s.end, n);
+        let points = s.wake.points();
+        assert_eq!(points.first(), Some(&(0.0, 0.0)));
+        assert_eq!(points.last(), Some(&((n - 1) as f64, (n - 1) as f64 / 1e3)));
     }
 }
