@@ -189,5 +189,5 @@ fn a_realtime_runs_timing_has_every_ticks_wake_lateness() {
     let out = run(&["--duration", "2"]);
     let rows = check_run_folder(out.path(), 200);
     assert!(rows.iter().all(|r| r.wake_lateness_ns.is_some()));
-    assert!(timing(out.path())["command_deadline_us"] == 8000.0);
+    assert_eq!(timing(out.path())["command_deadline_us"], 8000.0);
 }

@@ -162,14 +162,14 @@ pub struct Timing {
     pub memory_kib: Memory,
     /// Wall-clock time from tick 0 to the last recorded tick, s.
     pub wall_time_s: f64,
-    /// How long after `t_k` the plant waits for `cmd_k` (`command_deadline · dt`), µs;
-    /// absent from files written before it was recorded.
-    #[serde(default)]
-    pub command_deadline_us: Option<f64>,
     /// Ticks per second of wall-clock time.
     pub ticks_per_second: f64,
     /// SCHED_FIFO priority asked for.
     pub rt_priority: Option<i32>,
+    /// How long after `t_k` the plant waits for `cmd_k` (`command_deadline · dt`), µs;
+    /// absent from files written before it was recorded.
+    #[serde(default)]
+    pub command_deadline_us: Option<f64>,
     /// Steal time and involuntary context switches over the run (absent from files written
     /// before they were recorded: read as zeros).
     #[serde(default)]
