@@ -55,9 +55,10 @@ pub fn process_binaries(asv: &Path, extra: &[&str]) -> &'static Path {
             .current_dir(repo())
             .args(["build", "--quiet", "--profile", &profile])
             // This crate with the features the `asv` tests use: the build then resolves the
-            // same features as theirs and builds only the binaries themselves (see
-            // Cargo.toml's feature pins).
-            .args(["-p", "asv-testkit", "--features", "asv-testkit/log"])
+            // same features as theirs and builds only the binaries themselves (see its
+            // Cargo.toml's `test-build`).
+            .args(["-p", "asv-testkit", "--features"])
+            .arg("asv-testkit/log,asv-testkit/test-build")
             .args(["-p", "asv-plant-node", "-p", "asv-reference-node"])
             .args(["-p", "asv-controller-node", "--features"])
             .arg("asv-controller-node/fault-injection")
