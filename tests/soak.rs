@@ -79,7 +79,14 @@ fn a_short_soak_with_swaps_and_kills_loses_nothing_and_leaves_nothing() {
     let registry = private_dir();
     let out = tmp.path().join("soak");
     let child = Command::new(repo_file("scripts/soak"))
-        .args(["--duration", "20", "--swap-every", "3", "--kill-every", "7"])
+        .args([
+            "--duration",
+            "30",
+            "--swap-every",
+            "3",
+            "--kill-every",
+            "10",
+        ])
         .args(["--sample-every", "1", "--out"])
         .arg(&out)
         .arg("--asv")
