@@ -86,6 +86,67 @@ fn lockstep_logs_equal_the_in_process_simulation() {
     }
 }
 
+/// A successful lockstep run of `config/circular.toml` under PID for `seconds`: its folder
+/// and `timing.json`.
+fn lockstep_circular(seconds: &str) -> (tempfile::TempDir, serde_json::Value) {
+    let out = tempfile::tempdir().expect("temp dir");
+    let o = run_command(
+        "config/circular.toml",
+        "pid",
+        out.path(),
+        &["--lockstep", "--duration", seconds],
+    )
+    .output()
+    .expect("asv run starts");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let t = timing(out.path());
+    (out, t)
+}
+
+/// 100,000 ticks in lockstep (the recorder drains every few ms while the loop runs far
+/// faster): every row is written and not one sample is lost.
+#[test]
+fn a_long_lockstep_run_loses_no_sample() {
+    let (out, t) = lockstep_circular("1000");
+    assert_eq!(t["ticks"], 100_000);
+    assert_eq!(t["lost_samples"], 0);
+    assert_eq!(t["deadline_misses"], 0);
+    assert_eq!(t["loop_latency_us"]["samples"], 100_000);
+    let log = std::fs::read_to_string(out.path().join("log.csv")).expect("log.csv");
+    assert_eq!(
+        log.lines().count(),
+        1 + 100_000,
+        "header and one row per tick"
+    );
+}
+
+/// `timing.json` says where the time to tick 0 went: four phases, none negative, adding up
+/// to the total (no threshold on any of them: the host decides those).
+#[test]
+fn the_startup_breakdown_is_recorded_and_consistent() {
+    let (_out, t) = lockstep_circular("1");
+    let u = &t["startup_ms"];
+    let phase = |name: &str| {
+        let v = u[name]
+            .as_f64()
+            .unwrap_or_else(|| panic!("startup_ms.{name}: {u}"));
+        assert!(v >= 0.0, "startup_ms.{name} = {v}");
+        v
+    };
+    let sum: f64 = ["spawn", "node_creation", "connection", "handshake"]
+        .iter()
+        .map(|p| phase(p))
+        .sum();
+    let total = phase("total");
+    assert!(total > 0.0, "{u}");
+    assert!(
+        (sum - total).abs() <= 1e-6 * total,
+        "phases {sum} ms, total {total} ms"
+    );
+    // Every process reported its milestones: creating a node and opening ports take time.
+    assert!(phase("spawn") > 0.0, "{u}");
+}
+
 #[test]
 fn concurrent_lockstep_runs_do_not_see_each_other() {
     let scenarios = [

@@ -342,6 +342,16 @@ pub struct ReadySample {
     /// reference): the supervisor knows an external controller's name before its first
     /// command.
     pub name: ControllerName,
+    /// Explicit padding so the struct has no uninitialised bytes; always 0.
+    pub _pad: u32,
+    /// CLOCK_MONOTONIC ns when the process began joining the run (creating its iceoryx2
+    /// node): what came before is its start-up (exec, arguments, scenario file).
+    pub t_join_ns: u64,
+    /// CLOCK_MONOTONIC ns when its iceoryx2 node existed.
+    pub t_node_ns: u64,
+    /// CLOCK_MONOTONIC ns when all its ports were open (services opened or created and
+    /// connected): from here it only says "ready" and waits for START.
+    pub t_ports_ns: u64,
 }
 
 impl ReadySample {
@@ -420,8 +430,10 @@ mod tests {
         );
         assert_eq!(
             (size_of::<ReadySample>(), align_of::<ReadySample>()),
-            (44, 4)
+            (72, 8)
         );
+        assert_eq!(offset_of!(ReadySample, t_join_ns), 48);
+        assert_eq!(offset_of!(ReadySample, t_ports_ns), 64);
         assert_eq!(size_of::<SwapRequest>(), 24 + 2 * SWAP_TEXT_LEN);
         assert_eq!(size_of::<SwapReply>(), 152);
     }

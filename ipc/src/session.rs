@@ -67,6 +67,9 @@ pub struct Session {
     config: Config,
     prefix: String,
     node_name: String,
+    /// CLOCK_MONOTONIC ns when [`Session::open`] began and when its node existed, for the
+    /// run's start-up breakdown.
+    joined_ns: (u64, u64),
 }
 
 impl std::fmt::Debug for Session {
@@ -114,6 +117,7 @@ impl Session {
     /// From here on SIGINT/SIGTERM no longer terminate the process; poll
     /// [`Session::termination_requested`].
     pub fn open(prefix: &str, node_name: &str) -> Result<Session> {
+        let t_join = crate::monotonic_ns();
         log_bridge::install();
         let config = run_config(prefix)?;
         let prefix = normalize_prefix(prefix)?;
@@ -135,13 +139,21 @@ impl Session {
             })?;
         signals::install();
         tighten_after_node_creation(&prefix, &iceoryx2_root())?;
+        let t_node = crate::monotonic_ns();
         tracing::debug!(%prefix, node = node_name, "iceoryx2 session opened");
         Ok(Session {
             node,
             config,
             prefix,
             node_name: node_name.to_owned(),
+            joined_ns: (t_join, t_node),
         })
+    }
+
+    /// CLOCK_MONOTONIC ns when [`Session::open`] began, and when the node existed (what a
+    /// loop process reports in its `ReadySample`).
+    pub fn joined_ns(&self) -> (u64, u64) {
+        self.joined_ns
     }
 
     /// The normalised run prefix (ends with `_`), for logs and cleanup.

@@ -87,9 +87,42 @@ pub fn sleep_until_ns(deadline_ns: u64) -> Result<()> {
     }
 }
 
+/// The first middle of a tick, `t0 + period/2 + n·period`, at or after `not_before` (all
+/// CLOCK_MONOTONIC ns): when a process that only watches the loop (the recorder, the
+/// reference generator) wakes in realtime, so that it never competes for a core with the
+/// plant and the controller, which both run at `t_k`. Before `t0`: the middle of tick 0.
+pub fn next_mid_tick_ns(t0: u64, period: u64, not_before: u64) -> u64 {
+    let first = t0.saturating_add(period / 2);
+    if not_before <= first || period == 0 {
+        return first.max(not_before);
+    }
+    let n = (not_before - first).div_ceil(period);
+    first.saturating_add(n.saturating_mul(period))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mid_tick_wake_ups_are_locked_to_the_tick_phase() {
+        let (t0, p) = (1_000, 100);
+        assert_eq!(
+            next_mid_tick_ns(t0, p, 0),
+            1_050,
+            "before t0: the middle of tick 0"
+        );
+        assert_eq!(next_mid_tick_ns(t0, p, 1_050), 1_050, "exactly at a middle");
+        assert_eq!(next_mid_tick_ns(t0, p, 1_051), 1_150);
+        assert_eq!(next_mid_tick_ns(t0, p, 1_149), 1_150);
+        assert_eq!(next_mid_tick_ns(t0, p, 5_432), 5_450);
+        assert_eq!(
+            next_mid_tick_ns(t0, 0, 7),
+            1_000,
+            "no period: not before t0"
+        );
+        assert_eq!(next_mid_tick_ns(u64::MAX - 10, p, u64::MAX), u64::MAX);
+    }
 
     #[test]
     fn monotonic_matches_instant_and_sleep_is_absolute() {

@@ -140,6 +140,10 @@ fn every_sample_type_round_trips() {
             epoch: 3,
             pid: std::process::id(),
             name: asv_ipc::samples::ControllerName::new("pid").expect("a valid name"),
+            _pad: 0,
+            t_join_ns: 1,
+            t_node_ns: 2,
+            t_ports_ns: 3,
         },
     );
 }

@@ -18,7 +18,7 @@ pub struct Handshake {
 
 impl Handshake {
     /// Opens the ports; `process`, `epoch` and (for a controller) its law's `name` say who
-    /// we are.
+    /// we are. Open it last: its ready samples report now as when all ports were open.
     pub fn open(session: &Session, process: u32, epoch: u32, name: ControllerName) -> Result<Self> {
         let ready = session.sender::<ReadySample>()?;
         let control = session.receiver_on::<ControlSample>(
@@ -28,6 +28,7 @@ impl Handshake {
                 history: asv_ipc::spec::CONTROL.history_size,
             },
         )?;
+        let (t_join_ns, t_node_ns) = session.joined_ns();
         Ok(Self {
             ready,
             control,
@@ -36,6 +37,10 @@ impl Handshake {
                 epoch,
                 pid: std::process::id(),
                 name,
+                _pad: 0,
+                t_join_ns,
+                t_node_ns,
+                t_ports_ns: asv_ipc::monotonic_ns(),
             },
         })
     }

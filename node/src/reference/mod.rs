@@ -59,6 +59,7 @@ fn run(args: &Args) -> Result<()> {
         ticks: scenario.ticks(),
         lookahead: REFERENCE_LOOKAHEAD,
         poll_ns: 1_000 * args.poll_us.unwrap_or(default_poll),
+        period_ns: (!args.node.lockstep).then(|| (scenario.dt * 1e9).round() as u64),
     };
     let clock = MonotonicClock;
     let reference = scenario.reference();

@@ -17,6 +17,9 @@ pub struct ReferenceLoopOptions {
     pub lookahead: u64,
     /// How often to look at the plant's progress, ns.
     pub poll_ns: u64,
+    /// Realtime: the tick period, ns; each look is then moved to the middle of a tick, when
+    /// plant and controller are idle. `None` (lockstep): every `poll_ns`.
+    pub period_ns: Option<u64>,
 }
 
 /// The reference generator's loop.
@@ -51,9 +54,14 @@ impl<'a, P: ReferencePorts, K: Clock> ReferenceLoop<'a, P, K> {
         &self.ports
     }
 
+    /// Its ports, once it is done (tests keep what it published).
+    pub fn into_ports(self) -> P {
+        self.ports
+    }
+
     /// Waits for the start and publishes until the plant's final state (or a stop).
     pub fn run(&mut self) -> Result<()> {
-        self.ports.wait_for_start()?;
+        let t0 = self.ports.wait_for_start()?;
         let mut next = 0u64; // next tick to publish
         let mut seen = 0u64; // latest tick the plant has published a state for
         let mut done = false;
@@ -86,8 +94,11 @@ impl<'a, P: ReferencePorts, K: Clock> ReferenceLoop<'a, P, K> {
             if self.ports.stop_requested()? {
                 return Ok(());
             }
-            self.clock
-                .sleep_until_ns(self.clock.now_ns() + self.opts.poll_ns);
+            let next = self.clock.now_ns() + self.opts.poll_ns;
+            self.clock.sleep_until_ns(match self.opts.period_ns {
+                Some(period) => asv_ipc::next_mid_tick_ns(t0, period, next),
+                None => next,
+            });
             self.ports.drain_progress(&mut |s| {
                 seen = seen.max(s.k);
                 done |= s.is_final();

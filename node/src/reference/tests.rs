@@ -54,13 +54,16 @@ impl ReferencePorts for FakePorts {
     }
 }
 
-/// Every tick's reference is published once, in order, with the library's values, never more
-/// than the look-ahead beyond the plant, in batches (one wake-up per look, not per tick).
-#[test]
-fn every_reference_is_published_once_in_order_within_the_lookahead() {
+fn lemniscate() -> crate::scenario::Scenario {
     let text = include_str!("../../../config/lemniscate.toml");
-    let scenario = crate::scenario::Scenario::parse(std::path::Path::new("l.toml"), text)
-        .expect("the shipped scenario is valid");
+    crate::scenario::Scenario::parse(std::path::Path::new("l.toml"), text)
+        .expect("the shipped scenario is valid")
+}
+
+/// Runs the loop over 3,000 ticks against a plant 100 ticks further at every look; the fake
+/// ports afterwards and the time on the manual clock.
+fn run_fake(poll_ns: u64, period_ns: Option<u64>) -> (FakePorts, u64) {
+    let scenario = lemniscate();
     let reference = scenario.reference();
     let ticks = 3_000;
     let ports = FakePorts {
@@ -75,19 +78,29 @@ fn every_reference_is_published_once_in_order_within_the_lookahead() {
     let opts = ReferenceLoopOptions {
         ticks,
         lookahead: 512,
-        poll_ns: 1_000_000,
+        poll_ns,
+        period_ns,
     };
     let time_of = |k| scenario.time_of(k);
     let mut l = ReferenceLoop::new(&reference, &time_of, ports, &clock, opts);
     l.run().expect("runs to the final state");
-    let p = l.ports();
+    (l.into_ports(), clock.now_ns())
+}
+
+/// Every tick's reference is published once, in order, with the library's values, never more
+/// than the look-ahead beyond the plant, in batches (one wake-up per look, not per tick).
+#[test]
+fn every_reference_is_published_once_in_order_within_the_lookahead() {
+    let (p, now) = run_fake(1_000_000, None);
     let ks: Vec<u64> = p.published.iter().map(|r| r.k).collect();
-    assert_eq!(ks, (0..ticks).collect::<Vec<_>>());
+    assert_eq!(ks, (0..3_000).collect::<Vec<_>>());
     assert!(
         p.ahead.iter().all(|a| *a <= 512),
         "max ahead {:?}",
         p.ahead.iter().max()
     );
+    let scenario = lemniscate();
+    let reference = scenario.reference();
     for r in [&p.published[0], &p.published[1234], &p.published[2999]] {
         let want = reference.at(scenario.time_of(r.k));
         assert_eq!(
@@ -97,9 +110,15 @@ fn every_reference_is_published_once_in_order_within_the_lookahead() {
     }
     // 30 looks at a plant 100 ticks further each time, plus the first batch.
     assert_eq!(p.notified, 31);
-    assert_eq!(
-        clock.now_ns(),
-        30 * 1_000_000,
-        "slept one poll period per look"
-    );
+    assert_eq!(now, 30 * 1_000_000, "slept one poll period per look");
+}
+
+/// Realtime: every look is moved to the middle of a tick (t0 + 5 ms + n·10 ms), after at
+/// least the poll period, so the generator never wakes at t_k with plant and controller.
+#[test]
+fn realtime_looks_happen_in_the_middle_of_a_tick() {
+    let (p, now) = run_fake(50_000_000, Some(10_000_000));
+    assert_eq!(p.published.len(), 3_000);
+    // 30 looks: the first at 55 ms (the first middle after 50 ms), then every 50 ms.
+    assert_eq!(now, 5_000_000 + 30 * 50_000_000);
 }

@@ -54,6 +54,7 @@ pub(super) fn timing(wake: LatencyStats, lat: LatencyStats) -> Timing {
         ticks_per_second: 99.997_54,
         rt_priority: Some(80),
         host: Default::default(),
+        startup_ms: Default::default(),
     }
 }
 

@@ -33,16 +33,18 @@ use swap_server::{Pending, SWAP_REQUEST_BUFFER};
 use tally::RecordContext;
 pub use timing::{
     timing_table, Breakdown, ContextSwitches, HostNoise, LatencyStats, Memory, Mode, PerProcess,
-    RestartRecord, SwapRecord, Timing,
+    RestartRecord, StartupMs, SwapRecord, Timing,
 };
 
-/// How far ahead of the START sample tick 0 is set, so that every process has read START
-/// before tick 0 is due (they all wait on the control service already).
+/// How far ahead of the START sample tick 0 is set in realtime, so that every process has
+/// read START before tick 0 is due (they all wait on the control service already). Lockstep
+/// needs none: nothing is due at a time there, each process starts when it reads START.
 const START_LEAD: Duration = Duration::from_millis(20);
 /// How often the supervisor drains the recorder in lockstep: the loop runs at >100k ticks/s,
 /// and the 4096-sample buffers must never overflow between two drains.
 const LOCKSTEP_POLL: Duration = Duration::from_millis(2);
-/// How often it drains in realtime: once a 10 ms tick, so a fault is seen within a tick.
+/// How often it drains in realtime: once a 10 ms tick, so a fault is seen within a tick,
+/// in the middle of the tick (see [`asv_ipc::next_mid_tick_ns`]).
 const REALTIME_POLL: Duration = Duration::from_millis(10);
 /// How long samples still in flight get to arrive after a failure, before it is declared.
 const IN_FLIGHT_GRACE: Duration = Duration::from_millis(20);
@@ -103,11 +105,12 @@ pub fn run_into(
     opts: &RunOptions,
     sink: &mut dyn FnMut(&TickRecord) -> Result<()>,
 ) -> Result<RunReport> {
+    let t_run = monotonic_ns();
     let prefix = asv_ipc::unique_prefix("asv");
     let mut guard = RunGuard::new(&prefix);
     let report = {
         let session = Session::open(&prefix, "supervisor").context("joining the run")?;
-        let mut sup = Supervisor::new(opts, &prefix, &session, &mut guard)?;
+        let mut sup = Supervisor::new(opts, &prefix, &session, &mut guard, t_run)?;
         sup.supervise(sink)
     };
     drop(guard);
@@ -137,6 +140,10 @@ struct Supervisor<'a> {
     t0: Option<u64>,
     /// The machine's CPU times at tick 0, for the steal over the run.
     cpu_at_t0: Option<crate::host::CpuTimes>,
+    /// When `asv run` began the run (CLOCK_MONOTONIC ns), and where the time until tick 0
+    /// went.
+    t_run: u64,
+    startup: StartupMs,
 }
 
 impl<'a> Supervisor<'a> {
@@ -145,6 +152,7 @@ impl<'a> Supervisor<'a> {
         prefix: &'a str,
         session: &'a Session,
         guard: &'a mut RunGuard,
+        t_run: u64,
     ) -> Result<Self> {
         let rt = &opts.scenario.realtime;
         Ok(Self {
@@ -165,14 +173,19 @@ impl<'a> Supervisor<'a> {
             tx_swap: session.sender::<SwapReply>()?,
             t0: None,
             cpu_at_t0: None,
+            t_run,
+            startup: StartupMs::default(),
         })
     }
 
     fn supervise(&mut self, sink: &mut dyn FnMut(&TickRecord) -> Result<()>) -> Result<RunReport> {
         let opts = self.opts;
         let s = &opts.scenario;
+        self.spawn_all()?;
+        // While the children start: the recorder's inputs are among the services the run
+        // creates, and they are connected before START (nothing is published before it).
         let inputs = Inputs::open(self.session)?;
-        self.launch_all()?;
+        self.await_ready()?;
         let t0 = self.start()?;
         let mut progress = Progress::new(opts.progress, s.ticks());
         // Rows before epoch 1's first command carry its name (it said it when ready).
@@ -221,7 +234,15 @@ impl<'a> Supervisor<'a> {
                 }
             }
             self.report_status(&mut progress, &mut health, rec.applied_done());
-            std::thread::sleep(poll);
+            match schedule {
+                // Realtime: wake mid-tick, never at t_k, when plant and controller both run.
+                Some((t0, period)) => {
+                    let now = monotonic_ns();
+                    let wake = asv_ipc::next_mid_tick_ns(t0, period, now + 1);
+                    std::thread::sleep(Duration::from_nanos(wake - now));
+                }
+                None => std::thread::sleep(poll),
+            }
         };
         let t_end = monotonic_ns();
         progress.finish();
@@ -230,9 +251,20 @@ impl<'a> Supervisor<'a> {
 
     /// Tick 0, a moment from now: the START sample every process waits for.
     fn start(&mut self) -> Result<u64> {
-        let t0 = monotonic_ns() + START_LEAD.as_nanos() as u64;
+        let lead = if self.opts.lockstep {
+            0
+        } else {
+            START_LEAD.as_nanos() as u64
+        };
+        let t0 = monotonic_ns() + lead;
         self.tx_control.send(ControlSample::start(t0))?;
         self.t0 = Some(t0);
+        let joined: Vec<_> = self
+            .ready
+            .iter()
+            .map(|r| (r.t_join_ns, r.t_node_ns, r.t_ports_ns))
+            .collect();
+        self.startup = StartupMs::from_milestones(self.t_run, &joined, t0);
         self.cpu_at_t0 = crate::host::CpuTimes::now();
         self.alive.start_at(t0);
         let (prefix, ticks) = (self.prefix, self.opts.scenario.ticks());
@@ -316,6 +348,7 @@ impl<'a> Supervisor<'a> {
                 },
                 involuntary_context_switches: self.guard.involuntary_switches(),
             },
+            startup: self.startup,
         };
         let timing = timing::assemble(rec.tally(), &summary);
         Ok(RunReport {

@@ -171,8 +171,8 @@ impl Supervisor<'_> {
     }
 
     /// Starts epoch 1, one standby per scheduled swap (the plant knows the switch ticks), the
-    /// plant and the reference, and waits until all are ready.
-    pub(super) fn launch_all(&mut self) -> Result<()> {
+    /// plant and the reference; [`Supervisor::await_ready`] waits for them.
+    pub(super) fn spawn_all(&mut self) -> Result<()> {
         let opts = self.opts;
         let fault: Vec<String> = opts
             .fault
@@ -198,7 +198,13 @@ impl Supervisor<'_> {
         self.guard
             .children
             .push(children::spawn(&opts.bin_dir, Role::Plant, 0, &args)?);
-        self.spawn_reference()?;
+        self.spawn_reference()
+    }
+
+    /// Waits until every process [`Supervisor::spawn_all`] started is ready, then lists the
+    /// run for `asv status`.
+    pub(super) fn await_ready(&mut self) -> Result<()> {
+        let opts = self.opts;
         self.wait_ready()?;
         let first = self.name_of(1).unwrap_or_else(|| "?".into());
         self.guard.registry = registry::register(self.prefix, &opts.scenario, &first)

@@ -128,6 +128,49 @@ pub struct HostNoise {
     pub involuntary_context_switches: ContextSwitches,
 }
 
+/// Where the time from `asv run` to tick 0 went (`timing.json`'s `startup_ms`), ms. The
+/// phases are consecutive stretches of the critical path, each ending when the *last* loop
+/// process (plant, reference, controllers of the start) passed a milestone, from the
+/// CLOCK_MONOTONIC times they report in their ready samples; a milestone some process passed
+/// before the previous one ended adds nothing (phases are never negative), and the four add up
+/// to `total`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct StartupMs {
+    /// From the start of the run (before the supervisor joins it and spawns anything) until
+    /// the last loop process began joining the run: the supervisor's own ports, fork and
+    /// exec, and each process reading its arguments and scenario file.
+    pub spawn: f64,
+    /// Until the last one's iceoryx2 node existed.
+    pub node_creation: f64,
+    /// Until the last one had all its ports open (services opened or created, connected).
+    pub connection: f64,
+    /// Until tick 0: the supervisor seeing every ready sample, then the lead it gives START.
+    pub handshake: f64,
+    /// From the start of the run to tick 0's `t0`.
+    pub total: f64,
+}
+
+impl StartupMs {
+    /// The phases from the run's start `t_run`, the times each process began joining, had
+    /// its node and had its ports (`(t_join, t_node, t_ports)`), and tick 0's `t0` (all
+    /// CLOCK_MONOTONIC ns).
+    pub(super) fn from_milestones(t_run: u64, processes: &[(u64, u64, u64)], t0: u64) -> Self {
+        let latest = |f: fn(&(u64, u64, u64)) -> u64| processes.iter().map(f).max().unwrap_or(0);
+        let joined = t_run.max(latest(|p| p.0));
+        let nodes = joined.max(latest(|p| p.1));
+        let ports = nodes.max(latest(|p| p.2));
+        let end = ports.max(t0);
+        let ms = |a: u64, b: u64| (b - a) as f64 / 1e6;
+        Self {
+            spawn: ms(t_run, joined),
+            node_creation: ms(joined, nodes),
+            connection: ms(nodes, ports),
+            handshake: ms(ports, end),
+            total: ms(t_run, end),
+        }
+    }
+}
+
 /// `timing.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Timing {
@@ -170,6 +213,9 @@ pub struct Timing {
     /// before they were recorded: read as zeros).
     #[serde(default)]
     pub host: HostNoise,
+    /// From `asv run` to tick 0, by phase (absent from older files: read as zeros).
+    #[serde(default)]
+    pub startup_ms: StartupMs,
 }
 
 /// What `timing.json` says beyond the recorded ticks: how the run went as a whole.
@@ -186,6 +232,7 @@ pub(super) struct RunSummary<'a> {
     pub(super) memory: Memory,
     pub(super) rt_priority: Option<i32>,
     pub(super) host: HostNoise,
+    pub(super) startup: StartupMs,
 }
 
 /// `timing.json` from the tally of the written ticks and the run's summary.
@@ -222,6 +269,7 @@ pub(super) fn assemble(tally: &Tally, run: &RunSummary<'_>) -> Timing {
         },
         rt_priority: run.rt_priority,
         host: run.host,
+        startup_ms: run.startup,
     }
 }
 
@@ -265,6 +313,11 @@ pub fn timing_table(t: &Timing) -> String {
         "host: steal {:.1} % of CPU time; involuntary context switches: plant {}, controller {}, reference {}, supervisor {}\n",
         h.steal_percent, c.plant, c.controller, c.reference, c.supervisor
     ));
+    let u = &t.startup_ms;
+    s.push_str(&format!(
+        "start-up [ms]: spawn {:.1}, node creation {:.1}, connection {:.1}, handshake {:.1}, total {:.1}\n",
+        u.spawn, u.node_creation, u.connection, u.handshake, u.total
+    ));
     s
 }
 
@@ -307,6 +360,11 @@ mod tests {
                     supervisor: 8,
                 },
             },
+            startup: StartupMs::from_milestones(
+                S,
+                &[(S + 1_000_000, S + 3_000_000, S + 6_000_000)],
+                S + 10_000_000,
+            ),
         }
     }
 
@@ -389,6 +447,49 @@ mod tests {
     }
 
     #[test]
+    fn startup_phases_follow_the_last_process_and_add_up_to_the_total() {
+        let ms = 1_000_000;
+        // The reference began joining last (4 ms), the plant had its node last (9 ms), the
+        // controller its ports last (12 ms); tick 0 at 20 ms.
+        let p = [
+            (S + 2 * ms, S + 9 * ms, S + 10 * ms),
+            (S + 4 * ms, S + 5 * ms, S + 6 * ms),
+            (S + 3 * ms, S + 8 * ms, S + 12 * ms),
+        ];
+        let u = StartupMs::from_milestones(S, &p, S + 20 * ms);
+        assert_eq!(
+            (u.spawn, u.node_creation, u.connection, u.handshake, u.total),
+            (4.0, 5.0, 3.0, 8.0, 20.0)
+        );
+        // A milestone passed before the previous one ended adds nothing.
+        let early = StartupMs::from_milestones(S, &[(S + 5 * ms, S + 2 * ms, S + ms)], S);
+        assert_eq!(
+            (
+                early.spawn,
+                early.node_creation,
+                early.connection,
+                early.handshake
+            ),
+            (5.0, 0.0, 0.0, 0.0)
+        );
+        assert_eq!(early.total, 5.0);
+        // Older files have no start-up: zeros.
+        let t = assemble(
+            &Tally::new(crate::record::ControllerLabel::builtin(
+                ControllerKind::Pid,
+                1,
+            )),
+            &summary(&[]),
+        );
+        let mut json: serde_json::Value = serde_json::to_value(&t).expect("serialises");
+        json.as_object_mut()
+            .expect("an object")
+            .remove("startup_ms");
+        let old: Timing = serde_json::from_value(json).expect("a file without startup_ms reads");
+        assert_eq!(old.startup_ms, StartupMs::default());
+    }
+
+    #[test]
     fn a_run_that_ended_at_tick_zero_has_no_rate() {
         let tally = Tally::new(crate::record::ControllerLabel::builtin(
             ControllerKind::Pid,
@@ -426,12 +527,13 @@ loop (state→cmd)           1000      0.5      0.9      1.0      1.0       1.0
   command→plant               0      0.0      0.0      0.0      0.0       0.0
 peak RSS [KiB]: plant 1, controller 2, reference 3, supervisor 4
 host: steal 12.5 % of CPU time; involuntary context switches: plant 5, controller 6, reference 7, supervisor 8
+start-up [ms]: spawn 1.0, node creation 2.0, connection 3.0, handshake 4.0, total 10.0
 ";
         assert_eq!(timing_table(&t), want);
         // Without wake-up samples (lockstep) there is no wake-up row.
         tally.wake = Histogram::<u64>::new(3).expect("3 significant digits is valid");
         let lockstep = timing_table(&assemble(&tally, &summary(&[])));
         assert!(!lockstep.contains("wake-up lateness"), "{lockstep}");
-        assert_eq!(lockstep.lines().count(), 8);
+        assert_eq!(lockstep.lines().count(), 9);
     }
 }
