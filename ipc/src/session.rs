@@ -7,6 +7,10 @@ use iceoryx2::config::Config;
 use iceoryx2::node::{NodeState, NodeView};
 use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::AttributeVerifier;
+use iceoryx2::service::builder::event::{EventCreateError, EventOpenError, EventOpenOrCreateError};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeCreateError, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
 
 use crate::error::{IpcError, Result};
 use crate::permissions::{
@@ -269,21 +273,23 @@ impl Session {
     {
         let name = Self::service_name(spec.name)?;
         let verifier = Self::version_verifier(spec.name)?;
-        self.node
-            .service_builder(&name)
-            .publish_subscribe::<T>()
-            .enable_safe_overflow(true)
-            .subscriber_max_buffer_size(spec.subscriber_max_buffer_size)
-            .subscriber_max_borrowed_samples(2)
-            .history_size(spec.history_size)
-            .max_publishers(spec.max_publishers)
-            .max_subscribers(spec.max_subscribers)
-            .max_nodes(spec.max_nodes)
-            .open_or_create_with_attributes(&verifier)
-            .map_err(|e| IpcError::ServiceOpen {
-                service: spec.name,
-                reason: format!("{e:?}"),
-            })
+        retry_transient(
+            spec.name,
+            || {
+                self.node
+                    .service_builder(&name)
+                    .publish_subscribe::<T>()
+                    .enable_safe_overflow(true)
+                    .subscriber_max_buffer_size(spec.subscriber_max_buffer_size)
+                    .subscriber_max_borrowed_samples(2)
+                    .history_size(spec.history_size)
+                    .max_publishers(spec.max_publishers)
+                    .max_subscribers(spec.max_subscribers)
+                    .max_nodes(spec.max_nodes)
+                    .open_or_create_with_attributes(&verifier)
+            },
+            pubsub_transient,
+        )
     }
 
     fn open_event(
@@ -294,17 +300,19 @@ impl Session {
         let verifier = Self::version_verifier(spec.event_name)?;
         // One notifier per publisher and one listener per subscriber, plus slack for ports of
         // dead nodes that are not yet cleaned.
-        self.node
-            .service_builder(&name)
-            .event()
-            .max_notifiers(spec.max_publishers * 2)
-            .max_listeners(spec.max_subscribers * 2)
-            .max_nodes(spec.max_nodes)
-            .open_or_create_with_attributes(&verifier)
-            .map_err(|e| IpcError::ServiceOpen {
-                service: spec.event_name,
-                reason: format!("{e:?}"),
-            })
+        retry_transient(
+            spec.event_name,
+            || {
+                self.node
+                    .service_builder(&name)
+                    .event()
+                    .max_notifiers(spec.max_publishers * 2)
+                    .max_listeners(spec.max_subscribers * 2)
+                    .max_nodes(spec.max_nodes)
+                    .open_or_create_with_attributes(&verifier)
+            },
+            event_transient,
+        )
     }
 
     /// True once SIGINT/SIGTERM reached the process (sticky; see [`crate::termination_requested`]).
@@ -339,6 +347,102 @@ impl Session {
         }
         Ok(state.cleanups as usize)
     }
+}
+
+/// How long [`retry_transient`] keeps retrying a service that another process is creating
+/// or removing; creating one takes well under a millisecond on an idle host, so a second
+/// covers a heavily loaded one without hiding a real fault for long.
+pub(crate) const SERVICE_OPEN_PATIENCE: Duration = Duration::from_secs(1);
+
+/// First pause between attempts; doubles up to [`SERVICE_OPEN_MAX_PAUSE`].
+const SERVICE_OPEN_FIRST_PAUSE: Duration = Duration::from_micros(200);
+const SERVICE_OPEN_MAX_PAUSE: Duration = Duration::from_millis(50);
+
+/// Runs `attempt` (an iceoryx2 open-or-create) until it succeeds, fails for a reason that
+/// `transient` does not call passing, or [`SERVICE_OPEN_PATIENCE`] is spent.
+///
+/// Why: open-or-create is not atomic across processes. When two processes of a run open a
+/// new service at once, one creates it while the other finds its files half written
+/// ("does not exist", "being created", "corrupted" while the creator is still at work, or
+/// "system in flux"); a retry a moment later opens the finished service.
+fn retry_transient<R, E: std::fmt::Debug>(
+    service: &'static str,
+    mut attempt: impl FnMut() -> std::result::Result<R, E>,
+    transient: fn(&E) -> bool,
+) -> Result<R> {
+    let started = std::time::Instant::now();
+    let mut pause = SERVICE_OPEN_FIRST_PAUSE;
+    loop {
+        match attempt() {
+            Ok(r) => return Ok(r),
+            Err(e) if transient(&e) && started.elapsed() < SERVICE_OPEN_PATIENCE => {
+                tracing::debug!(service, reason = ?e, "service in flux; retrying");
+                std::thread::sleep(pause);
+                pause = (pause * 2).min(SERVICE_OPEN_MAX_PAUSE);
+            }
+            Err(e) if transient(&e) => {
+                return Err(IpcError::ServiceOpen {
+                    service,
+                    reason: format!(
+                        "still being created or removed by another process after {:.1} s ({e:?})",
+                        SERVICE_OPEN_PATIENCE.as_secs_f64()
+                    ),
+                })
+            }
+            Err(e) => {
+                return Err(IpcError::ServiceOpen {
+                    service,
+                    reason: format!("{e:?}"),
+                })
+            }
+        }
+    }
+}
+
+/// The outcomes of a publish-subscribe open-or-create that a concurrent creator or remover
+/// causes and that a retry resolves.
+fn pubsub_transient(e: &PublishSubscribeOpenOrCreateError) -> bool {
+    use PublishSubscribeCreateError as C;
+    use PublishSubscribeOpenError as O;
+    use PublishSubscribeOpenOrCreateError as E;
+    matches!(
+        e,
+        E::SystemInFlux
+            | E::PublishSubscribeOpenError(
+                O::DoesNotExist
+                    | O::Interrupt
+                    | O::ServiceInCorruptedState
+                    | O::HangsInCreation
+                    | O::IsMarkedForDestruction
+            )
+            | E::PublishSubscribeCreateError(
+                C::AlreadyExists
+                    | C::Interrupt
+                    | C::IsBeingCreatedByAnotherInstance
+                    | C::HangsInCreation
+                    | C::ServiceInCorruptedState
+            )
+    )
+}
+
+/// As [`pubsub_transient`], for event services.
+fn event_transient(e: &EventOpenOrCreateError) -> bool {
+    use EventCreateError as C;
+    use EventOpenError as O;
+    use EventOpenOrCreateError as E;
+    matches!(
+        e,
+        E::SystemInFlux
+            | E::EventOpenError(
+                O::DoesNotExist | O::Interrupt | O::ServiceInCorruptedState | O::HangsInCreation
+            )
+            | E::EventCreateError(
+                C::AlreadyExists
+                    | C::Interrupt
+                    | C::IsBeingCreatedByAnotherInstance
+                    | C::ServiceInCorruptedState
+            )
+    )
 }
 
 /// Lists the nodes of run `prefix` without joining it (the supervisor after its session is

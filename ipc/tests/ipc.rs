@@ -698,3 +698,37 @@ fn concurrent_opens_of_the_same_services_do_not_race() {
     remove_prefix_files(&prefix).expect("remove");
     assert!(prefix_files(&prefix).expect("scan").is_empty());
 }
+
+/// Nodes opening the same services at once, over and over, while the others
+/// drop theirs: each open meets services being created and, when the last port of a
+/// service goes, being removed. Every open must succeed (the transient outcomes are
+/// retried).
+#[test]
+fn concurrent_opens_of_services_in_flux_all_succeed() {
+    const NODES: usize = 3;
+    const ROUNDS: usize = 100;
+    let prefix = unique_prefix("asvtest");
+    let _cleanup = Cleanup(prefix.clone());
+    let threads: Vec<_> = (0..NODES)
+        .map(|i| {
+            let prefix = prefix.clone();
+            std::thread::spawn(move || -> Result<()> {
+                let session = Session::open(&prefix, &format!("n{i}"))?;
+                for _ in 0..ROUNDS {
+                    let tx = session.sender::<CommandSample>()?;
+                    let rx = session.receiver::<CommandSample>()?;
+                    drop((tx, rx));
+                }
+                Ok(())
+            })
+        })
+        .collect();
+    for (i, t) in threads.into_iter().enumerate() {
+        let outcome = t.join().expect("opening thread must not panic");
+        assert!(
+            outcome.is_ok(),
+            "node n{i}: {}",
+            outcome.err().map(|e| e.to_string()).unwrap_or_default()
+        );
+    }
+}
