@@ -9,6 +9,15 @@
 //! on the listener's socket. A wake-up therefore always consumes the pending events, and a
 //! waiting process never spins on stale ones.
 //!
+//! Why no wake-up is lost and why a spinning receiver costs its sender nothing: iceoryx2
+//! keeps each listener's notification state (idle, pending, notified) in shared memory, and
+//! a notify makes its syscall only when that state is not *notified*. A sender publishes
+//! before it notifies; a receiver resets the state (drain) before its second look at the
+//! subscriber. So a sample published before the reset is seen by that look, and one
+//! published after it finds the state *idle* or *pending* and sends the datagram that ends
+//! the `ppoll`. While a receiver spins it never drains, the state stays *notified*, and the
+//! sender's notify is a shared-memory read only.
+//!
 //! iceoryx2's own `Listener::timed_wait` is not used: it sleeps through `SO_RCVTIMEO`, which
 //! the kernel rounds to scheduler ticks (measured here: 5-12 ms for a 50 µs timeout), and a
 //! timeout below 1 µs even means "forever". `ppoll` sleeps on a high-resolution timer.
