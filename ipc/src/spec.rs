@@ -48,6 +48,13 @@ pub const RECORDER_BUFFER: usize = 4096;
 
 const DATA_NODES: usize = 64;
 
+/// Subscribers a loop data service (state, reference, command, applied) may have at once:
+/// four controller instances (the active one, a standby during a swap, a restarted one and a
+/// dead one not yet cleaned up), the plant or the reference, the supervisor's recorder, and
+/// two spare. Every publisher's sample pool is sized `max_subscribers * (RECORDER_BUFFER +
+/// 2)` samples, so 16 made a run create 55 MB of shared memory where 8 makes it half that.
+pub const DATA_SUBSCRIBERS: usize = 8;
+
 /// References kept for late subscribers: the reference generator runs up to 512 ticks
 /// ahead, so a controller that starts mid-run (swap, restart) asks for this much history to
 /// get the references of the ticks still to come.
@@ -61,7 +68,7 @@ pub const STATE: ServiceSpec = ServiceSpec {
     default_buffer_size: 64,
     history_size: 1,
     max_publishers: 2,
-    max_subscribers: 16,
+    max_subscribers: DATA_SUBSCRIBERS,
     max_nodes: DATA_NODES,
 };
 
@@ -75,7 +82,7 @@ pub const REFERENCE: ServiceSpec = ServiceSpec {
     default_buffer_size: 64,
     history_size: REFERENCE_HISTORY,
     max_publishers: 2,
-    max_subscribers: 16,
+    max_subscribers: DATA_SUBSCRIBERS,
     max_nodes: DATA_NODES,
 };
 
@@ -89,7 +96,7 @@ pub const COMMAND: ServiceSpec = ServiceSpec {
     default_buffer_size: 64,
     history_size: 1,
     max_publishers: 8,
-    max_subscribers: 16,
+    max_subscribers: DATA_SUBSCRIBERS,
     max_nodes: DATA_NODES,
 };
 
@@ -101,7 +108,7 @@ pub const APPLIED: ServiceSpec = ServiceSpec {
     default_buffer_size: 64,
     history_size: 1,
     max_publishers: 2,
-    max_subscribers: 16,
+    max_subscribers: DATA_SUBSCRIBERS,
     max_nodes: DATA_NODES,
 };
 
