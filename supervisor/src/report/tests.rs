@@ -56,6 +56,7 @@ pub(super) fn timing(wake: LatencyStats, lat: LatencyStats) -> Timing {
         rt_priority: Some(80),
         host: Default::default(),
         cpu_percent: Default::default(),
+        startup_ms: Default::default(),
     }
 }
 
