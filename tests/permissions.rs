@@ -431,7 +431,7 @@ fn every_file_of_a_run_is_private_and_another_user_runs_beside_it() {
             text(&o.stderr)
         );
         assert!(theirs.path().join("metrics.json").is_file());
-        let their_root = std::fs::symlink_metadata(format!("/tmp/iceoryx2-{OTHER_UID}/"))
+        let their_root = std::fs::symlink_metadata(format!("/dev/shm/ix2-{OTHER_UID}/"))
             .expect("their own iceoryx2 root");
         assert_eq!(their_root.uid(), OTHER_UID);
         assert_eq!(their_root.mode() & 0o7777, 0o700);

@@ -27,7 +27,7 @@
 //! - **Config in code.** `Session::open` starts from `Config::default()` and sets only
 //!   `global.prefix` and the root; no `iceoryx2.toml` on the machine is read (that happens
 //!   only through `Config::global_config()`, which is never used). The root is per user,
-//!   `/tmp/iceoryx2-<uid>/` ([`iceoryx2_root`]), so one user's files never block another's.
+//!   `/dev/shm/ix2-<uid>/` ([`iceoryx2_root`], on tmpfs: iceoryx2 fsyncs its static files), so one user's files never block another's.
 //! - **Permissions.** iceoryx2 would make a run's `global_mgmt` segment 0666 and its
 //!   folders 0750; `Session::open` creates the segment 0600 first and closes the folders, so
 //!   every file of a run is owner-only (see [`owner_only_umask`] and the `permissions`

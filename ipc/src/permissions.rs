@@ -4,7 +4,7 @@
 //! three exceptions this module closes:
 //!
 //! - every user shares the root `/tmp/iceoryx2/`, which the first user to run creates (0750),
-//!   so nobody else can run afterwards: each user gets [`iceoryx2_root`], `/tmp/iceoryx2-<uid>/`
+//!   so nobody else can run afterwards: each user gets [`iceoryx2_root`], `/dev/shm/ix2-<uid>/`
 //!   (0700, refused if it is a symlink or someone else's);
 //! - its folders are 0750: `services/` and `nodes/` are created 0700 before iceoryx2 looks for
 //!   them, and each node's own folder is tightened once the node exists;
@@ -40,11 +40,15 @@ pub fn owner_only_umask() {
     unsafe { libc::umask(0o077) };
 }
 
-/// This user's iceoryx2 root, `/tmp/iceoryx2-<uid>/`. Fixed rather than under `$TMPDIR`:
+/// This user's iceoryx2 root, `/dev/shm/ix2-<uid>/`. Fixed rather than under `$TMPDIR`:
 /// listener sockets live in it and their paths must stay under 108 bytes (see
-/// [`MAX_PREFIX_LEN`](crate::MAX_PREFIX_LEN)).
+/// [`MAX_PREFIX_LEN`](crate::MAX_PREFIX_LEN)). On tmpfs because iceoryx2 fsyncs every
+/// static file it writes (service configs, node details, port and service tags: about 100
+/// per run, two dozen on each process's start-up path); on a disk-backed `/tmp` those took
+/// 3.8 ms each (median, loaded host) and most of the start-up's connection phase, on tmpfs
+/// they are free.
 pub fn iceoryx2_root() -> PathBuf {
-    PathBuf::from(format!("/tmp/iceoryx2-{}/", euid()))
+    PathBuf::from(format!("/dev/shm/ix2-{}/", euid()))
 }
 
 /// Creates `path` (mode 0700) if missing, then checks that it is a real directory (not a

@@ -1,6 +1,6 @@
 //! Run prefixes and the files iceoryx2 leaves behind.
 //!
-//! ## Where iceoryx2 0.10 puts its files (Linux, root `/tmp/iceoryx2-<uid>/`)
+//! ## Where iceoryx2 0.10 puts its files (Linux, root `/dev/shm/ix2-<uid>/`)
 //!
 //! The root is per user ([`iceoryx2_root`](crate::iceoryx2_root); iceoryx2's default is a
 //! shared `/tmp/iceoryx2/`). Every name starts with the run prefix `P` (for example
@@ -30,7 +30,7 @@ use crate::permissions::{prepare_root, SHM_DIR};
 
 /// Longest accepted prefix (including the trailing `_`): listeners are unix sockets at
 /// `<root>/<prefix><39 digits>.event`, socket paths are limited to 107 bytes, and the root
-/// `/tmp/iceoryx2-<uid>/` takes up to 26 of them: 107 - 26 - 39 - 6.
+/// `/dev/shm/ix2-<uid>/` takes up to 24 of them (26 allowed): 107 - 26 - 39 - 6.
 pub const MAX_PREFIX_LEN: usize = 36;
 
 /// Checks a run prefix: 1..=36 characters of `[A-Za-z0-9_-]`, trailing `_` included or not.

@@ -116,7 +116,7 @@ pub fn alive(pid: u32) -> bool {
 }
 
 /// Every file of the run `prefix` under /dev/shm and this user's iceoryx2 root
-/// (`/tmp/iceoryx2-<uid>/`), found independently of `asv_ipc::prefix_files`.
+/// (`/dev/shm/ix2-<uid>/`), found independently of `asv_ipc::prefix_files`.
 pub fn run_files(prefix: &str) -> Vec<String> {
     let mut found = Vec::new();
     let mut stack = vec![
