@@ -188,7 +188,12 @@ impl<T: Payload> Receiver<T> {
             if now >= spin_until_ns || now >= deadline_ns {
                 break;
             }
-            std::hint::spin_loop();
+            // Yield rather than pause: on a 2-core machine the loop's other processes (the
+            // recorder, the reference) are runnable beside two spinners, and a spinner that
+            // yields lends them its core instead of being preempted while it works (lockstep
+            // 10,000 ticks: 25–33k → 41–49k ticks/s; p90 state→cmd 122 → 17 µs). With nobody
+            // else runnable the yield returns at once.
+            std::thread::yield_now();
         }
         loop {
             if let Some(v) = self.try_recv()? {

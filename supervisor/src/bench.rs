@@ -279,6 +279,10 @@ pub const LOCKSTEP_TICKS_GOAL: f64 = 200_000.0;
 pub const COMMAND_TICKS_GOAL: f64 = 150_000.0;
 /// Median time from `asv run` to tick 0, ms.
 pub const STARTUP_GOAL_MS: f64 = 50.0;
+/// Runs whose start-up is measured (the goal is a median of 20).
+const STARTUP_RUNS: usize = 20;
+/// Each of them is this long (10 ticks at 10 ms): start-up, not the loop, is measured.
+const STARTUP_RUN_S: f64 = 0.1;
 
 /// The median of `values` (the mean of the middle two for an even count); NaN for none.
 pub fn median(values: &[f64]) -> f64 {
@@ -658,11 +662,34 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
             |r| r >= 1.0,
         ),
     ]);
-    // Start-up to tick 0 ≤ 50 ms (median of 20 runs): `startup_ratio` judges it once
-    // timing.json records `startup_ms.total`; until then there are no values to judge.
-    notes.push(
-        "start-up to tick 0 (goal ≤ 50 ms, median of 20 runs): not measured by this build".into(),
-    );
+    progress(&format!(
+        "start-up to tick 0, {STARTUP_RUNS} short lockstep runs"
+    ));
+    let short = s
+        .clone()
+        .with_duration(STARTUP_RUN_S)
+        .map_err(|e| anyhow!("{e}"))?;
+    let mut startups = Vec::with_capacity(STARTUP_RUNS);
+    for _ in 0..STARTUP_RUNS {
+        let r = run::run(&run_opts(short.clone(), true, false, None))?;
+        if let Some(f) = &r.failure {
+            return Err(anyhow!("start-up run failed: {f}"));
+        }
+        startups.push(r.timing.startup_ms);
+    }
+    let phase =
+        |f: fn(&crate::run::StartupMs) -> f64| median(&startups.iter().map(f).collect::<Vec<_>>());
+    notes.push(format!(
+        "start-up to tick 0, medians of {STARTUP_RUNS} runs [ms]: spawn {:.1}, node creation {:.1}, connection {:.1}, handshake {:.1}, total {:.1} (timed inside the supervisor, from the start of the run)",
+        phase(|p| p.spawn),
+        phase(|p| p.node_creation),
+        phase(|p| p.connection),
+        phase(|p| p.handshake),
+        phase(|p| p.total),
+    ));
+    ratios.extend(startup_ratio(
+        &startups.iter().map(|p| p.total).collect::<Vec<_>>(),
+    ));
     let policy = match opts.rt_priority {
         Some(p) => format!(
             "SCHED_FIFO {p} (where permitted) for the paced measurements; lockstep and back-to-back runs use SCHED_OTHER"
