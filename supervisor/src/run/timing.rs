@@ -576,6 +576,6 @@ start-up [ms]: spawn 1.0, node creation 2.0, connection 3.0, handshake 4.0, tota
         tally.hist.wake_lateness = Histogram::<u64>::new(3).expect("3 significant digits is valid");
         let lockstep = timing_table(&assemble(&tally, &summary(&[])));
         assert!(!lockstep.contains("wake-up lateness"), "{lockstep}");
-        assert_eq!(lockstep.lines().count(), 9);
+        assert_eq!(lockstep.lines().count(), 10);
     }
 }
