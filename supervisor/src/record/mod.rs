@@ -10,6 +10,7 @@ use asv_ipc::samples::ControllerName;
 
 mod column;
 pub mod histograms;
+mod number;
 mod reader;
 pub mod timing_csv;
 
@@ -157,11 +158,16 @@ impl TickRecord {
 
 /// Writes one row; floats in Rust's shortest round-trip form, so equal values give equal bytes.
 pub fn write_row(out: &mut impl Write, r: &TickRecord) -> io::Result<()> {
-    write!(out, "{}", r.k)?;
+    number::write_u64(out, r.k)?;
     for c in &Column::ALL[Column::T.index()..Column::NUMERIC] {
-        write!(out, ",{}", r.get(*c))?;
+        out.write_all(b",")?;
+        number::write_f64(out, r.get(*c))?;
     }
-    writeln!(out, ",{}", r.controller)
+    out.write_all(b",")?;
+    out.write_all(r.controller.name().as_bytes())?;
+    out.write_all(b"#")?;
+    number::write_u64(out, r.controller.epoch.into())?;
+    out.write_all(b"\n")
 }
 
 /// Writes a whole log.

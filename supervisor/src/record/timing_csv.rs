@@ -8,6 +8,7 @@ use std::io::{self, BufRead, Read, Write};
 use asv_ipc::samples::AppliedSample;
 pub use asv_node::tick::Verdict;
 
+use super::number::write_u64;
 use super::{LogReadError, RowFormat, RowWriter};
 
 /// `timing.csv`'s header.
@@ -85,7 +86,7 @@ impl RowFormat for TimingFormat {
     type Row = TickTiming;
     const HEADER: &'static str = TIMING_HEADER;
     fn write(out: &mut impl Write, t: &TickTiming) -> io::Result<()> {
-        write!(out, "{}", t.tick)?;
+        write_u64(out, t.tick)?;
         for v in [
             t.wake_lateness_ns,
             t.state_to_controller_ns,
@@ -94,7 +95,10 @@ impl RowFormat for TimingFormat {
             t.state_to_cmd_ns,
         ] {
             match v {
-                Some(v) => write!(out, ",{v}")?,
+                Some(v) => {
+                    out.write_all(b",")?;
+                    write_u64(out, v)?;
+                }
                 None => out.write_all(b",")?,
             }
         }

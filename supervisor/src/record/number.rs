@@ -1,0 +1,198 @@
+//! Numbers in our CSV files, written fast and exactly as Rust's `Display` writes them.
+//!
+//! `log.csv` holds 25 floats a tick in Rust's shortest round-trip form (`{}`); formatting them
+//! through `core::fmt` was half of the supervisor's CPU in a lockstep run (grisu plus the
+//! formatter machinery, about 6 µs a row). [`write_f64`] takes the digits from `ryu`, which finds
+//! the same shortest digits closest to the value, and lays them out as `Display` does: no
+//! exponent, no trailing `.0`, `-0` for negative zero, `NaN`/`inf`/`-inf`.
+//!
+//! The two differ only where two shortest candidates are equally close (ryu rounds the tie to
+//! even, `Display` up, e.g. `1658206780088562.25`). That needs a value whose exact decimal
+//! expansion has at most 18 significant digits and a fractional part; such values go to
+//! `Display` itself. The tests hold the writer to `Display` byte for byte, so the bytes of a log
+//! (the determinism contract) do not depend on which writer made them.
+
+use std::io::{self, Write};
+
+/// Writes `v` exactly as `write!(out, "{v}")` would.
+pub fn write_f64(out: &mut impl Write, v: f64) -> io::Result<()> {
+    if !v.is_finite() || may_tie(v) {
+        return write!(out, "{v}");
+    }
+    let mut buf = ryu::Buffer::new();
+    let s = buf.format_finite(v).as_bytes();
+    let Some(e) = s.iter().position(|&b| b == b'e') else {
+        // `12.5`, `0.001`, or an integer as `1234.0`: Display drops the `.0`.
+        return out.write_all(s.strip_suffix(b".0").unwrap_or(s));
+    };
+    // ryu's scientific form (`-1.234e-7`, `5e-324`, `1e16`): lay the digits out in full.
+    let (mantissa, exponent) = (&s[..e], &s[e + 1..]);
+    let (sign, mantissa) = match mantissa.split_first() {
+        Some((b'-', rest)) => (&b"-"[..], rest),
+        _ => (&b""[..], mantissa),
+    };
+    let mut digits = [0u8; 17];
+    let mut n = 0;
+    for &b in mantissa.iter().filter(|b| b.is_ascii_digit()) {
+        digits[n] = b;
+        n += 1;
+    }
+    let digits = &digits[..n];
+    let exponent: i32 = std::str::from_utf8(exponent)
+        .ok()
+        .and_then(|x| x.parse().ok())
+        .expect("ryu writes a decimal exponent after `e`");
+    out.write_all(sign)?;
+    // The value is 0.d₁d₂…dₙ × 10^(exponent + 1).
+    if exponent < 0 {
+        out.write_all(b"0.")?;
+        write_zeros(out, (-exponent - 1) as usize)?;
+        out.write_all(digits)
+    } else {
+        let int_len = exponent as usize + 1;
+        if digits.len() <= int_len {
+            out.write_all(digits)?;
+            write_zeros(out, int_len - digits.len())
+        } else {
+            out.write_all(&digits[..int_len])?;
+            out.write_all(b".")?;
+            out.write_all(&digits[int_len..])
+        }
+    }
+}
+
+/// Whether two shortest decimal candidates can be equally close to `v`: only when `v` is
+/// `M·2^e` (M odd) with `e < 0` and its exact expansion, `M·5^-e` as digits, is shorter than
+/// 19 digits (a tie sits half-way between two candidates of at most 17 digits).
+fn may_tie(v: f64) -> bool {
+    let bits = v.to_bits();
+    let biased = ((bits >> 52) & 0x7ff) as i32;
+    let fraction = bits & ((1 << 52) - 1);
+    let (mut m, mut e) = if biased == 0 {
+        (fraction, -1074)
+    } else {
+        (fraction | (1 << 52), biased - 1075)
+    };
+    if m == 0 {
+        return false;
+    }
+    let zeros = m.trailing_zeros();
+    m >>= zeros;
+    e += zeros as i32;
+    // 5^27 > 10^18: a longer expansion cannot tie.
+    if !(-26..0).contains(&e) {
+        return false;
+    }
+    u128::from(m) * 5u128.pow((-e) as u32) < 1_000_000_000_000_000_000
+}
+
+/// Writes `v` in decimal, as `write!(out, "{v}")` would.
+pub fn write_u64(out: &mut impl Write, v: u64) -> io::Result<()> {
+    out.write_all(itoa::Buffer::new().format(v).as_bytes())
+}
+
+fn write_zeros(out: &mut impl Write, mut n: usize) -> io::Result<()> {
+    const ZEROS: [u8; 64] = [b'0'; 64];
+    while n > 0 {
+        let chunk = n.min(ZEROS.len());
+        out.write_all(&ZEROS[..chunk])?;
+        n -= chunk;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ours(v: f64) -> String {
+        let mut buf = Vec::new();
+        write_f64(&mut buf, v).expect("writing to a Vec cannot fail");
+        String::from_utf8(buf).expect("ASCII")
+    }
+
+    fn same_as_display(v: f64) {
+        assert_eq!(ours(v), format!("{v}"), "bits {:#018x}", v.to_bits());
+    }
+
+    #[test]
+    fn edge_values_are_written_as_display_writes_them() {
+        for v in [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            0.1,
+            0.3,
+            0.1 + 0.2,
+            1e-5,
+            1e-6,
+            1.5e-7,
+            -1.234e-7,
+            1e15,
+            1e16,
+            1e17,
+            -1e17,
+            1.2345e21,
+            123456789012345680.0,
+            f64::MAX,
+            f64::MIN,
+            f64::MIN_POSITIVE,
+            f64::EPSILON,
+            5e-324,
+            -5e-324,
+            2.2250738585072009e-308,
+            9007199254740993.0,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ] {
+            same_as_display(v);
+        }
+    }
+
+    #[test]
+    fn every_magnitude_is_written_as_display_writes_it() {
+        // Random bit patterns cover every exponent; a fixed-seed xorshift keeps it repeatable.
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        for _ in 0..200_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            same_as_display(f64::from_bits(x));
+            // And values of the sizes a log holds: short decimals and their neighbours.
+            let v = (x >> 40) as f64 / 1000.0 - 8000.0;
+            same_as_display(v);
+            same_as_display(f64::from_bits(v.to_bits().wrapping_add(1)));
+        }
+        // Dyadic values with few fractional bits: where ties live.
+        for _ in 0..100_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let v = (x >> (11 + x % 40)) as f64 / f64::from(1u32 << (x % 8));
+            same_as_display(v);
+            same_as_display(-v);
+        }
+        for v in [1658206780088562.25, 562949953421312.25, 0.375, 12.25] {
+            assert!(may_tie(v), "{v}");
+            same_as_display(v);
+        }
+        for v in [0.1, 1.0, 1e300, 46.3455, 5e-324] {
+            assert!(!may_tie(v), "{v}");
+        }
+        for e in -330..=310 {
+            same_as_display(10f64.powi(e));
+            same_as_display(-3.7 * 10f64.powi(e));
+        }
+    }
+
+    #[test]
+    fn integers_are_written_as_display_writes_them() {
+        for v in [0, 1, 9, 10, 99, 1_000_000, u64::MAX / 3, u64::MAX] {
+            let mut buf = Vec::new();
+            write_u64(&mut buf, v).expect("writing to a Vec cannot fail");
+            assert_eq!(buf, v.to_string().into_bytes());
+        }
+    }
+}
