@@ -141,7 +141,7 @@ mod tests {
             f64::EPSILON,
             5e-324,
             -5e-324,
-            2.2250738585072009e-308,
+            f64::from_bits(0x000f_ffff_ffff_ffff), // the largest subnormal
             9007199254740993.0,
             f64::NAN,
             f64::INFINITY,
@@ -174,7 +174,9 @@ mod tests {
             same_as_display(v);
             same_as_display(-v);
         }
-        for v in [1658206780088562.25, 562949953421312.25, 0.375, 12.25] {
+        // 1658206780088562.25 (between …562.2 and …562.3) and 2^49 + 0.25.
+        let ties = [f64::from_bits(0x4317_9085_685d_83c9), 2f64.powi(49) + 0.25];
+        for v in ties.into_iter().chain([0.375, 12.25]) {
             assert!(may_tie(v), "{v}");
             same_as_display(v);
         }
