@@ -699,27 +699,60 @@ fn concurrent_opens_of_the_same_services_do_not_race() {
     assert!(prefix_files(&prefix).expect("scan").is_empty());
 }
 
-/// Nodes opening the same services at once, over and over, while the others
-/// drop theirs: each open meets services being created and, when the last port of a
-/// service goes, being removed. Every open must succeed (the transient outcomes are
-/// retried).
+/// Nodes opening the same services at once, as a run's processes do at start-up: every open
+/// meets services being created by the others, then ports come and go over and over while
+/// the services stay. Every open must succeed (the transient outcomes are retried).
+///
+/// Services are never removed while another node opens them, as in a run, where the
+/// supervisor holds every service for the run's life: iceoryx2 0.10 can panic in a port's
+/// drop when one node opens a service that another is removing (upstream, the class of
+/// eclipse-iceoryx/iceoryx2#1293; seen once here as "The ContainerHandle used as handle was
+/// not created by this Container instance" when this test still removed them).
 #[test]
 fn concurrent_opens_of_services_in_flux_all_succeed() {
     const NODES: usize = 3;
     const ROUNDS: usize = 100;
     let prefix = unique_prefix("asvtest");
     let _cleanup = Cleanup(prefix.clone());
+    use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
+    /// Counts a thread in and waits for all of them (a thread that failed before never
+    /// comes: the others go on after 30 s and the failure is reported).
+    fn rendezvous(count: &AtomicUsize) {
+        count.fetch_add(1, SeqCst);
+        let give_up = Instant::now() + Duration::from_secs(30);
+        while count.load(SeqCst) < NODES && Instant::now() < give_up {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    let (holding, done) = (
+        std::sync::Arc::new(AtomicUsize::new(0)),
+        std::sync::Arc::new(AtomicUsize::new(0)),
+    );
     let threads: Vec<_> = (0..NODES)
         .map(|i| {
             let prefix = prefix.clone();
+            let (holding, done) = (holding.clone(), done.clone());
             std::thread::spawn(move || -> Result<()> {
                 let session = Session::open(&prefix, &format!("n{i}"))?;
-                for _ in 0..ROUNDS {
-                    let tx = session.sender::<CommandSample>()?;
-                    let rx = session.receiver::<CommandSample>()?;
-                    drop((tx, rx));
-                }
-                Ok(())
+                let held = (
+                    session.sender::<CommandSample>(),
+                    session.receiver::<CommandSample>(),
+                );
+                rendezvous(&holding);
+                let held = (held.0?, held.1?);
+                let churn = || -> Result<()> {
+                    for _ in 0..ROUNDS {
+                        let tx = session.sender::<CommandSample>()?;
+                        let rx = session.receiver::<CommandSample>()?;
+                        drop((tx, rx));
+                    }
+                    Ok(())
+                };
+                let outcome = churn();
+                // The last drops remove the services; nobody opens them any more.
+                rendezvous(&done);
+                drop(held);
+                outcome
             })
         })
         .collect();
