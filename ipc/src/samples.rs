@@ -196,6 +196,17 @@ impl AppliedSample {
     pub const STATUS_FAILSAFE_REJECTED: u32 = 2;
 }
 
+/// Supervisor -> plant, lockstep only: how far the recorder has drained. The plant stays
+/// within [`RECORDER_LEAD`](crate::spec::RECORDER_LEAD) ticks of it, so a recorder starved of
+/// CPU slows the loop down instead of losing samples to its full buffers.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("asv::RecorderProgress")]
+pub struct RecorderProgress {
+    /// Every tick below this has had its applied command received and drained.
+    pub applied_done: u64,
+}
+
 /// Supervisor -> processes: run control. Build it with the constructors, which document
 /// which field carries what.
 #[repr(C)]
@@ -429,6 +440,13 @@ mod tests {
             (24, 8)
         );
         assert_eq!(
+            (
+                size_of::<RecorderProgress>(),
+                align_of::<RecorderProgress>()
+            ),
+            (8, 8)
+        );
+        assert_eq!(
             (size_of::<ReadySample>(), align_of::<ReadySample>()),
             (72, 8)
         );
@@ -466,6 +484,10 @@ mod tests {
             assert_eq!(
                 <ReadySample as ZeroCopySend>::type_name(),
                 "asv::ReadySample"
+            );
+            assert_eq!(
+                <RecorderProgress as ZeroCopySend>::type_name(),
+                "asv::RecorderProgress"
             );
         }
     }

@@ -14,8 +14,8 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 use crate::samples::{
-    AppliedSample, CommandSample, ControlSample, ReadySample, ReferenceSample, StateSample,
-    SwapReply, SwapRequest,
+    AppliedSample, CommandSample, ControlSample, ReadySample, RecorderProgress, ReferenceSample,
+    StateSample, SwapReply, SwapRequest,
 };
 
 /// QoS of one publish-subscribe service and its paired event service.
@@ -45,6 +45,12 @@ pub struct ServiceSpec {
 /// Buffer size for a consumer that must not lose a tick while it drains in batches
 /// (the supervisor's recorder): 40 s of 10 ms ticks.
 pub const RECORDER_BUFFER: usize = 4096;
+
+/// Lockstep: ticks the plant may run ahead of what the recorder has drained (it looks every
+/// few ticks, so a few more). A quarter of the buffer: the reference runs up to
+/// [`REFERENCE_HISTORY`]/2 ticks ahead of the plant and a swap doubles the commands of a
+/// tick, and neither may fill a recorder buffer before the next drain.
+pub const RECORDER_LEAD: u64 = (RECORDER_BUFFER / 4) as u64;
 
 const DATA_NODES: usize = 64;
 
@@ -162,8 +168,21 @@ pub const SWAP_REPLY: ServiceSpec = ServiceSpec {
     max_nodes: DATA_NODES,
 };
 
+/// `RecorderProgress`, supervisor -> plant (lockstep back-pressure). Safe overflow keeps the
+/// newest, which is all the plant needs.
+pub const RECORDER: ServiceSpec = ServiceSpec {
+    name: "asv/recorder",
+    event_name: "asv/recorder/event",
+    subscriber_max_buffer_size: 4,
+    default_buffer_size: 4,
+    history_size: 1,
+    max_publishers: 2,
+    max_subscribers: 4,
+    max_nodes: DATA_NODES,
+};
+
 /// Every service of a run, e.g. for diagnostics.
-pub const ALL: [ServiceSpec; 8] = [
+pub const ALL: [ServiceSpec; 9] = [
     STATE,
     REFERENCE,
     COMMAND,
@@ -172,6 +191,7 @@ pub const ALL: [ServiceSpec; 8] = [
     READY,
     SWAP_REQUEST,
     SWAP_REPLY,
+    RECORDER,
 ];
 
 /// A payload that can travel through a service: `#[repr(C)]`, `Copy`, `ZeroCopySend`.
@@ -210,4 +230,7 @@ impl Topic for SwapReply {
 }
 impl Topic for ReadySample {
     const SPEC: ServiceSpec = READY;
+}
+impl Topic for RecorderProgress {
+    const SPEC: ServiceSpec = RECORDER;
 }

@@ -4,7 +4,9 @@
 use std::time::Duration;
 
 use anyhow::Result;
-use asv_ipc::samples::{AppliedSample, CommandSample, ControlSample, ReadySample, StateSample};
+use asv_ipc::samples::{
+    AppliedSample, CommandSample, ControlSample, ReadySample, RecorderProgress, StateSample,
+};
 use asv_ipc::{Receiver, Sender, Session};
 
 use crate::handshake::Handshake;
@@ -28,6 +30,10 @@ pub trait PlantPorts {
     fn recv_command(&mut self, spin_until_ns: u64, until_ns: u64) -> Result<Option<CommandSample>>;
     /// Says "alive" while waiting for a command in lockstep.
     fn heartbeat(&mut self) -> Result<()>;
+    /// Lockstep: the newest drain mark the recorder has sent (`applied_done`), if any came.
+    fn recorder_progress(&mut self) -> Result<Option<u64>>;
+    /// Lockstep: waits until `until_ns` for the recorder's next drain mark.
+    fn wait_recorder(&mut self, until_ns: u64) -> Result<Option<u64>>;
     /// Hands run-control samples other than STOP to `other`; whether STOP came.
     fn control(&mut self, other: &mut dyn FnMut(&ControlSample)) -> Result<bool>;
     /// Whether SIGINT or SIGTERM arrived.
@@ -39,6 +45,7 @@ pub struct IpcPlantPorts {
     states: Sender<StateSample>,
     applied: Sender<AppliedSample>,
     commands: Receiver<CommandSample>,
+    recorder: Receiver<RecorderProgress>,
     handshake: Handshake,
     // Last: the session outlives its ports.
     _session: Session,
@@ -52,6 +59,7 @@ impl IpcPlantPorts {
             states: session.sender::<StateSample>()?,
             applied: session.sender::<AppliedSample>()?,
             commands: session.receiver::<CommandSample>()?,
+            recorder: session.receiver::<RecorderProgress>()?,
             handshake: Handshake::open(&session, ReadySample::PLANT, 0, Default::default())?,
             _session: session,
         })
@@ -81,6 +89,17 @@ impl PlantPorts for IpcPlantPorts {
     }
     fn heartbeat(&mut self) -> Result<()> {
         self.handshake.heartbeat()
+    }
+    fn recorder_progress(&mut self) -> Result<Option<u64>> {
+        let mut newest = None;
+        self.recorder
+            .drain(&mut |p| newest = newest.max(Some(p.applied_done)))?;
+        Ok(newest)
+    }
+    fn wait_recorder(&mut self, until_ns: u64) -> Result<Option<u64>> {
+        let first = self.recorder.recv_until_ns(until_ns)?;
+        let newest = self.recorder_progress()?;
+        Ok(first.map(|p| p.applied_done).max(newest))
     }
     fn control(&mut self, other: &mut dyn FnMut(&ControlSample)) -> Result<bool> {
         self.handshake.stop_requested(other)

@@ -6,6 +6,7 @@ use asv_ipc::samples::{AppliedSample, CommandSample, ControlSample, ControllerNa
 use asv_plant::Plant;
 
 use super::*;
+use crate::plant::tick_loop::RECORDER_LEAD;
 use crate::scenario::Failsafe;
 use crate::tick::{Clock, ManualClock};
 
@@ -24,6 +25,13 @@ struct FakePorts<'c> {
     states: Vec<StateSample>,
     applied: Vec<AppliedSample>,
     heartbeats: u32,
+    /// A recorder that drains only when waited for, after this many silent slices; `None`:
+    /// one that keeps up with every tick.
+    slow_recorder: Option<u32>,
+    silent: u32,
+    /// Ticks published beyond the recorder's last mark, at each wait for it.
+    lead_at_wait: Vec<u64>,
+    recorded: u64,
 }
 
 impl<'c> FakePorts<'c> {
@@ -39,6 +47,10 @@ impl<'c> FakePorts<'c> {
             states: Vec::new(),
             applied: Vec::new(),
             heartbeats: 0,
+            slow_recorder: None,
+            silent: 0,
+            lead_at_wait: Vec::new(),
+            recorded: 0,
         }
     }
 }
@@ -70,6 +82,27 @@ impl PlantPorts for FakePorts<'_> {
                 Ok(None)
             }
         }
+    }
+    fn recorder_progress(&mut self) -> Result<Option<u64>> {
+        Ok(match self.slow_recorder {
+            None => Some(self.applied.len() as u64),
+            Some(_) => None,
+        })
+    }
+    fn wait_recorder(&mut self, until_ns: u64) -> Result<Option<u64>> {
+        let silent_slices = self.slow_recorder.unwrap_or(0);
+        if self.silent == 0 {
+            self.lead_at_wait
+                .push(self.states.len() as u64 - self.recorded);
+        }
+        if self.silent < silent_slices {
+            self.silent += 1;
+            self.clock.sleep_until_ns(until_ns);
+            return Ok(None);
+        }
+        self.silent = 0;
+        self.recorded = self.applied.len() as u64;
+        Ok(Some(self.recorded))
     }
     fn heartbeat(&mut self) -> Result<()> {
         self.heartbeats += 1;
@@ -145,6 +178,29 @@ fn lockstep_applies_every_command_and_integrates_like_the_library() {
     let last = p.states.last().expect("the final state");
     assert!(last.is_final());
     assert_eq!((last.k, last.eta), (50, reference.state().eta.into()));
+    assert_eq!(
+        l.recorder_waits(),
+        0,
+        "a recorder that keeps up is never waited for"
+    );
+}
+
+/// Lockstep: a recorder that falls behind holds the plant back (back-pressure) instead of
+/// losing samples; the plant stays within [`RECORDER_LEAD`] ticks of it, heartbeats while it
+/// waits, and still runs every tick.
+#[test]
+fn lockstep_waits_for_a_recorder_that_falls_behind() {
+    let clock = ManualClock::at(T0);
+    let mut ports = FakePorts::new(&clock, |s| Some(command(s.k, 1, [0.5; 3])));
+    ports.slow_recorder = Some(2);
+    let ticks = 4 * RECORDER_LEAD + 100;
+    let mut l = PlantLoop::new(plant(), gate(), ports, &clock, options(ticks, true));
+    l.run().expect("runs");
+    let p = l.ports();
+    assert_eq!(p.applied.len() as u64, ticks);
+    assert_eq!(l.recorder_waits(), 4);
+    assert_eq!(p.lead_at_wait, vec![RECORDER_LEAD; 4]);
+    assert_eq!(p.heartbeats, 4 * 2, "two silent slices per wait");
 }
 
 /// Realtime: a command that does not come by the deadline is a deadline miss and the last

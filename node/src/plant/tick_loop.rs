@@ -19,6 +19,8 @@ pub const LOCKSTEP_SPIN_NS: u64 = 50_000;
 /// Lockstep: while waiting for a command, look at run control and send a heartbeat this
 /// often, ns.
 pub const LOCKSTEP_SLICE_NS: u64 = 20_000_000;
+/// Lockstep: the plant stays within this many ticks of what the recorder has drained.
+pub const RECORDER_LEAD: u64 = asv_ipc::RECORDER_LEAD;
 
 /// How the loop runs (from the arguments and the scenario).
 #[derive(Debug, Clone, Copy)]
@@ -47,6 +49,10 @@ pub struct PlantLoop<'a, P: PlantPorts, K: Clock> {
     ports: P,
     clock: &'a K,
     opts: PlantLoopOptions,
+    /// Lockstep: the recorder's newest drain mark (every tick below it is recorded).
+    recorded: u64,
+    /// Lockstep: how often the loop waited for the recorder.
+    recorder_waits: u64,
 }
 
 impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
@@ -64,7 +70,14 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
             ports,
             clock,
             opts,
+            recorded: 0,
+            recorder_waits: 0,
         }
+    }
+
+    /// Lockstep: how often the loop waited for the recorder to catch up.
+    pub fn recorder_waits(&self) -> u64 {
+        self.recorder_waits
     }
 
     /// Its ports (tests look at what it published).
@@ -96,6 +109,9 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
             };
             if !lockstep || k % LOCKSTEP_CONTROL_CHECK_TICKS == 0 {
                 self.check_control(k)?;
+            }
+            if lockstep && k % LOCKSTEP_CONTROL_CHECK_TICKS == 0 {
+                self.keep_behind_recorder(k)?;
             }
             // Behind the schedule (the plant was stopped, or starved of CPU) past this tick's
             // command deadline: skip the tick under the failsafe instead of replaying it late
@@ -182,6 +198,7 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
             misses = self.gate.deadline_misses(),
             rejected = self.gate.rejected(),
             skipped = self.gate.skipped(),
+            recorder_waits = self.recorder_waits,
             wake_margin_us = pacer.margin().margin_ns() / 1_000,
             wake_overshoot_p999_us = pacer.margin().quantile_ns() / 1_000,
             "plant done"
@@ -212,6 +229,33 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
             bail!("stopped at tick {k}");
         }
         Ok(self.gate.active_epoch(k) != before)
+    }
+
+    /// Lockstep: waits before tick `k` while it is [`RECORDER_LEAD`] ticks or more ahead of
+    /// the recorder's drain mark. Realtime never waits for the recorder (a slow one loses
+    /// samples and counts them); lockstep has no clock to keep, so it keeps every sample.
+    fn keep_behind_recorder(&mut self, k: u64) -> Result<()> {
+        if k < self.recorded + RECORDER_LEAD {
+            return Ok(());
+        }
+        if let Some(r) = self.ports.recorder_progress()? {
+            self.recorded = self.recorded.max(r);
+        }
+        if k >= self.recorded + RECORDER_LEAD {
+            self.recorder_waits += 1;
+        }
+        while k >= self.recorded + RECORDER_LEAD {
+            let until = self.clock.now_ns() + LOCKSTEP_SLICE_NS;
+            match self.ports.wait_recorder(until)? {
+                Some(r) => self.recorded = self.recorded.max(r),
+                None => {
+                    // Alive, and still obeying STOP while the supervisor is slow.
+                    self.ports.heartbeat()?;
+                    self.check_control(k)?;
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Lockstep: waits for `cmd_k` of the active epoch however long it takes, spinning

@@ -19,7 +19,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use asv_controller::ControllerKind;
-use asv_ipc::samples::{ControlSample, ReadySample, SwapReply, SwapRequest};
+use asv_ipc::samples::{ControlSample, ReadySample, RecorderProgress, SwapReply, SwapRequest};
 use asv_ipc::{monotonic_ns, termination_requested, Session};
 
 use crate::record::{ControllerLabel, TickRecord};
@@ -136,6 +136,8 @@ struct Supervisor<'a> {
     /// When each process last showed it is alive (a command, a tick or a heartbeat).
     alive: Liveness,
     tx_control: asv_ipc::Sender<ControlSample>,
+    /// Lockstep: the recorder's drain mark, for the plant's back-pressure.
+    tx_recorder: asv_ipc::Sender<RecorderProgress>,
     rx_ready: asv_ipc::Receiver<ReadySample>,
     rx_swap: asv_ipc::Poller<SwapRequest>,
     tx_swap: asv_ipc::Sender<SwapReply>,
@@ -171,6 +173,7 @@ impl<'a> Supervisor<'a> {
             ready: Vec::new(),
             alive: Liveness::default(),
             tx_control: session.sender::<ControlSample>()?,
+            tx_recorder: session.sender::<RecorderProgress>()?,
             rx_ready: session.receiver::<ReadySample>()?,
             rx_swap: session.poller::<SwapRequest>(SWAP_REQUEST_BUFFER)?,
             tx_swap: session.sender::<SwapReply>()?,
@@ -204,8 +207,15 @@ impl<'a> Supervisor<'a> {
         } else {
             REALTIME_POLL
         };
+        let mut mark = 0;
         let failure = loop {
             self.receive(&inputs, &mut rec, &mut health)?;
+            if opts.lockstep && rec.applied_done() > mark {
+                // Everything up to here is out of the buffers: the plant may run on.
+                mark = rec.applied_done();
+                self.tx_recorder
+                    .send(RecorderProgress { applied_done: mark })?;
+            }
             health.catch_up(&rec);
             rec.flush(&self.record_context(t0), sink)?;
             if rec.complete() {
