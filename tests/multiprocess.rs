@@ -120,6 +120,57 @@ fn a_long_lockstep_run_loses_no_sample() {
     );
 }
 
+/// A supervisor stopped (SIGSTOP) for 2 s mid-run, as a recorder starved of CPU is: the
+/// lockstep plant waits for its drain mark (back-pressure) instead of overrunning the
+/// 4096-sample buffers, which 2 s of this loop would fill several times over, so the run
+/// still writes every tick and loses nothing.
+#[test]
+fn a_stalled_recorder_holds_the_lockstep_loop_back_instead_of_losing_samples() {
+    const TICKS: usize = 50_000;
+    let out = tempfile::tempdir().expect("temp dir");
+    let mut cmd = run_command(
+        "config/circular.toml",
+        "pid",
+        out.path(),
+        &["--lockstep", "--duration", "500"],
+    );
+    cmd.stdout(Stdio::null()).stderr(Stdio::piped());
+    let (mut guard, _prefix) = support::spawn_loop(&mut cmd);
+    let sup = guard.0.as_ref().expect("the supervisor").id();
+    // Rows reach the file in 64 KiB blocks: the first block means the loop is running.
+    let partial = out.path().join("log.csv.partial");
+    let size = || std::fs::metadata(&partial).map_or(0, |m| m.len());
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while size() < 64 * 1024 {
+        assert!(Instant::now() < deadline, "no rows were written");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    support::kill(sup, libc::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(2));
+    let rows_at_stop = std::fs::read_to_string(&partial)
+        .expect("the partial log")
+        .lines()
+        .count();
+    support::kill(sup, libc::SIGCONT);
+    let child = guard.0.take().expect("the supervisor");
+    let o = child.wait_with_output().expect("asv run ends");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        rows_at_stop < TICKS,
+        "the stop came after the loop ({rows_at_stop} rows)"
+    );
+    let t = timing(out.path());
+    assert_eq!(t["ticks"], TICKS);
+    assert_eq!(t["lost_samples"], 0);
+    assert_eq!(t["complete"], true);
+    let log = std::fs::read_to_string(out.path().join("log.csv")).expect("log.csv");
+    assert_eq!(
+        log.lines().count(),
+        1 + TICKS,
+        "header and one row per tick"
+    );
+}
+
 /// `timing.json` says where the time to tick 0 went: four phases, none negative, adding up
 /// to the total (no threshold on any of them: the host decides those).
 #[test]
