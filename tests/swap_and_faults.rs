@@ -544,6 +544,46 @@ fn lockstep_crash_restart_is_deterministic_and_resumes_from_the_held_command() {
     assert_ne!(log.rows[k + 5].get("tau_x"), log.rows[k].get("tau_x"));
 }
 
+/// A crash before a scheduled swap: the restart (epoch 3) takes over at the crash tick, the
+/// swap still happens at its tick with its own standby (epoch 2), and the run completes the
+/// same way every time. (The standby used to take the restart for its supersession and
+/// exit, and the plant then waited at the swap tick for a controller that was gone.)
+#[test]
+fn a_crash_before_a_scheduled_swap_leaves_the_swap_in_place() {
+    let args = [
+        "config/circular.toml",
+        "--lockstep",
+        "--duration",
+        "10",
+        "--swap-at",
+        "6=fuzzy-pid",
+        "--inject-fault",
+        "crash-at=200",
+    ];
+    let a = run_to_end(&args);
+    let b = run_to_end(&args);
+    assert_same_file(&a.path().join("log.csv"), &b.path().join("log.csv"));
+    let log = read_log(&a.path().join("log.csv"));
+    assert_eq!(log.rows.len(), 1000);
+    for (k, r) in log.rows.iter().enumerate() {
+        let want = match k {
+            0..200 => "pid#1",
+            200..600 => "pid#3",
+            _ => "fuzzy-pid#2",
+        };
+        assert_eq!(r.controller, want, "tick {k}");
+    }
+    let t = timing(a.path());
+    assert_eq!(t["restarts"].as_array().expect("restarts").len(), 1, "{t}");
+    assert_eq!(t["lost_samples"], 0);
+    let s = t["swaps"].as_array().expect("swaps");
+    assert!(
+        s.iter()
+            .any(|s| s["tick"] == 600 && s["to"] == "fuzzy-pid#2"),
+        "{t}"
+    );
+}
+
 /// A plant stopped for half a second (SIGSTOP, then SIGCONT) resynchronises to its schedule:
 /// the ticks it missed are skipped in one block, recorded as such, the supervisor warns, and
 /// the controller, which was never asked for those ticks, is not blamed.

@@ -211,7 +211,14 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
                 );
                 return Ok(Exit::Final);
             }
-            if state.active_epoch > epoch {
+            // Superseded: once active, by any other epoch the plant names; before that, by a
+            // newer one, unless this is a scheduled standby whose tick has not come (a
+            // restart of the active controller before then leaves the swap scheduled).
+            let waiting_for_its_tick =
+                !active && self.opts.activate_at.is_some_and(|t| state.k < t);
+            let superseded = state.active_epoch != epoch
+                && (active || (state.active_epoch > epoch && !waiting_for_its_tick));
+            if superseded {
                 tracing::info!(
                     epoch,
                     tick = state.k,
@@ -234,7 +241,8 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
                 next_k = k + 1;
                 continue;
             }
-            if state.active_epoch < epoch {
+            if state.active_epoch != epoch {
+                // Not ours yet: a standby (it shadows the active controller in realtime).
                 if !self.opts.lockstep {
                     self.shadow(&state)?;
                 }

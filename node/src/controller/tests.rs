@@ -294,6 +294,58 @@ fn a_superseded_instance_exits() {
     assert_eq!(ticks, vec![0, 1, 2, 3, 4]);
 }
 
+/// A scheduled standby (epoch 2, at tick 6) outlives a restart of the active controller
+/// before its tick (epoch 3 from tick 2): it takes over at tick 6 as scheduled, and the
+/// restarted instance, once active, is superseded by it although its epoch is older.
+#[test]
+fn a_scheduled_standby_survives_an_earlier_restart_and_supersedes_it() {
+    let cfg = paper::controller_config();
+    let script = |to: u64| -> Vec<Step> {
+        (0..to)
+            .map(|k| {
+                let (mut state, _) = tick(k);
+                state.active_epoch = match k {
+                    0..2 => 1,
+                    2..6 => 3,
+                    _ => 2,
+                };
+                Step::only(state)
+            })
+            .chain([final_state(to)])
+            .collect()
+    };
+    let clock = ManualClock::at(0);
+    let instance = |kind, opts| {
+        let law = PaperController::new(kind, &cfg);
+        let n = name(&law);
+        Instance::new(law, n, ports(script(9), 9), &clock, opts)
+    };
+    let opts = InstanceOptions {
+        activate_at: Some(6),
+        ..options(2, true)
+    };
+    let mut standby = instance(ControllerKind::FuzzyPid, opts);
+    assert_eq!(standby.run().expect("runs"), Exit::Final);
+    let ticks: Vec<u64> = standby.ports().sent.iter().map(|c| c.k).collect();
+    assert_eq!(ticks, vec![6, 7, 8], "commands from its own tick on");
+
+    let mut restarted = instance(ControllerKind::Pid, options(3, true));
+    assert_eq!(
+        restarted.run().expect("runs"),
+        Exit::Superseded { tick: 6, by: 2 }
+    );
+    let ticks: Vec<u64> = restarted.ports().sent.iter().map(|c| c.k).collect();
+    assert_eq!(ticks, vec![2, 3, 4, 5]);
+
+    // Without a schedule, a newer epoch still supersedes a standby at once.
+    let mut requested = instance(ControllerKind::Pid, options(2, true));
+    assert_eq!(
+        requested.run().expect("runs"),
+        Exit::Superseded { tick: 2, by: 3 }
+    );
+    assert!(requested.ports().sent.is_empty());
+}
+
 /// A restarted instance (epoch 2; epoch 1 died after tick 6) sends exactly the command the
 /// plant holds until the plant has applied one of its own, then runs freely and stops
 /// watching.

@@ -65,7 +65,7 @@ impl Liveness {
 pub(super) struct Health {
     /// Every applied command below this tick has been looked at.
     seen_applied: u64,
-    /// The newest epoch whose command the plant applied.
+    /// The epoch whose command the plant applied last.
     active_epoch: u32,
     misses: u64,
     /// Consecutive rejected commands of the active epoch.
@@ -102,7 +102,8 @@ impl Health {
         }
     }
 
-    /// The newest epoch whose command the plant applied.
+    /// The epoch whose command the plant applied last (epochs need not rise: a scheduled
+    /// swap's standby may take over after a newer restart of the controller before it).
     pub(super) fn active_epoch(&self) -> u32 {
         self.active_epoch
     }
@@ -144,7 +145,7 @@ impl Health {
             AppliedSample::STATUS_APPLIED => {
                 self.rejected_run = 0;
                 self.unanswered_misses = 0;
-                self.active_epoch = self.active_epoch.max(a.epoch);
+                self.active_epoch = a.epoch;
             }
             AppliedSample::STATUS_SKIPPED => {
                 let (first, last, n) = self.skipped.get_or_insert((a.k, a.k, 0));
