@@ -505,3 +505,39 @@ fn every_truncation_of_a_scenario_is_refused_in_words_without_panicking() {
     assert!(refused > text.len() / 10, "{refused}");
     Scenario::parse(path, &text).expect("the whole file loads");
 }
+
+/// A loop process that refuses its input before tick 0 (here the controller, a fault it does
+/// not know) ends the run at once with exit 2 and its own message, instead of being restarted
+/// into the same refusal until the start-up times out; nothing is written.
+#[test]
+fn a_process_refusing_its_input_before_the_start_ends_the_run_with_exit_2() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("run");
+    let o = asv_within(
+        &[
+            "run",
+            "config/circular.toml",
+            "--lockstep",
+            "--inject-fault",
+            "bogus=1",
+            "-q",
+            "--out",
+            utf8(&out),
+        ],
+        Duration::from_secs(60),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("unknown fault bogus"), "{err}");
+    assert!(
+        err.contains("error: before tick 0: controller (pid ")
+            && err.contains("refused its input (exit code 2)"),
+        "{err}"
+    );
+    assert_eq!(
+        err.matches("unknown fault").count(),
+        1,
+        "not restarted: {err}"
+    );
+    assert!(!out.exists(), "nothing written");
+}

@@ -19,6 +19,9 @@ impl From<ScenarioError> for BadInput {
     }
 }
 
+/// The exit code of a process that refused its input (clap's own for bad arguments too).
+pub const EXIT_BAD_INPUT: u8 = 2;
+
 /// The process exit code for a loop's result: 0, 2 for bad input, 1 otherwise (with the
 /// error on stderr).
 pub fn exit_code(result: Result<()>, who: &str) -> std::process::ExitCode {
@@ -28,7 +31,7 @@ pub fn exit_code(result: Result<()>, who: &str) -> std::process::ExitCode {
             eprintln!("{who}: error: {e:#}");
             if e.downcast_ref::<BadInput>().is_some() || e.downcast_ref::<ScenarioError>().is_some()
             {
-                std::process::ExitCode::from(2)
+                std::process::ExitCode::from(EXIT_BAD_INPUT)
             } else {
                 std::process::ExitCode::from(1)
             }

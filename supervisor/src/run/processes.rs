@@ -472,6 +472,16 @@ impl Supervisor<'_> {
             if !was_running {
                 continue; // reaped before
             }
+            if self.t0.is_none() && exit == Exit::Code(asv_node::args::EXIT_BAD_INPUT.into()) {
+                // Refused its arguments or its scenario before the start: restarting it
+                // would only be refused again. Bad input of the run, so asv exits with 2.
+                return Err(asv_node::BadInput(format!(
+                    "before tick 0: {} (pid {}) refused its input ({exit}); its message is above",
+                    c.role.name(),
+                    c.pid
+                ))
+                .into());
+            }
             match c.role {
                 Role::Plant => {
                     if exit != Exit::Code(0) {
