@@ -156,7 +156,8 @@ impl TickRecord {
     }
 }
 
-/// Writes one row; floats in Rust's shortest round-trip form, so equal values give equal bytes.
+/// Writes one row; floats in the shortest form that round-trips, as Rust's `{:?}` writes them
+/// (SPEC §7), so equal values give equal bytes.
 pub fn write_row(out: &mut impl Write, r: &TickRecord) -> io::Result<()> {
     number::write_u64(out, r.k)?;
     for c in &Column::ALL[Column::T.index()..Column::NUMERIC] {
@@ -264,7 +265,7 @@ mod tests {
         write_row(&mut buf, &r).expect("writing to a Vec cannot fail");
         let line = String::from_utf8(buf).expect("ASCII");
         assert_eq!(line.trim_end().split(',').count(), 27);
-        assert!(line.starts_with("3,0.03,1,2,0.5,0.1,0,-0.25,1.5,2,0.5,0.5,0,0,"));
+        assert!(line.starts_with("3,0.03,1.0,2.0,0.5,0.1,0.0,-0.25,1.5,2.0,0.5,0.5,0.0,0.0,"));
         assert!(line.ends_with(",fuzzy-pid#2\n"));
     }
 
