@@ -13,6 +13,7 @@ pub mod report;
 pub mod run;
 pub mod sim;
 pub mod swap;
+pub mod table;
 
 // The scenario, the tick and the wire belong to the node runtime, which the processes share.
 /// The node runtime (`asv_node`), under the name the supervisor's modules use for it.

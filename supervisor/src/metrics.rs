@@ -273,27 +273,53 @@ pub fn compute(scenario: &str, records: &[TickRecord], dt: f64) -> Option<Metric
     acc.finish(scenario, true)
 }
 
-/// A readable table of the metrics, for the terminal.
+/// A readable table of the metrics, for the terminal: each axis with its units (`e` the
+/// error's, `τ` the command's), each column as wide as its widest value.
 pub fn table(m: &Metrics) -> String {
+    use crate::table::{Align, Table};
     let partial = if m.complete { "" } else { " (partial)" };
     let mut s = format!(
         "{} / {}: {} ticks, {} s{partial}\n",
         m.scenario, m.controller, m.ticks, m.duration_s
     );
-    s.push_str(&format!(
-        "{:<9}{:>11}{:>11}{:>11}{:>11}{:>12}{:>11}{:>11}\n",
-        "axis", "RMSE", "IAE", "ITAE", "max|e|", "final bias", "effort", "TV(τ)"
-    ));
-    for (name, a) in [("x [m]", &m.x), ("y [m]", &m.y), ("ψ [rad]", &m.psi)] {
-        s.push_str(&format!(
-            "{:<9}{:>11.6}{:>11.4}{:>11.2}{:>11.4}{:>12.6}{:>11.2}{:>11.2}\n",
-            name, a.rmse, a.iae, a.itae, a.max_abs, a.final_bias, a.effort, a.total_variation
-        ));
+    let mut t = Table::new(
+        &[[Align::Left; 2].as_slice(), &[Align::Right; 7]].concat(),
+        &[
+            "axis",
+            "units [e; τ]",
+            "RMSE [e]",
+            "IAE [e·s]",
+            "ITAE [e·s²]",
+            "max|e| [e]",
+            "final bias [e]",
+            "effort [τ·s]",
+            "TV(τ) [τ]",
+        ],
+    );
+    for (name, units, a) in [
+        ("x", "m; N", &m.x),
+        ("y", "m; N", &m.y),
+        ("ψ", "rad; N·m", &m.psi),
+    ] {
+        t.row(vec![
+            name.into(),
+            units.into(),
+            format!("{:.6}", a.rmse),
+            format!("{:.4}", a.iae),
+            format!("{:.2}", a.itae),
+            format!("{:.4}", a.max_abs),
+            format!("{:.6}", a.final_bias),
+            format!("{:.2}", a.effort),
+            format!("{:.2}", a.total_variation),
+        ]);
     }
-    s.push_str(&format!(
-        "{:<9}{:>11.6}{:>11.4}\n",
-        "position", m.position.rmse, m.position.iae
-    ));
+    t.row(vec![
+        "position".into(),
+        "m".into(),
+        format!("{:.6}", m.position.rmse),
+        format!("{:.4}", m.position.iae),
+    ]);
+    s.push_str(&t.render());
     s
 }
 
@@ -526,5 +552,59 @@ mod tests {
         assert!((m.itae - 0.3 * dt * dt * (n * (n - 1) / 2) as f64).abs() < 1e-9);
         assert!((m.effort - 10.0).abs() < 1e-9);
         assert_eq!(m.total_variation, 0.0);
+    }
+
+    /// Large values widen their column instead of running into the next one, every row's
+    /// columns end where the header's do, and the units say what each number is.
+    #[test]
+    fn the_table_keeps_large_values_apart_and_aligned() {
+        let axis = |scale: f64| AxisMetrics {
+            rmse: 1.482719 * scale,
+            iae: 1301.074 * scale,
+            itae: 432013.31 * scale,
+            max_abs: 2.2378,
+            final_bias: -0.036346,
+            effort: 330642.9 * scale,
+            total_variation: 1171.0,
+        };
+        let m = Metrics {
+            scenario: "circular".into(),
+            controller: "pid".into(),
+            controller_timeline: vec![],
+            complete: true,
+            duration_s: 1000.0,
+            ticks: 100_000,
+            x: axis(1.0),
+            y: axis(10.0),
+            psi: axis(1000.0),
+            position: PositionMetrics {
+                rmse: 0.078852,
+                iae: 72.7971,
+            },
+        };
+        let text = table(&m);
+        let lines: Vec<&str> = text.lines().collect();
+        assert!(lines[1].contains("ITAE [e·s²]") && lines[1].contains("effort [τ·s]"));
+        assert!(lines[4].starts_with("ψ ") && lines[4].contains("rad; N·m"));
+        assert!(lines[4].contains("432013310.00  "), "{text}");
+        assert!(lines[4].contains("  330642900.00"), "{text}");
+        // Right-aligned numbers: each value ends where its column's header ends.
+        let labels = [
+            "RMSE [e]",
+            "IAE [e·s]",
+            "ITAE [e·s²]",
+            "max|e| [e]",
+            "final bias [e]",
+        ];
+        let labels = labels.iter().chain(&["effort [τ·s]", "TV(τ) [τ]"]);
+        for label in labels {
+            let at = lines[1].find(label).expect("a header label");
+            let end = lines[1][..at].chars().count() + label.chars().count();
+            for row in &lines[2..5] {
+                let chars: Vec<char> = row.chars().collect();
+                assert!(chars[end - 1] != ' ', "{label}: {text}");
+                assert!(chars.get(end).is_none_or(|c| *c == ' '), "{label}: {text}");
+            }
+        }
     }
 }

@@ -301,33 +301,42 @@ pub(super) fn assemble(tally: &Tally, run: &RunSummary<'_>) -> Timing {
 
 /// A short human summary of the timing.
 pub fn timing_table(t: &Timing) -> String {
-    let row = |name: &str, l: &LatencyStats| {
-        format!(
-            "{name:<22}{:>9}{:>9.1}{:>9.1}{:>9.1}{:>9.1}{:>10.1}\n",
-            l.samples, l.p50, l.p90, l.p99, l.p999, l.max
-        )
+    use crate::table::{Align, Table};
+    let mut latencies = Table::new(
+        &[[Align::Left].as_slice(), &[Align::Right; 6]].concat(),
+        &[
+            "latency [µs]",
+            "samples",
+            "p50",
+            "p90",
+            "p99",
+            "p99.9",
+            "max",
+        ],
+    );
+    let mut row = |name: &str, l: &LatencyStats| {
+        latencies.row(vec![
+            name.to_string(),
+            l.samples.to_string(),
+            format!("{:.1}", l.p50),
+            format!("{:.1}", l.p90),
+            format!("{:.1}", l.p99),
+            format!("{:.1}", l.p999),
+            format!("{:.1}", l.max),
+        ])
     };
     let mut s = format!(
         "{} run: {} ticks in {:.2} s ({:.0} ticks/s), deadline misses {}, skipped ticks {}, lost samples {}, rejected commands {}\n",
         t.mode, t.ticks, t.wall_time_s, t.ticks_per_second, t.deadline_misses, t.skipped_ticks, t.lost_samples, t.rejected_commands
     );
-    s.push_str(&format!(
-        "{:<22}{:>9}{:>9}{:>9}{:>9}{:>9}{:>10}\n",
-        "latency [µs]", "samples", "p50", "p90", "p99", "p99.9", "max"
-    ));
     if t.wake_lateness_us.samples > 0 {
-        s.push_str(&row("wake-up lateness", &t.wake_lateness_us));
+        row("wake-up lateness", &t.wake_lateness_us);
     }
-    s.push_str(&row("loop (state→cmd)", &t.loop_latency_us));
-    s.push_str(&row(
-        "  state→controller",
-        &t.breakdown_us.state_to_controller,
-    ));
-    s.push_str(&row(
-        "  controller compute",
-        &t.breakdown_us.controller_compute,
-    ));
-    s.push_str(&row("  command→plant", &t.breakdown_us.command_to_plant));
+    row("loop (state→cmd)", &t.loop_latency_us);
+    row("  state→controller", &t.breakdown_us.state_to_controller);
+    row("  controller compute", &t.breakdown_us.controller_compute);
+    row("  command→plant", &t.breakdown_us.command_to_plant);
+    s.push_str(&latencies.render());
     let m = &t.memory_kib;
     s.push_str(&format!(
         "peak RSS [KiB]: plant {}, controller {}, reference {}, supervisor {}\n",
@@ -560,12 +569,12 @@ mod tests {
         let t = assemble(&tally, &summary(&[]));
         let want = "\
 realtime run: 1000 ticks in 2.00 s (500 ticks/s), deadline misses 1, skipped ticks 0, lost samples 0, rejected commands 0
-latency [µs]            samples      p50      p90      p99    p99.9       max
-wake-up lateness           1000      0.5      0.9      1.0      1.0       1.0
-loop (state→cmd)           1000      0.5      0.9      1.0      1.0       1.0
-  state→controller            0      0.0      0.0      0.0      0.0       0.0
-  controller compute          0      0.0      0.0      0.0      0.0       0.0
-  command→plant               0      0.0      0.0      0.0      0.0       0.0
+latency [µs]          samples  p50  p90  p99  p99.9  max
+wake-up lateness         1000  0.5  0.9  1.0    1.0  1.0
+loop (state→cmd)         1000  0.5  0.9  1.0    1.0  1.0
+  state→controller          0  0.0  0.0  0.0    0.0  0.0
+  controller compute        0  0.0  0.0  0.0    0.0  0.0
+  command→plant             0  0.0  0.0  0.0    0.0  0.0
 peak RSS [KiB]: plant 1, controller 2, reference 3, supervisor 4
 CPU [% of a core]: plant 12.3, controller 9.5, reference 0.5, supervisor 3.0
 host: steal 12.5 % of CPU time; involuntary context switches: plant 5, controller 6, reference 7, supervisor 8
