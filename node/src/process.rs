@@ -3,7 +3,8 @@
 
 use std::time::Duration;
 
-/// Logs to stderr at `warn` unless `RUST_LOG` says otherwise.
+/// Logs to stderr at `warn` unless `RUST_LOG` says otherwise, in colour only where
+/// [`colour_on_stderr`] allows.
 pub fn init_process_tracing() {
     use tracing_subscriber::EnvFilter;
     let filter =
@@ -11,7 +12,16 @@ pub fn init_process_tracing() {
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .with_ansi(colour_on_stderr())
         .try_init();
+}
+
+/// Whether stderr may carry colour: a terminal, and `NO_COLOR` unset or empty
+/// (<https://no-color.org>). Logs piped to a file or read by a test carry no escapes.
+pub fn colour_on_stderr() -> bool {
+    use std::io::IsTerminal;
+    let no_color = std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty());
+    !no_color && std::io::stderr().is_terminal()
 }
 
 /// The supervisor's pid, as it was when this process started.

@@ -3,6 +3,8 @@
 
 mod bench;
 mod compare;
+mod completions;
+mod man;
 mod report;
 mod run;
 mod simulate;
@@ -21,9 +23,23 @@ use asv_controller::{ControllerKind, UnknownController};
 use clap::builder::{PossibleValue, TypedValueParser};
 use clap::{Parser, Subcommand};
 
+/// What `asv --help` ends with: the environment it reads and its exit codes.
+const AFTER_HELP: &str = "\
+Environment:
+  RUST_LOG   log filter for asv and the processes it starts (default: warn), e.g.
+             RUST_LOG=asv=info or RUST_LOG=asv_node=debug
+  NO_COLOR   when set and not empty, no colours; there are none either when stderr is
+             not a terminal
+
+Exit status:
+  0    success
+  1    the run failed (a process died beyond its restarts, a file could not be written, ...)
+  2    bad input: a scenario, an argument or a folder to fix (error: file: key: reason)
+  130  interrupted by SIGINT or SIGTERM";
+
 /// Real-time ASV trajectory tracking: the paper's vessel, PID and Fuzzy-PID controllers.
 #[derive(Debug, Parser)]
-#[command(name = "asv", version, about)]
+#[command(name = "asv", version, about, after_help = AFTER_HELP)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -45,6 +61,10 @@ enum Command {
     Status(status::Args),
     /// Measure the loop's latency and jitter against ping-pong and cyclictest baselines.
     Bench(bench::Args),
+    /// Print the shell completion script for asv (bash, zsh, fish, elvish, powershell).
+    Completions(completions::Args),
+    /// Print the manual page of asv, or of one of its subcommands (roff, for man).
+    Man(man::Args),
 }
 
 impl Cli {
@@ -58,6 +78,8 @@ impl Cli {
             Command::Swap(a) => swap::run(a),
             Command::Status(a) => status::run(a),
             Command::Bench(a) => bench::run(a),
+            Command::Completions(a) => completions::run(a),
+            Command::Man(a) => man::run(a),
         }
     }
 }
@@ -96,6 +118,7 @@ pub fn init_tracing() {
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .with_ansi(asv_node::process::colour_on_stderr())
         .init();
 }
 

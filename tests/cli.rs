@@ -1,0 +1,105 @@
+//! What users of clap tools expect of `asv`: completion scripts, manual pages, the
+//! environment and exit codes in `--help`, and no colour escapes where nobody asked for them.
+
+mod support;
+
+use support::asv;
+
+fn stdout(args: &[&str]) -> String {
+    let o = asv(args);
+    assert!(
+        o.status.success(),
+        "asv {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8(o.stdout).expect("UTF-8 output")
+}
+
+#[test]
+fn completion_scripts_name_every_subcommand() {
+    let bash = stdout(&["completions", "bash"]);
+    assert!(
+        bash.contains("_asv()") && bash.contains("complete -F _asv"),
+        "{bash}"
+    );
+    let zsh = stdout(&["completions", "zsh"]);
+    assert!(zsh.starts_with("#compdef asv"), "{zsh}");
+    let fish = stdout(&["completions", "fish"]);
+    for sub in [
+        "simulate", "run", "report", "compare", "swap", "status", "bench",
+    ] {
+        assert!(bash.contains(sub), "bash: {sub}");
+        assert!(
+            fish.contains(&format!("-a \"{sub}\"")),
+            "fish: {sub}\n{fish}"
+        );
+    }
+    // Options too: `asv run --lockstep` completes.
+    assert!(bash.contains("--lockstep") && zsh.contains("--lockstep"));
+    let o = asv(&["completions", "tcsh"]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "an unknown shell is a usage error"
+    );
+}
+
+#[test]
+fn manual_pages_exist_for_asv_and_each_subcommand() {
+    let page = stdout(&["man"]);
+    assert!(page.contains(".TH asv 1"), "{page}");
+    assert!(
+        page.contains("RUST_LOG") && page.contains("NO_COLOR"),
+        "{page}"
+    );
+    let run = stdout(&["man", "run"]);
+    assert!(run.contains(".TH asv-run 1"), "{run}");
+    assert!(run.contains("\\-\\-lockstep"), "{run}");
+    let o = asv(&["man", "nope"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).starts_with("error: man: `nope` is not a subcommand")
+    );
+}
+
+#[test]
+fn help_states_the_environment_and_the_exit_codes() {
+    let help = stdout(&["--help"]);
+    for needle in [
+        "RUST_LOG",
+        "NO_COLOR",
+        "Exit status:",
+        "  2    bad input",
+        "  130  interrupted",
+    ] {
+        assert!(help.contains(needle), "{needle}: {help}");
+    }
+}
+
+/// Logs to a pipe carry no ANSI escapes, from asv and from the processes it starts; nor on a
+/// terminal with NO_COLOR set (not testable here without a terminal: the same function
+/// decides both).
+#[test]
+fn logs_to_a_pipe_have_no_colour_escapes() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let o = support::asv_command()
+        .args([
+            "run",
+            "config/circular.toml",
+            "--lockstep",
+            "--duration",
+            "1",
+            "-q",
+            "--out",
+        ])
+        .arg(out.path().join("run"))
+        .current_dir(support::repo())
+        .env("RUST_LOG", "asv=debug,asv_node=debug,asv_ipc=debug")
+        .output()
+        .expect("asv run starts");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("DEBUG"), "debug logs were asked for: {err}");
+    assert!(err.contains("asv_node"), "the processes' logs too: {err}");
+    assert!(!err.contains('\u{1b}'), "{err}");
+}
