@@ -103,3 +103,89 @@ fn logs_to_a_pipe_have_no_colour_escapes() {
     assert!(err.contains("asv_node"), "the processes' logs too: {err}");
     assert!(!err.contains('\u{1b}'), "{err}");
 }
+
+/// `asv status --json` of a live realtime run: its mode, length, progress, controller and
+/// output folder; `--watch` prints again, one JSON array a line; a bad period is refused.
+#[test]
+fn status_json_follows_a_running_session() {
+    use std::process::Stdio;
+    use std::time::{Duration, Instant};
+    let out = tempfile::tempdir().expect("temp dir");
+    let dir = out.path().join("run");
+    let mut cmd = support::asv_command();
+    cmd.args([
+        "run",
+        "config/circular.toml",
+        "--duration",
+        "30",
+        "-q",
+        "--out",
+    ])
+    .arg(&dir)
+    .current_dir(support::repo())
+    .stdin(Stdio::null())
+    .stdout(Stdio::null())
+    .stderr(Stdio::null());
+    let (mut guard, prefix) = support::spawn_loop(&mut cmd);
+    let entry = |json: &serde_json::Value| {
+        json.as_array()
+            .and_then(|a| a.iter().find(|s| s["run"] == prefix.as_str()).cloned())
+    };
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let s = loop {
+        let o = support::asv(&["status", "--json"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let json: serde_json::Value = serde_json::from_slice(&o.stdout).expect("a JSON array");
+        // Figures are refreshed every second; wait for the first with the folder in it.
+        if let Some(s) =
+            entry(&json).filter(|s| s["tick"].as_u64() > Some(0) && !s["out"].is_null())
+        {
+            break s;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "never listed with figures: {json}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert_eq!(s["mode"], "realtime");
+    assert_eq!(s["ticks"], 3000);
+    assert_eq!(s["controller"], "pid#1");
+    assert_eq!(s["pid"], guard.0.as_ref().expect("the supervisor").id());
+    assert_eq!(s["out"], dir.to_str().expect("UTF-8 path"));
+    assert!(
+        s["deadline_misses"].is_u64() && s["wake_p99_us"].is_f64(),
+        "{s}"
+    );
+
+    // --watch: a line per period until stopped.
+    let mut watch = support::asv_command()
+        .args(["status", "--json", "--watch", "0.2"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("asv status --watch starts");
+    std::thread::sleep(Duration::from_millis(900));
+    let _ = watch.kill();
+    let o = watch.wait_with_output().expect("asv status --watch ends");
+    let lines: Vec<&str> = std::str::from_utf8(&o.stdout)
+        .expect("UTF-8")
+        .lines()
+        .collect();
+    assert!(lines.len() >= 2, "{lines:?}");
+    for l in &lines {
+        let json: serde_json::Value = serde_json::from_str(l).expect("each line a JSON array");
+        assert!(entry(&json).is_some(), "{l}");
+    }
+    let o = support::asv(&["status", "--watch", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).starts_with("error: --watch: must be between"));
+
+    support::kill(guard.0.as_ref().expect("the supervisor").id(), libc::SIGINT);
+    let o = guard
+        .0
+        .take()
+        .expect("the supervisor")
+        .wait_with_output()
+        .expect("run ends");
+    assert_eq!(o.status.code(), Some(130));
+}

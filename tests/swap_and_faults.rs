@@ -411,12 +411,14 @@ fn instance_changes(log: &support::Log) -> Vec<(usize, String, String, f64, f64)
 fn wait_for_controller(prefix: &str, label: &str, within: Duration) -> bool {
     let deadline = Instant::now() + within;
     while Instant::now() < deadline {
-        let o = support::asv(&["status"]);
-        let text = String::from_utf8_lossy(&o.stdout);
-        if text
-            .lines()
-            .any(|l| l.contains(prefix) && l.contains(&format!("controller {label}")))
-        {
+        let o = support::asv(&["status", "--json"]);
+        let sessions: serde_json::Value =
+            serde_json::from_slice(&o.stdout).unwrap_or(serde_json::Value::Null);
+        let listed = sessions.as_array().is_some_and(|a| {
+            a.iter()
+                .any(|s| s["run"] == prefix && s["controller"] == label)
+        });
+        if listed {
             return true;
         }
         std::thread::sleep(Duration::from_millis(50));

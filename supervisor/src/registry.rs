@@ -70,6 +70,27 @@ pub struct SessionInfo {
     pub controller: String,
     /// Unix time the run started, s.
     pub started: u64,
+    /// `realtime` or `lockstep` (empty in entries of older versions).
+    #[serde(default)]
+    pub mode: String,
+    /// Ticks the run is to last.
+    #[serde(default)]
+    pub ticks: u64,
+    /// Ticks done (applied commands recorded), as of `updated`.
+    #[serde(default)]
+    pub tick: u64,
+    /// Deadline misses so far.
+    #[serde(default)]
+    pub deadline_misses: u64,
+    /// Realtime: the plant's wake-up lateness p99 so far, µs.
+    #[serde(default)]
+    pub wake_p99_us: f64,
+    /// The run's output folder, once its first row is written.
+    #[serde(default)]
+    pub out: Option<PathBuf>,
+    /// Unix time of these figures, s (the supervisor updates them every second).
+    #[serde(default)]
+    pub updated: u64,
 }
 
 impl SessionInfo {
@@ -83,9 +104,14 @@ impl SessionInfo {
             exe: process_exe(pid)?,
             scenario: scenario.to_string(),
             controller: controller.to_string(),
-            started: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_secs()),
+            started: unix_now(),
+            mode: String::new(),
+            ticks: 0,
+            tick: 0,
+            deadline_misses: 0,
+            wake_p99_us: 0.0,
+            out: None,
+            updated: unix_now(),
         })
     }
 
@@ -100,6 +126,13 @@ impl SessionInfo {
         process_start_time(self.pid) == Some(self.start_time)
             && process_exe(self.pid).as_deref() == Some(self.exe.as_path())
     }
+}
+
+/// Seconds since the Unix epoch.
+fn unix_now() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs())
 }
 
 /// Field 22 (start time) of `/proc/PID/stat`; `None` if there is no such process or it is a
@@ -146,30 +179,39 @@ pub fn register(
     run: &str,
     scenario: &Scenario,
     controller: &str,
+    lockstep: bool,
 ) -> Result<PathBuf, RegistryError> {
     let d = dir()?;
     let entry = d.join(format!("{run}.json"));
-    let info = SessionInfo::for_this_process(run, &scenario.name, &format!("{controller}#1"))
+    let mut info = SessionInfo::for_this_process(run, &scenario.name, &format!("{controller}#1"))
         .ok_or_else(|| RegistryError::Entry {
-            path: entry,
-            reason: "cannot read this process's /proc entry".into(),
-        })?;
+        path: entry,
+        reason: "cannot read this process's /proc entry".into(),
+    })?;
+    info.mode = if lockstep { "lockstep" } else { "realtime" }.into();
+    info.ticks = scenario.ticks();
     write_entry(&d, &info)
 }
 
-/// Records a new active controller in this process's entry.
-pub fn update_controller(path: &Path, controller: &str) -> Result<(), RegistryError> {
+/// Changes this process's entry with `change` (and stamps `updated`).
+pub fn update(path: &Path, change: impl FnOnce(&mut SessionInfo)) -> Result<(), RegistryError> {
     let mut info = read_entry(path)?.ok_or_else(|| RegistryError::Entry {
         path: path.to_owned(),
         reason: "not a session entry".into(),
     })?;
-    info.controller = controller.to_string();
+    change(&mut info);
+    info.updated = unix_now();
     let d = path.parent().ok_or_else(|| RegistryError::Entry {
         path: path.to_owned(),
         reason: "has no folder".into(),
     })?;
     write_entry(d, &info)?;
     Ok(())
+}
+
+/// Records a new active controller in this process's entry.
+pub fn update_controller(path: &Path, controller: &str) -> Result<(), RegistryError> {
+    update(path, |info| info.controller = controller.to_string())
 }
 
 /// Writes `info` as `<dir>/<run>.json`, atomically: a new 0600 temp file (never an existing

@@ -101,6 +101,7 @@ pub fn run(args: Args) -> Result<()> {
             cpu,
             controller_wait: args.controller_wait,
         },
+        out_dir: Default::default(),
     };
     supervise(&opts, &plan, args.plots, args.quiet)
 }
@@ -108,7 +109,14 @@ pub fn run(args: Args) -> Result<()> {
 fn supervise(opts: &RunOptions, plan: &OutPlan, plots: bool, quiet: bool) -> Result<()> {
     let s = &opts.scenario;
     let mut output: Option<RunOutput> = None;
-    let result = run_into(opts, &mut |r| push_row(&mut output, plan, s, r));
+    let result = run_into(opts, &mut |r| {
+        push_row(&mut output, plan, s, r)?;
+        if let Some(o) = &output {
+            // For asv status: where this run writes (an atomic load after the first row).
+            opts.out_dir.get_or_init(|| o.dir().to_path_buf());
+        }
+        Ok(())
+    });
     let interrupted = asv_ipc::termination_requested();
     let report = match result {
         Ok(r) => r,

@@ -1,21 +1,106 @@
-//! `asv status`: the running sessions.
+//! `asv status`: the running sessions, once or every few seconds, as text or JSON.
 
-use anyhow::Result;
+use std::io::Write;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use asv::output::BadInput;
+use asv::registry::SessionInfo;
 
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Print the sessions as a JSON array (with `--watch`: one array per line, JSON Lines).
+    #[arg(long)]
+    json: bool,
+    /// Print again every SECS seconds (default 1) until interrupted.
+    #[arg(long, value_name = "SECS", num_args = 0..=1, default_missing_value = "1")]
+    watch: Option<f64>,
+}
+
+/// Shortest and longest `--watch` period, s.
+const WATCH_LIMITS: (f64, f64) = (0.1, 3600.0);
 
 /// Lists the running `asv run` sessions from the registry.
-pub fn run(_: Args) -> Result<()> {
-    let sessions = asv::registry::list()?;
+pub fn run(args: Args) -> Result<()> {
+    let period = match args.watch {
+        None => None,
+        Some(s) if (WATCH_LIMITS.0..=WATCH_LIMITS.1).contains(&s) => {
+            Some(Duration::from_secs_f64(s))
+        }
+        Some(s) => {
+            return Err(BadInput(format!(
+                "--watch: must be between {} and {} s, got {s}",
+                WATCH_LIMITS.0, WATCH_LIMITS.1
+            ))
+            .into())
+        }
+    };
+    let mut out = std::io::stdout().lock();
+    loop {
+        let sessions = asv::registry::list()?;
+        let text = if args.json {
+            let json = match period {
+                Some(_) => serde_json::to_string(&sessions),
+                None => serde_json::to_string_pretty(&sessions),
+            };
+            json.context("sessions as JSON")? + "\n"
+        } else {
+            table(&sessions)
+        };
+        out.write_all(text.as_bytes())
+            .and_then(|()| out.flush())
+            .context("writing to stdout")?;
+        let Some(p) = period else { return Ok(()) };
+        std::thread::sleep(p);
+        if !args.json {
+            writeln!(out).context("writing to stdout")?;
+        }
+    }
+}
+
+fn table(sessions: &[SessionInfo]) -> String {
+    use asv::table::{Align, Table};
     if sessions.is_empty() {
-        println!("no running sessions");
+        return "no running sessions\n".into();
     }
+    let mut t = Table::new(
+        &[
+            Align::Left,
+            Align::Right,
+            Align::Left,
+            Align::Left,
+            Align::Left,
+            Align::Right,
+            Align::Right,
+            Align::Right,
+            Align::Left,
+        ],
+        &[
+            "run",
+            "pid",
+            "scenario",
+            "mode",
+            "controller",
+            "tick",
+            "misses",
+            "wake p99 [µs]",
+            "out",
+        ],
+    );
     for s in sessions {
-        println!(
-            "{}  pid {}  scenario {}  controller {}",
-            s.run, s.pid, s.scenario, s.controller
-        );
+        t.row(vec![
+            s.run.clone(),
+            s.pid.to_string(),
+            s.scenario.clone(),
+            s.mode.clone(),
+            s.controller.clone(),
+            format!("{}/{}", s.tick, s.ticks),
+            s.deadline_misses.to_string(),
+            format!("{:.0}", s.wake_p99_us),
+            s.out
+                .as_ref()
+                .map_or(String::new(), |p| p.display().to_string()),
+        ]);
     }
-    Ok(())
+    t.render()
 }

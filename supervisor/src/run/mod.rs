@@ -82,6 +82,9 @@ pub struct RunOptions {
     pub fault: Option<String>,
     /// CPU pins and the controller's wait (`--cpu`, `--controller-wait`).
     pub tuning: Tuning,
+    /// The run's output folder once the sink has created it, for `asv status` (never set
+    /// where rows are not written, e.g. by `asv bench`).
+    pub out_dir: std::sync::Arc<std::sync::OnceLock<PathBuf>>,
 }
 
 /// What a run produced; `failure` is set (and the log partial) when it did not complete.

@@ -343,9 +343,10 @@ impl Supervisor<'_> {
         let opts = self.opts;
         self.wait_ready()?;
         let first = self.name_of(1).unwrap_or_else(|| "?".into());
-        self.guard.registry = registry::register(self.prefix, &opts.scenario, &first)
-            .map_err(|e| tracing::warn!("not listed by asv status: {e}"))
-            .ok();
+        self.guard.registry =
+            registry::register(self.prefix, &opts.scenario, &first, opts.lockstep)
+                .map_err(|e| tracing::warn!("not listed by asv status: {e}"))
+                .ok();
         Ok(())
     }
 

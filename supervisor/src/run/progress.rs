@@ -68,6 +68,22 @@ impl Supervisor<'_> {
         for c in &mut self.guard.children {
             c.sample_memory();
         }
+        if let Some(entry) = &self.guard.registry {
+            let active = health.active_epoch();
+            let label = self.name_of(active).map(|name| format!("{name}#{active}"));
+            let out = self.opts.out_dir.get().cloned();
+            let (misses, p99) = (health.misses(), health.wake_p99_us());
+            // asv status only: a failed update leaves the previous figures.
+            let _ = crate::registry::update(entry, |i| {
+                i.tick = applied;
+                i.deadline_misses = misses;
+                i.wake_p99_us = p99;
+                i.out = out;
+                if let Some(l) = label {
+                    i.controller = l;
+                }
+            });
+        }
         if let Some(pb) = &progress.bar {
             pb.set_position(applied);
             let p99 = health.wake_p99_us();
