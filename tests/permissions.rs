@@ -102,13 +102,27 @@ fn status_lists_only_entries_whose_process_is_the_one_that_wrote_them() {
     let _ = sleep.kill();
     let _ = sleep.wait();
     assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    let listed = text(&o.stdout);
+    let rows: Vec<Vec<&str>> = listed
+        .lines()
+        .map(|l| l.split_whitespace().collect())
+        .collect();
+    assert_eq!(rows.len(), 2, "a header and one session: {listed}");
+    let pid = std::process::id().to_string();
     assert_eq!(
-        text(&o.stdout),
-        format!(
-            "asv_0000000000000006_  pid {}  scenario circular  controller pid#1\n",
-            std::process::id()
-        )
+        rows[1][..4],
+        ["asv_0000000000000006_", pid.as_str(), "circular", "pid#1"],
+        "{listed}"
     );
+    let o = asv_in(rt.path(), &["status", "--json"]);
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout).expect("a JSON array");
+    let runs: Vec<&str> = json
+        .as_array()
+        .expect("an array")
+        .iter()
+        .filter_map(|s| s["run"].as_str())
+        .collect();
+    assert_eq!(runs, ["asv_0000000000000006_"]);
     assert_eq!(
         entry_names(&reg),
         vec!["asv_0000000000000006_.json".to_string()],

@@ -182,7 +182,7 @@ fn default_output_folder_is_created_under_runs() {
     assert!(o.status.success());
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
-        stdout.contains("RMSE") && stdout.contains("ψ [rad]"),
+        stdout.contains("RMSE [e]") && stdout.contains("rad; N·m"),
         "{stdout}"
     );
     let runs: Vec<_> = std::fs::read_dir(work.path().join("runs"))
