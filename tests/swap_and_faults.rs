@@ -586,6 +586,45 @@ fn a_crash_before_a_scheduled_swap_leaves_the_swap_in_place() {
     );
 }
 
+/// A scheduled swap's standby killed before its tick is replaced by a new standby for the
+/// same tick: the swap still happens there, from the replacement, and counts as a restart.
+#[test]
+fn a_killed_standby_is_replaced_and_the_swap_happens_at_its_tick() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let run = Running::start(&[
+        "config/circular.toml",
+        "--duration",
+        "6",
+        "--swap-at",
+        "4=fuzzy-pid",
+        "--out",
+        out_arg(out.path()),
+    ]);
+    std::thread::sleep(Duration::from_millis(1000));
+    let standby = children_of_controller(run.sup, 2).expect("the standby of the swap");
+    kill(standby, libc::SIGKILL);
+    let o = run.finish();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{stderr}");
+    let t = timing(out.path());
+    assert_eq!(t["ticks"], 600);
+    assert_eq!(t["lost_samples"], 0);
+    let restarts = t["restarts"].as_array().expect("restarts");
+    assert_eq!(restarts.len(), 1, "{t}");
+    assert!(
+        restarts[0]["reason"]
+            .as_str()
+            .is_some_and(|r| r.starts_with("standby 2 for tick 400:")),
+        "{t}"
+    );
+    let log = read_log(&out.path().join("log.csv"));
+    assert_eq!(log.rows.len(), 600);
+    for (k, r) in log.rows.iter().enumerate() {
+        let want = if k < 400 { "pid#1" } else { "fuzzy-pid#3" };
+        assert_eq!(r.controller, want, "tick {k}");
+    }
+}
+
 /// A plant stopped for half a second (SIGSTOP, then SIGCONT) resynchronises to its schedule:
 /// the ticks it missed are skipped in one block, recorded as such, the supervisor warns, and
 /// the controller, which was never asked for those ticks, is not blamed.

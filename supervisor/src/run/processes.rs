@@ -147,6 +147,8 @@ pub(super) struct Epoch {
     /// The built-in law it runs (`--kind`); `None` for an external binary's own law.
     pub(super) kind: Option<ControllerKind>,
     pub(super) origin: Origin,
+    /// A scheduled swap's standby: the tick it takes over at (`--activate-at`).
+    pub(super) activate_at: Option<u64>,
     /// Settings a restart keeps: another binary (`asv swap --bin`) and another scenario file
     /// for its settings (`asv swap --scenario`).
     pub(super) launch: Launch,
@@ -379,10 +381,16 @@ impl Supervisor<'_> {
             None => children::spawn(&self.opts.bin_dir, Role::Controller, epoch, &args)?,
         };
         self.guard.children.push(child);
+        let activate_at = extra
+            .iter()
+            .position(|a| a == "--activate-at")
+            .and_then(|i| extra.get(i + 1))
+            .and_then(|t| t.parse().ok());
         self.epochs.push(Epoch {
             epoch,
             kind,
             origin,
+            activate_at,
             launch,
         });
         self.alive.controller(epoch, monotonic_ns());
@@ -467,6 +475,12 @@ impl Supervisor<'_> {
     ) -> Result<Option<String>> {
         let mut dead_controller = None;
         let mut dead_reference = None;
+        // Scheduled swaps' standbys and their ticks.
+        let standbys: Vec<(u32, u64)> = self
+            .epochs
+            .iter()
+            .filter_map(|e| e.activate_at.map(|t| (e.epoch, t)))
+            .collect();
         for c in &mut self.guard.children {
             let was_running = c.exit.is_none();
             let Some(exit) = c.poll() else { continue };
@@ -498,7 +512,10 @@ impl Supervisor<'_> {
                     // Exit code 0: superseded by a newer epoch, or the run is over. A live but
                     // useless controller is caught by the failsafe count instead.
                     let newest = self.epochs.iter().map(|e| e.epoch).max().unwrap_or(1);
-                    if exit != Exit::Code(0) && (c.epoch >= active_epoch || c.epoch == newest) {
+                    let waiting = standbys.iter().any(|&(e, t)| e == c.epoch && t > tick);
+                    if exit != Exit::Code(0)
+                        && (c.epoch >= active_epoch || c.epoch == newest || waiting)
+                    {
                         dead_controller = Some((c.epoch, exit));
                     }
                 }
@@ -523,11 +540,22 @@ impl Supervisor<'_> {
                     return Ok(None);
                 }
             }
+            if let Some(at) = self.standby_tick(epoch).filter(|t| *t > tick) {
+                return self.replace_standby(epoch, at, tick, &format!("ended with {exit}"));
+            }
             if epoch >= active_epoch {
                 return self.replace_controller(epoch, tick, &format!("ended with {exit}"), false);
             }
         }
         Ok(None)
+    }
+
+    /// The tick a scheduled swap's standby `epoch` takes over at, if it is one.
+    pub(super) fn standby_tick(&self, epoch: u32) -> Option<u64> {
+        self.epochs
+            .iter()
+            .find(|e| e.epoch == epoch)
+            .and_then(|e| e.activate_at)
     }
 
     /// A failure at the end of a run that otherwise completed: the plant's exit status.

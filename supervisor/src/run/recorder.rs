@@ -133,6 +133,12 @@ impl Recorder {
         self.slot(k).and_then(|s| s.applied)
     }
 
+    /// Whether the plant has applied a command of `epoch` (epochs need not rise with time: a
+    /// scheduled swap may follow a newer restart).
+    pub(super) fn has_applied(&self, epoch: u32) -> bool {
+        self.applied_epochs.iter().any(|(_, e)| *e == epoch)
+    }
+
     /// First tick of the current stretch of ticks applied from `epoch` or a newer one (0 if
     /// none).
     pub(super) fn epoch_since(&self, epoch: u32) -> u64 {

@@ -144,16 +144,63 @@ impl Supervisor<'_> {
         std::thread::sleep(backoff);
         let _ = self.session.cleanup_dead_nodes();
         // The replacement is started exactly as the failed instance was.
-        let (kind, launch) = self
-            .epochs
+        let (kind, launch) = self.launch_of(epoch);
+        let new = self.spawn_controller(kind, Origin::Restart, &[], launch)?;
+        self.pending = Some(Pending::new(new, None));
+        Ok(None)
+    }
+
+    /// Replaces the standby of a scheduled swap (`epoch`, taking over at tick `at`) that died
+    /// before its tick: a new standby of the same law takes over at the same tick, which the
+    /// plant learns before it gets there. Counts against the controller's restart limit.
+    pub(super) fn replace_standby(
+        &mut self,
+        epoch: u32,
+        at: u64,
+        tick: u64,
+        reason: &str,
+    ) -> Result<Option<String>> {
+        self.restarts.push(RestartRecord {
+            tick,
+            process: "controller".into(),
+            reason: format!("standby {epoch} for tick {at}: {reason}"),
+        });
+        let backoff = match self.policy.controller.on_failure(monotonic_ns()) {
+            Ok(b) => b,
+            Err(limit) => {
+                return Ok(Some(format!(
+                    "the standby for tick {at} failed ({reason}); not restarted: {limit}"
+                )))
+            }
+        };
+        tracing::warn!(
+            tick,
+            epoch,
+            "standby for tick {at} failed: {reason}; replacing it"
+        );
+        std::thread::sleep(backoff);
+        let _ = self.session.cleanup_dead_nodes();
+        let (kind, launch) = self.launch_of(epoch);
+        let new = self.spawn_controller(
+            kind,
+            Origin::Swap,
+            &["--activate-at".to_string(), at.to_string()],
+            launch,
+        )?;
+        // The plant switches to the newest switch of a tick: this one, not the dead epoch's.
+        self.tx_control
+            .send(asv_ipc::samples::ControlSample::activate_epoch(new, at))?;
+        Ok(None)
+    }
+
+    /// How `epoch` was started: its law and launch settings (epoch 1's if unknown).
+    fn launch_of(&self, epoch: u32) -> (Option<asv_controller::ControllerKind>, Launch) {
+        self.epochs
             .iter()
             .find(|e| e.epoch == epoch)
             .map_or((self.opts.controller, Launch::default()), |e| {
                 (e.kind, e.launch.clone())
-            });
-        let new = self.spawn_controller(kind, Origin::Restart, &[], launch)?;
-        self.pending = Some(Pending::new(new, None));
-        Ok(None)
+            })
     }
 
     /// Restarts the reference generator after it ended with `exit`, or the failure when the

@@ -72,7 +72,7 @@ impl Supervisor<'_> {
                 pp.activated = true;
             }
         }
-        if active_epoch >= p.epoch {
+        if active_epoch >= p.epoch || rec.has_applied(p.epoch) {
             let tick = rec.epoch_since(p.epoch);
             let name = self.name_of(p.epoch);
             if let Some(id) = p.request {
