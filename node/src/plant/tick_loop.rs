@@ -20,7 +20,7 @@ pub const LOCKSTEP_SPIN_NS: u64 = 50_000;
 /// often, ns.
 pub const LOCKSTEP_SLICE_NS: u64 = 20_000_000;
 /// Lockstep: the plant stays within this many ticks of what the recorder has drained.
-pub const RECORDER_LEAD: u64 = asv_ipc::RECORDER_LEAD;
+pub use asv_ipc::RECORDER_LEAD;
 
 /// How the loop runs (from the arguments and the scenario).
 #[derive(Debug, Clone, Copy)]

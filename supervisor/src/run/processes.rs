@@ -323,12 +323,7 @@ impl Supervisor<'_> {
         self.spawn_controller(opts.controller, Origin::Initial, &fault, first)?;
         let mut plant_args = vec!["--epoch".to_string(), "1".into()];
         for sw in &opts.scenario.swaps_in_run() {
-            let e = self.spawn_controller(
-                Some(sw.kind),
-                Origin::Swap,
-                &["--activate-at".to_string(), sw.tick.to_string()],
-                Launch::default(),
-            )?;
+            let e = self.spawn_standby(Some(sw.kind), sw.tick, Launch::default())?;
             plant_args.extend(["--switch".to_string(), format!("{}={e}", sw.tick)]);
         }
         plant_args.extend(pins.args_for(Role::Plant));
@@ -381,16 +376,11 @@ impl Supervisor<'_> {
             None => children::spawn(&self.opts.bin_dir, Role::Controller, epoch, &args)?,
         };
         self.guard.children.push(child);
-        let activate_at = extra
-            .iter()
-            .position(|a| a == "--activate-at")
-            .and_then(|i| extra.get(i + 1))
-            .and_then(|t| t.parse().ok());
         self.epochs.push(Epoch {
             epoch,
             kind,
             origin,
-            activate_at,
+            activate_at: None,
             launch,
         });
         self.alive.controller(epoch, monotonic_ns());
@@ -398,6 +388,21 @@ impl Supervisor<'_> {
         // START again, so it is among the newest samples however many swaps came before.
         if let Some(t0) = self.t0 {
             self.tx_control.send(ControlSample::start(t0))?;
+        }
+        Ok(epoch)
+    }
+
+    /// Starts the standby of a scheduled swap, which takes over at tick `at`.
+    pub(super) fn spawn_standby(
+        &mut self,
+        kind: Option<ControllerKind>,
+        at: u64,
+        launch: Launch,
+    ) -> Result<u32> {
+        let extra = ["--activate-at".to_string(), at.to_string()];
+        let epoch = self.spawn_controller(kind, Origin::Swap, &extra, launch)?;
+        if let Some(e) = self.epochs.last_mut() {
+            e.activate_at = Some(at);
         }
         Ok(epoch)
     }
@@ -473,14 +478,8 @@ impl Supervisor<'_> {
         tick: u64,
         active_epoch: u32,
     ) -> Result<Option<String>> {
-        let mut dead_controller = None;
+        let mut dead_controllers = Vec::new();
         let mut dead_reference = None;
-        // Scheduled swaps' standbys and their ticks.
-        let standbys: Vec<(u32, u64)> = self
-            .epochs
-            .iter()
-            .filter_map(|e| e.activate_at.map(|t| (e.epoch, t)))
-            .collect();
         for c in &mut self.guard.children {
             let was_running = c.exit.is_none();
             let Some(exit) = c.poll() else { continue };
@@ -511,12 +510,8 @@ impl Supervisor<'_> {
                 Role::Controller => {
                     // Exit code 0: superseded by a newer epoch, or the run is over. A live but
                     // useless controller is caught by the failsafe count instead.
-                    let newest = self.epochs.iter().map(|e| e.epoch).max().unwrap_or(1);
-                    let waiting = standbys.iter().any(|&(e, t)| e == c.epoch && t > tick);
-                    if exit != Exit::Code(0)
-                        && (c.epoch >= active_epoch || c.epoch == newest || waiting)
-                    {
-                        dead_controller = Some((c.epoch, exit));
+                    if exit != Exit::Code(0) {
+                        dead_controllers.push((c.epoch, exit));
                     }
                 }
             }
@@ -526,6 +521,12 @@ impl Supervisor<'_> {
                 return Ok(Some(f));
             }
         }
+        // Only the active instance, the newest one and a standby before its tick matter; an
+        // older one that failed has been replaced already.
+        let newest = self.epochs.iter().map(|e| e.epoch).max().unwrap_or(1);
+        let dead_controller = dead_controllers.into_iter().rev().find(|&(e, _)| {
+            e >= active_epoch || e == newest || self.standby_tick(e).is_some_and(|t| t > tick)
+        });
         if let Some((epoch, exit)) = dead_controller {
             if self.pending.as_ref().is_some_and(|p| p.epoch == epoch) {
                 let p = self.pending.take();

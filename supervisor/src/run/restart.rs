@@ -181,12 +181,7 @@ impl Supervisor<'_> {
         std::thread::sleep(backoff);
         let _ = self.session.cleanup_dead_nodes();
         let (kind, launch) = self.launch_of(epoch);
-        let new = self.spawn_controller(
-            kind,
-            Origin::Swap,
-            &["--activate-at".to_string(), at.to_string()],
-            launch,
-        )?;
+        let new = self.spawn_standby(kind, at, launch)?;
         // The plant switches to the newest switch of a tick: this one, not the dead epoch's.
         self.tx_control
             .send(asv_ipc::samples::ControlSample::activate_epoch(new, at))?;
