@@ -112,6 +112,7 @@ fn force_replaces_a_runs_files_and_nothing_else() {
     fs::write(out.join("log.csv"), "stale").expect("stale log.csv");
     fs::write(out.join("plots/path.svg"), "<svg/>").expect("stale plot");
     fs::write(out.join("timing.csv"), "stale").expect("stale timing.csv");
+    fs::write(out.join("run.json"), "stale").expect("stale run.json");
     fs::create_dir_all(out.join("histograms")).expect("out/histograms");
     fs::write(out.join("histograms/state_to_cmd.hdr"), "stale").expect("stale .hdr");
     let o = simulate_into(&out, &["--duration", "1", "--force"]);
@@ -121,7 +122,11 @@ fn force_replaces_a_runs_files_and_nothing_else() {
         .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
         .collect();
     names.sort();
-    assert_eq!(names, ["log.csv", "metrics.json"], "stale files removed");
+    assert_eq!(
+        names,
+        ["log.csv", "metrics.json", "run.json", "scenario.toml"],
+        "stale files removed"
+    );
     let log = support::read_log(&out.join("log.csv"));
     assert_eq!(log.rows.len(), 100);
 
@@ -172,8 +177,14 @@ fn what_a_run_creates_is_private() {
     let dirs: Vec<_> = fs::read_dir(&runs)
         .expect("runs/")
         .map(|e| e.expect("entry").path())
+        .filter(|p| !p.is_symlink())
         .collect();
     assert_eq!(dirs.len(), 1);
+    assert_eq!(
+        fs::read_link(runs.join("latest")).ok().as_deref(),
+        dirs[0].file_name().map(Path::new),
+        "runs/latest is a link to the run's folder"
+    );
     assert_eq!(mode(&dirs[0]), 0o700);
     assert_eq!(mode(&dirs[0].join("log.csv")), 0o600);
 }

@@ -187,9 +187,11 @@ fn default_output_folder_is_created_under_runs() {
     );
     let runs: Vec<_> = std::fs::read_dir(work.path().join("runs"))
         .expect("runs/ created")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| !p.is_symlink())
         .collect();
-    assert_eq!(runs.len(), 1);
-    let dir = runs[0].as_ref().expect("entry").path();
+    assert_eq!(runs.len(), 1, "one folder beside runs/latest");
+    let dir = &runs[0];
     assert!(dir.join("log.csv").is_file() && dir.join("metrics.json").is_file());
 }
 

@@ -226,20 +226,12 @@ fn cyclictest(interval_us: u64, loops: u64, rt: Option<i32>) -> Result<Option<Be
 }
 
 fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|c| {
-            c.lines().find_map(|l| {
-                l.strip_prefix("model name")
-                    .map(|m| m.trim_start_matches([' ', '\t', ':']).to_string())
-            })
-        })
-        .unwrap_or_else(|| "unknown CPU".into());
-    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
-    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
-        .map(|s| s.trim().to_string())
-        .unwrap_or_default();
-    format!("{cpu}, {cores} cores, Linux {kernel}")
+    let m = crate::host::Machine::this();
+    let cpu = match m.cpu_model.as_str() {
+        "" => "unknown CPU",
+        model => model,
+    };
+    format!("{cpu}, {} cores, Linux {}", m.cpus, m.kernel)
 }
 
 /// The run with the median rate.

@@ -73,6 +73,8 @@ pub struct Child {
     pub involuntary_switches: u64,
     /// User plus system CPU time so far, ns (likewise).
     pub cpu_ns: u64,
+    /// Its scheduling policy, as last seen while it ran.
+    pub scheduling: Option<crate::host::Scheduling>,
 }
 
 impl Child {
@@ -115,6 +117,11 @@ impl Child {
         }
         if let Some(ns) = crate::host::cpu_ns(self.pid) {
             self.cpu_ns = self.cpu_ns.max(ns);
+        }
+        if self.exit.is_none() {
+            if let Some(s) = crate::host::scheduling_of(self.pid) {
+                self.scheduling = Some(s);
+            }
         }
     }
 
@@ -194,5 +201,6 @@ pub fn spawn_binary(path: &Path, role: Role, epoch: u32, args: &[String]) -> Res
         max_rss_kib: 0,
         involuntary_switches: 0,
         cpu_ns: 0,
+        scheduling: None,
     })
 }

@@ -240,7 +240,7 @@ fn run_one(scenario: &Scenario, kind: ControllerKind, dir: &Path) -> Result<Metr
     simulate_into(scenario, &SimOptions::single(kind), &mut |r| output.push(r))
         .map_err(|e| write(&e))?;
     output
-        .finish(&scenario.name, true, None::<&()>)
+        .finish(&scenario.name, true, None)
         .map_err(|e| write(&e))?
         .ok_or_else(|| write(&"the run has no ticks"))
 }

@@ -119,6 +119,110 @@ pub fn own_cpu_ns() -> u64 {
     }
 }
 
+/// A process's scheduling policy and priority (`run.json`), as `sched_getscheduler` gives it.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Scheduling {
+    /// `SCHED_OTHER`, `SCHED_FIFO`, `SCHED_RR`, `SCHED_BATCH`, `SCHED_IDLE` or
+    /// `SCHED_DEADLINE`.
+    pub policy: String,
+    /// The static priority: 1–99 for `SCHED_FIFO`/`SCHED_RR`, 0 otherwise.
+    pub priority: i32,
+}
+
+impl Default for Scheduling {
+    fn default() -> Self {
+        Self {
+            policy: "SCHED_OTHER".into(),
+            priority: 0,
+        }
+    }
+}
+
+/// The name of a policy number of `sched_getscheduler` (`SCHED_RESET_ON_FORK` masked).
+pub fn policy_name(policy: i32) -> String {
+    match policy & !libc::SCHED_RESET_ON_FORK {
+        libc::SCHED_OTHER => "SCHED_OTHER".into(),
+        libc::SCHED_FIFO => "SCHED_FIFO".into(),
+        libc::SCHED_RR => "SCHED_RR".into(),
+        libc::SCHED_BATCH => "SCHED_BATCH".into(),
+        libc::SCHED_IDLE => "SCHED_IDLE".into(),
+        6 => "SCHED_DEADLINE".into(),
+        other => format!("policy {other}"),
+    }
+}
+
+/// The scheduling of process `pid` (0: this one); `None` once it is gone.
+pub fn scheduling_of(pid: i32) -> Option<Scheduling> {
+    // SAFETY: no memory is passed.
+    let policy = unsafe { libc::sched_getscheduler(pid) };
+    if policy < 0 {
+        return None;
+    }
+    let mut param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: a valid pointer to a sched_param.
+    if unsafe { libc::sched_getparam(pid, &mut param) } != 0 {
+        return None;
+    }
+    Some(Scheduling {
+        policy: policy_name(policy),
+        priority: param.sched_priority,
+    })
+}
+
+/// The machine a run ran on (`run.json`).
+#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct Machine {
+    /// Host name (`uname -n`).
+    pub name: String,
+    /// Kernel release (`uname -r`).
+    pub kernel: String,
+    /// CPU model (`model name` of `/proc/cpuinfo`; empty where it has none).
+    pub cpu_model: String,
+    /// CPUs this process may run on.
+    pub cpus: usize,
+}
+
+impl Machine {
+    /// This machine.
+    pub fn this() -> Self {
+        // SAFETY: utsname is plain data; uname only writes it.
+        let mut uts: libc::utsname = unsafe { std::mem::zeroed() };
+        // SAFETY: a valid pointer to a utsname.
+        let ok = unsafe { libc::uname(&mut uts) } == 0;
+        let text = |field: &[libc::c_char]| -> String {
+            let bytes: Vec<u8> = field
+                .iter()
+                .take_while(|&&c| c != 0)
+                .map(|&c| c as u8)
+                .collect();
+            String::from_utf8_lossy(&bytes).into_owned()
+        };
+        let (name, kernel) = match ok {
+            true => (text(&uts.nodename), text(&uts.release)),
+            false => Default::default(),
+        };
+        Self {
+            name,
+            kernel,
+            cpu_model: std::fs::read_to_string("/proc/cpuinfo")
+                .map(|c| parse_cpu_model(&c))
+                .unwrap_or_default(),
+            cpus: std::thread::available_parallelism().map_or(0, |n| n.get()),
+        }
+    }
+}
+
+/// The first `model name` of `/proc/cpuinfo` (x86; other architectures may have none).
+pub fn parse_cpu_model(cpuinfo: &str) -> String {
+    cpuinfo
+        .lines()
+        .find_map(|l| {
+            let (key, value) = l.split_once(':')?;
+            (key.trim() == "model name").then(|| value.trim().to_string())
+        })
+        .unwrap_or_default()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -170,5 +274,29 @@ mod tests {
             "this process has a status"
         );
         assert!(CpuTimes::now().is_some_and(|t| t.total > 0 && t.steal <= t.total));
+    }
+
+    #[test]
+    fn cpuinfo_gives_the_first_model_name() {
+        let info = "processor\t: 0\nvendor_id\t: AuthenticAMD\nmodel\t\t: 1\nmodel name\t: AMD EPYC 7R13 Processor\n\nprocessor\t: 1\nmodel name\t: other\n";
+        assert_eq!(parse_cpu_model(info), "AMD EPYC 7R13 Processor");
+        assert_eq!(
+            parse_cpu_model("processor : 0\nmodel : 1\n"),
+            "",
+            "arm has none"
+        );
+    }
+
+    #[test]
+    fn this_process_runs_under_a_named_policy() {
+        let s = scheduling_of(0).expect("this process has a policy");
+        assert!(s.policy.starts_with("SCHED_"), "{s:?}");
+        assert_eq!(
+            policy_name(libc::SCHED_FIFO | libc::SCHED_RESET_ON_FORK),
+            "SCHED_FIFO"
+        );
+        assert_eq!(scheduling_of(i32::MAX), None, "no such process");
+        let m = Machine::this();
+        assert!(!m.kernel.is_empty() && m.cpus > 0, "{m:?}");
     }
 }

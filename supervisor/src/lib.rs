@@ -11,6 +11,7 @@ pub mod record;
 pub mod registry;
 pub mod report;
 pub mod run;
+pub mod run_info;
 pub mod sim;
 pub mod swap;
 pub mod table;

@@ -18,7 +18,6 @@ use std::fs::{self, DirBuilder, File, OpenOptions};
 use std::io::{self, BufReader, BufWriter, Write};
 use std::os::unix::fs::{DirBuilderExt, OpenOptionsExt};
 use std::path::{Path, PathBuf};
-use std::time::{SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result};
 use serde::Serialize;
@@ -28,6 +27,8 @@ use crate::record::histograms::{to_hdr, HDR_SUFFIX, HISTOGRAMS_DIR};
 use crate::record::{
     read_rows, write_log, LogWriter, TickRecord, TickTiming, TimingHistograms, TimingWriter,
 };
+use crate::run::Timing;
+use crate::run_info::{folder_name, RunInfo, Stamp, TimelineBuilder, RUN_JSON, SCENARIO_COPY};
 
 /// Input the user must fix (a bad scenario or argument): `asv` exits with code 2.
 pub use asv_node::BadInput;
@@ -58,14 +59,26 @@ fn write_err<'a>(path: &'a Path, what: &'static str) -> impl FnOnce(io::Error) -
 }
 
 /// The files a run writes into its folder: all `--force` deletes.
-const RUN_FILES: [&str; 4] = ["log.csv", "metrics.json", "timing.json", TIMING_CSV];
+const RUN_FILES: [&str; 6] = [
+    "log.csv",
+    "metrics.json",
+    "timing.json",
+    TIMING_CSV,
+    RUN_JSON,
+    SCENARIO_COPY,
+];
+/// Where default folders go, relative to the working directory.
+pub const RUNS_DIR: &str = "runs";
+/// The link in [`RUNS_DIR`] to the newest folder created there.
+pub const LATEST: &str = "latest";
 /// The plots folder of `--plots`.
 const PLOTS: &str = "plots";
 /// `asv run`'s per-tick timing.
 pub const TIMING_CSV: &str = "timing.csv";
 /// Suffix of a file still being written.
 const PARTIAL: &str = ".partial";
-/// Default folder names tried before giving up (`runs/NAME`, `runs/NAME-2`, …).
+/// Default folder names tried before giving up (`runs/NAME`, `runs/NAME-2`, …): a counter
+/// only breaks ties of commands started in the same second.
 const NAME_ATTEMPTS: u32 = 10_000;
 
 /// Where a run's files will go, checked before the run starts; nothing exists on disk until
@@ -73,35 +86,37 @@ const NAME_ATTEMPTS: u32 = 10_000;
 #[derive(Debug, Clone)]
 pub struct OutPlan {
     target: Target,
+    stamp: Stamp,
 }
 
 #[derive(Debug, Clone)]
 enum Target {
     /// `--out DIR`; `force` empties the run files of an existing folder.
     Given { dir: PathBuf, force: bool },
-    /// A new folder `runs/BASE` (or `runs/BASE-n`).
+    /// A new folder `runs/BASE` (or `runs/BASE-n`), then `runs/latest` pointing to it.
     Default { base: String },
 }
 
 impl OutPlan {
-    /// Checks `--out` (exit 2 if it cannot be used); without it, plans `runs/<default_name>`.
-    pub fn check(out: Option<PathBuf>, force: bool, default_name: String) -> Result<Self> {
+    /// Checks `--out` (exit 2 if it cannot be used); without it, plans
+    /// `runs/<UTC time>_<parts joined by _>` ([`folder_name`]).
+    pub fn check(out: Option<PathBuf>, force: bool, parts: &[&str]) -> Result<Self> {
+        let stamp = Stamp::now();
         let target = match out {
             Some(dir) => {
                 check_out(&dir, force)?;
                 Target::Given { dir, force }
             }
-            None => {
-                let stamp = SystemTime::now()
-                    .duration_since(UNIX_EPOCH)
-                    .map(|d| d.as_secs())
-                    .unwrap_or(0);
-                Target::Default {
-                    base: format!("{default_name}-{stamp}"),
-                }
-            }
+            None => Target::Default {
+                base: folder_name(stamp, parts),
+            },
         };
-        Ok(Self { target })
+        Ok(Self { target, stamp })
+    }
+
+    /// When the command started: the time in the folder's name and in `run.json`.
+    pub fn stamp(&self) -> Stamp {
+        self.stamp
     }
 
     /// Creates the folder (0700), or empties the run files of the existing one (`--force`).
@@ -132,10 +147,7 @@ impl OutPlan {
                 }
                 Ok(dir.clone())
             }
-            Target::Default { base } => create_new_dir(Path::new("runs"), |n| match n {
-                1 => base.clone(),
-                _ => format!("{base}-{n}"),
-            }),
+            Target::Default { base } => create_run_dir(base),
         }
     }
 }
@@ -256,9 +268,52 @@ fn create_new_dir(root: &Path, name: impl Fn(u32) -> String) -> Result<PathBuf> 
     ))
 }
 
-/// Creates a new folder `runs/<name>-<n>`.
-pub fn prepare_named_dir(name: &str) -> Result<PathBuf> {
-    create_new_dir(Path::new("runs"), |n| format!("{name}-{n}"))
+/// Writes `dir/run.json` and, when there is a scenario, `dir/scenario.toml` (its text as
+/// read): what every command's folder says about what produced it.
+pub fn describe_dir(dir: &Path, info: &RunInfo, scenario_text: Option<&str>) -> Result<()> {
+    if let Some(text) = scenario_text {
+        write_file(dir, SCENARIO_COPY, text.as_bytes())?;
+    }
+    write_json(&dir.join(RUN_JSON), info)
+}
+
+/// Creates a new folder `runs/<UTC time>_<parts joined by _>` (with `-2`, `-3`, … only to
+/// break a tie) and points `runs/latest` to it: the rule of every command's default folder.
+pub fn prepare_named_dir(stamp: Stamp, parts: &[&str]) -> Result<PathBuf> {
+    create_run_dir(&folder_name(stamp, parts))
+}
+
+fn create_run_dir(base: &str) -> Result<PathBuf> {
+    let root = Path::new(RUNS_DIR);
+    let dir = create_new_dir(root, |n| match n {
+        1 => base.to_string(),
+        _ => format!("{base}-{n}"),
+    })?;
+    if let Some(name) = dir.file_name() {
+        if let Err(e) = point_latest(root, Path::new(name)) {
+            tracing::warn!("{}: not updated: {e}", root.join(LATEST).display());
+        }
+    }
+    Ok(dir)
+}
+
+/// Makes `root/latest` a symbolic link to `target` (a name in `root`): a new link beside it,
+/// renamed over the old one, so that the link is replaced whole and never followed. A
+/// `latest` that is not a link (a folder or file the user made) is left alone.
+fn point_latest(root: &Path, target: &Path) -> io::Result<()> {
+    let latest = root.join(LATEST);
+    match fs::symlink_metadata(&latest) {
+        Ok(m) if !m.file_type().is_symlink() => {
+            return Err(io::Error::other("it is not a symbolic link; left as it is"))
+        }
+        _ => {}
+    }
+    let tmp = root.join(format!(".{LATEST}.{}", std::process::id()));
+    let _ = fs::remove_file(&tmp);
+    std::os::unix::fs::symlink(target, &tmp)?;
+    fs::rename(&tmp, &latest).inspect_err(|_| {
+        let _ = fs::remove_file(&tmp);
+    })
 }
 
 fn partial_path(dir: &Path, name: &str) -> PathBuf {
@@ -337,6 +392,9 @@ pub struct RunOutput {
     log: LogWriter<BufWriter<File>>,
     metrics: Accumulator,
     timing: Option<TimingOutput>,
+    /// `run.json`, once [`RunOutput::describe`] gave it; its timeline is built from the rows.
+    info: Option<RunInfo>,
+    timeline: TimelineBuilder,
 }
 
 /// `timing.csv.partial` as it grows, and the histograms of its rows.
@@ -401,7 +459,23 @@ impl RunOutput {
             log,
             metrics: Accumulator::new(dt, planned),
             timing: None,
+            info: None,
+            timeline: TimelineBuilder::default(),
         })
+    }
+
+    /// Makes the folder describe itself: `scenario.toml` (the scenario file as it was read,
+    /// byte for byte) when there is one, and `run.json`, written now (so that even a run that
+    /// is killed says what it was) and again by [`RunOutput::finish`] with the timeline.
+    pub fn describe(&mut self, info: RunInfo, scenario_text: Option<&str>) -> Result<()> {
+        describe_dir(&self.dir, &info, scenario_text)?;
+        self.info = Some(info);
+        Ok(())
+    }
+
+    /// `run.json` as it stands, to add what is known only later (the session id).
+    pub fn info_mut(&mut self) -> Option<&mut RunInfo> {
+        self.info.as_mut()
     }
 
     /// The run's folder.
@@ -416,6 +490,7 @@ impl RunOutput {
             return Err(self.log_error(source));
         }
         self.metrics.push(r);
+        self.timeline.push(r.k, r.controller);
         if let Some(t) = &r.timing {
             let out = match &mut self.timing {
                 Some(o) => o,
@@ -436,19 +511,22 @@ impl RunOutput {
     }
 
     /// Finishes the run's files: `timing.csv` and the histograms (if rows had timing),
-    /// `timing` (if any) and `metrics.json` (marked incomplete unless `complete`), then
-    /// `log.csv` last. Returns the metrics.
+    /// `timing` (if any), `metrics.json` (marked incomplete unless `complete`) and `run.json`
+    /// with the controller timeline (its swaps and restarts from `timing`), then `log.csv`
+    /// last. Returns the metrics.
     pub fn finish(
         self,
         scenario: &str,
         complete: bool,
-        timing: Option<&impl Serialize>,
+        timing: Option<&Timing>,
     ) -> Result<Option<Metrics>> {
         let Self {
             dir,
             log,
             mut metrics,
             timing: timing_rows,
+            info,
+            timeline,
         } = self;
         let file = match log.finish() {
             Ok(w) => w.into_inner().map_err(|e| e.into_error()),
@@ -474,6 +552,11 @@ impl RunOutput {
         let m = metrics.finish(scenario, complete);
         if let Some(m) = &m {
             write_json(&dir.join("metrics.json"), m)?;
+        }
+        if let Some(mut info) = info {
+            let events = timing.map(|t| (t.swaps.as_slice(), t.restarts.as_slice()));
+            info.controller_timeline = timeline.entries(events);
+            write_json(&dir.join(RUN_JSON), &info)?;
         }
         commit(&dir, "log.csv")?;
         Ok(m)

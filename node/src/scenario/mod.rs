@@ -127,6 +127,8 @@ pub struct Scenario {
     model: VesselModel,
     /// The `[external]` tables, for the controllers that read them.
     external: toml::Table,
+    /// The file's text (shared: scenarios are cloned per process handle).
+    text: std::sync::Arc<str>,
 }
 
 impl Scenario {
@@ -169,7 +171,14 @@ impl Scenario {
             let (key, reason) = plain_error(&tree, e.path(), e.inner().message());
             err(&key, reason)
         })?;
-        Self::validate(path, file)
+        let mut scenario = Self::validate(path, file)?;
+        scenario.text = text.into();
+        Ok(scenario)
+    }
+
+    /// The file's text as it was read: what a run folder keeps as `scenario.toml`.
+    pub fn text(&self) -> &str {
+        &self.text
     }
 
     fn validate(path: &Path, f: ScenarioFile) -> Result<Scenario, ScenarioError> {
@@ -380,6 +389,7 @@ impl Scenario {
             )
         })?;
         Ok(Scenario {
+            text: std::sync::Arc::from(""),
             name: f.name,
             description: f.description,
             source: path.to_path_buf(),

@@ -88,7 +88,13 @@ pub fn run(args: Args) -> Result<()> {
     let plot_dir = match args.json.as_ref().and_then(|p| p.parent()) {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         Some(_) => PathBuf::from("."),
-        None => output::prepare_named_dir("bench")?,
+        None => {
+            let stamp = asv::run_info::Stamp::now();
+            let dir = output::prepare_named_dir(stamp, &["bench"])?;
+            let info = asv::run_info::RunInfo::new("bench", stamp, &dir);
+            output::describe_dir(&dir, &info, None)?;
+            dir
+        }
     };
     let files = asv::report::bench_plot(&report, &plot_dir)?;
     println!(

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use asv::output::{self, BadInput};
+use asv::run_info::{RunInfo, ScenarioRef, Stamp};
 use asv::scenario::Scenario;
 
 use super::with_overrides;
@@ -16,7 +17,7 @@ pub struct Args {
     /// Run length in seconds (default: the scenario's).
     #[arg(long, allow_negative_numbers = true)]
     duration: Option<f64>,
-    /// Output folder (default: runs/compare-<scenario>-<n>).
+    /// Output folder (default: runs/<UTC time>_compare_<scenario>).
     #[arg(long)]
     out: Option<PathBuf>,
 }
@@ -27,11 +28,18 @@ pub fn run(args: Args) -> Result<()> {
     // shorter --duration impossible.
     let loaded = Scenario::load(&args.scenario).map_err(BadInput::from)?;
     let scenario = with_overrides(loaded.without_swaps(), args.duration, &[])?;
+    let stamp = Stamp::now();
     let out = match args.out {
         Some(o) => o,
-        None => output::prepare_named_dir(&format!("compare-{}", scenario.name))?,
+        None => output::prepare_named_dir(stamp, &["compare", &scenario.name])?,
     };
     let c = asv::compare::compare(&scenario, &out)?;
+    let info = RunInfo {
+        scenario: Some(ScenarioRef::of(&scenario)),
+        mode: Some("simulate".into()),
+        ..RunInfo::new("compare", stamp, &out)
+    };
+    output::describe_dir(&out, &info, Some(scenario.text()))?;
     print!("{}", asv::compare::compare_table(&c));
     println!("wrote {}", out.display());
     Ok(())

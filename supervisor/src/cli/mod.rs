@@ -18,6 +18,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use asv::output::{BadInput, Interrupted, OutPlan, RunOutput};
 use asv::record::TickRecord;
+use asv::run_info::{RunInfo, ScenarioRef, Stamp};
 use asv::scenario::Scenario;
 use asv_controller::{ControllerKind, UnknownController};
 use clap::builder::{PossibleValue, TypedValueParser};
@@ -157,14 +158,13 @@ impl ScenarioArgs {
         self.controller.unwrap_or(scenario.default_controller)
     }
 
-    /// Checks `--out`/`--force` (exit 2 if unusable); the default folder is named after the
-    /// scenario and the controller.
-    /// The output folder (default: `runs/<scenario>-<controller>-<stamp>`).
-    fn out_plan(self, scenario: &Scenario, controller: &str) -> Result<OutPlan> {
+    /// Checks `--out`/`--force` (exit 2 if unusable); the default folder is
+    /// `runs/<UTC time>_<scenario>_<controller>_<mode>`.
+    fn out_plan(&self, scenario: &Scenario, controller: &str, mode: &str) -> Result<OutPlan> {
         OutPlan::check(
-            self.out,
+            self.out.clone(),
             self.force,
-            format!("{}-{controller}", scenario.name),
+            &[&scenario.name, controller, mode],
         )
     }
 }
@@ -266,17 +266,45 @@ fn draw_plots(dirs: &[PathBuf], out: &Path, quiet: bool) -> Result<()> {
     }
 }
 
-/// Appends a row to the run's output, creating the folder at the first row (so a run that
-/// never reaches tick 0 leaves nothing behind).
+/// What a run folder says produced it (`run.json`), beside the build and the machine.
+struct Described<'a> {
+    /// The subcommand.
+    command: &'static str,
+    scenario: &'a Scenario,
+    /// The controller that starts the run.
+    controller: &'a str,
+    /// `simulate`, `realtime` or `lockstep`.
+    mode: &'a str,
+}
+
+impl Described<'_> {
+    fn info(&self, stamp: Stamp, dir: &Path) -> RunInfo {
+        RunInfo {
+            scenario: Some(ScenarioRef::of(self.scenario)),
+            controller: Some(self.controller.to_string()),
+            mode: Some(self.mode.to_string()),
+            ..RunInfo::new(self.command, stamp, dir)
+        }
+    }
+}
+
+/// Appends a row to the run's output, creating the folder (with `scenario.toml` and
+/// `run.json`) at the first row, so that a run that never reaches tick 0 leaves nothing
+/// behind.
 fn push_row(
     output: &mut Option<RunOutput>,
     plan: &OutPlan,
-    scenario: &Scenario,
+    described: &Described,
     r: &TickRecord,
 ) -> Result<()> {
     let out = match output {
         Some(o) => o,
-        None => output.insert(RunOutput::create(plan, scenario.dt, scenario.ticks())?),
+        None => {
+            let s = described.scenario;
+            let mut o = RunOutput::create(plan, s.dt, s.ticks())?;
+            o.describe(described.info(plan.stamp(), o.dir()), Some(s.text()))?;
+            output.insert(o)
+        }
     };
     Ok(out.push(r)?)
 }

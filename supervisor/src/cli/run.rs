@@ -5,7 +5,7 @@ use asv::metrics;
 use asv::output::{BadInput, Interrupted, OutPlan, RunOutput};
 use asv::run::{run_into, timing_table, CpuPins, RunOptions, Tuning};
 
-use super::{bin_dir_or_default, draw_plots, push_row, ScenarioArgs};
+use super::{bin_dir_or_default, draw_plots, push_row, Described, ScenarioArgs};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -86,7 +86,11 @@ pub fn run(args: Args) -> Result<()> {
                 .map(|n| n.to_string_lossy().into_owned())
         })
         .unwrap_or_else(|| "external".into());
-    let plan = args.scenario.out_plan(&scenario, &folder_name)?;
+    let mode = match args.lockstep {
+        true => "lockstep",
+        false => "realtime",
+    };
+    let plan = args.scenario.out_plan(&scenario, &folder_name, mode)?;
     let opts = RunOptions {
         scenario,
         controller: kind,
@@ -103,14 +107,26 @@ pub fn run(args: Args) -> Result<()> {
         },
         out_dir: Default::default(),
     };
-    supervise(&opts, &plan, args.plots, args.quiet)
+    let described = Described {
+        command: "run",
+        scenario: &opts.scenario,
+        controller: &folder_name,
+        mode,
+    };
+    supervise(&opts, &plan, &described, args.plots, args.quiet)
 }
 
-fn supervise(opts: &RunOptions, plan: &OutPlan, plots: bool, quiet: bool) -> Result<()> {
+fn supervise(
+    opts: &RunOptions,
+    plan: &OutPlan,
+    described: &Described,
+    plots: bool,
+    quiet: bool,
+) -> Result<()> {
     let s = &opts.scenario;
     let mut output: Option<RunOutput> = None;
     let result = run_into(opts, &mut |r| {
-        push_row(&mut output, plan, s, r)?;
+        push_row(&mut output, plan, described, r)?;
         if let Some(o) = &output {
             // For asv status: where this run writes (an atomic load after the first row).
             opts.out_dir.get_or_init(|| o.dir().to_path_buf());
@@ -126,7 +142,7 @@ fn supervise(opts: &RunOptions, plan: &OutPlan, plots: bool, quiet: bool) -> Res
         }
         Err(e) => return Err(e),
     };
-    let Some(output) = output else {
+    let Some(mut output) = output else {
         let why = report.failure.as_deref().unwrap_or("the run has no ticks");
         return Err(match interrupted {
             true => Interrupted(INTERRUPTED_BEFORE_TICK_0.into()).into(),
@@ -135,13 +151,22 @@ fn supervise(opts: &RunOptions, plan: &OutPlan, plots: bool, quiet: bool) -> Res
     };
     let dir = output.dir().to_path_buf();
     let complete = report.failure.is_none();
-    let m = output.finish(&s.name, complete, Some(&report.timing))?;
-    if !quiet {
-        if let Some(m) = &m {
-            print!("{}", metrics::table(m));
+    if let Some(info) = output.info_mut() {
+        info.run_id = Some(report.prefix.clone());
+        if let Some(s) = &report.scheduling {
+            info.scheduling = s.clone();
         }
-        print!("{}", timing_table(&report.timing));
-        println!("wrote {} (run {})", dir.display(), report.prefix);
+    }
+    let m = output.finish(&s.name, complete, Some(&report.timing))?;
+    match quiet {
+        true => println!("{}", dir.display()),
+        false => {
+            if let Some(m) = &m {
+                print!("{}", metrics::table(m));
+            }
+            print!("{}", timing_table(&report.timing));
+            println!("wrote {} (run {})", dir.display(), report.prefix);
+        }
     }
     if plots {
         draw_plots(std::slice::from_ref(&dir), &dir.join("plots"), quiet)?;

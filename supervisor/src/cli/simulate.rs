@@ -5,7 +5,7 @@ use asv::metrics;
 use asv::output::{BadInput, RunOutput};
 use asv::sim::{simulate_into, SimOptions};
 
-use super::{draw_plots, push_row, ScenarioArgs};
+use super::{draw_plots, push_row, Described, ScenarioArgs};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -28,7 +28,13 @@ pub fn run(args: Args) -> Result<()> {
     } = args;
     let scenario = scenario_args.load()?;
     let kind = scenario_args.kind(&scenario);
-    let plan = scenario_args.out_plan(&scenario, kind.name())?;
+    let plan = scenario_args.out_plan(&scenario, kind.name(), "simulate")?;
+    let described = Described {
+        command: "simulate",
+        scenario: &scenario,
+        controller: kind.name(),
+        mode: "simulate",
+    };
     tracing::info!(scenario = %scenario.name, controller = %kind, ticks = scenario.ticks(), "simulating in process");
     let mut output: Option<RunOutput> = None;
     simulate_into(
@@ -37,18 +43,22 @@ pub fn run(args: Args) -> Result<()> {
             controller: kind,
             swaps: scenario.swaps_in_run(),
         },
-        &mut |r| push_row(&mut output, &plan, &scenario, r),
+        &mut |r| push_row(&mut output, &plan, &described, r),
     )?;
     let Some(output) = output else {
         return Err(BadInput("--duration: the run has no ticks".into()).into());
     };
     let dir = output.dir().to_path_buf();
-    let m = output.finish(&scenario.name, true, None::<&()>)?;
-    if !quiet {
-        if let Some(m) = &m {
-            print!("{}", metrics::table(m));
+    let m = output.finish(&scenario.name, true, None)?;
+    match quiet {
+        // Quiet still names the folder, alone on its line, for scripts.
+        true => println!("{}", dir.display()),
+        false => {
+            if let Some(m) = &m {
+                print!("{}", metrics::table(m));
+            }
+            println!("wrote {}", dir.display());
         }
-        println!("wrote {}", dir.display());
     }
     if plots {
         draw_plots(std::slice::from_ref(&dir), &dir.join("plots"), quiet)?;

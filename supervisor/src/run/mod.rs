@@ -98,6 +98,9 @@ pub struct RunReport {
     pub timing: Timing,
     /// Why the run ended early, if it did.
     pub failure: Option<String>,
+    /// The plant's scheduling policy, as seen while it ran (the loop's; `None` if it was
+    /// never sampled).
+    pub scheduling: Option<crate::host::Scheduling>,
 }
 
 /// Runs the loop across processes, keeping no rows (benchmarks want only the timing).
@@ -373,6 +376,7 @@ impl<'a> Supervisor<'a> {
             ticks: rec.tally().rows,
             timing,
             failure,
+            scheduling: self.guard.plant_scheduling(),
         })
     }
 }

@@ -197,6 +197,14 @@ impl RunGuard {
         }
     }
 
+    /// The plant's scheduling policy, as last sampled.
+    pub(super) fn plant_scheduling(&self) -> Option<crate::host::Scheduling> {
+        self.children
+            .iter()
+            .find(|c| c.role == Role::Plant)
+            .and_then(|c| c.scheduling.clone())
+    }
+
     /// Involuntary context switches per role (controller instances together), and the
     /// supervisor's own.
     pub(super) fn involuntary_switches(&self) -> ContextSwitches {
