@@ -23,6 +23,7 @@ pub mod handshake;
 pub mod plant;
 pub mod process;
 pub mod reference;
+pub mod replay;
 pub mod scenario;
 pub mod tick;
 pub mod wire;

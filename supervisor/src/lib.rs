@@ -9,6 +9,7 @@ pub mod metrics;
 pub mod output;
 pub mod record;
 pub mod registry;
+pub mod replay;
 pub mod report;
 pub mod run;
 pub mod run_info;

@@ -59,14 +59,20 @@ fn write_err<'a>(path: &'a Path, what: &'static str) -> impl FnOnce(io::Error) -
 }
 
 /// The files a run writes into its folder: all `--force` deletes.
-const RUN_FILES: [&str; 6] = [
+const RUN_FILES: [&str; 8] = [
     "log.csv",
     "metrics.json",
     "timing.json",
     TIMING_CSV,
     RUN_JSON,
     SCENARIO_COPY,
+    REPLAY_CSV,
+    REPLAY_JSON,
 ];
+/// `asv replay`'s per-tick file.
+pub const REPLAY_CSV: &str = "replay.csv";
+/// Its summary.
+pub const REPLAY_JSON: &str = "replay.json";
 /// Where default folders go, relative to the working directory.
 pub const RUNS_DIR: &str = "runs";
 /// The link in [`RUNS_DIR`] to the newest folder created there.
@@ -321,7 +327,7 @@ fn partial_path(dir: &Path, name: &str) -> PathBuf {
 }
 
 /// Creates `dir/NAME.partial` new (never through an existing file or symlink), mode 0600.
-fn create_partial(dir: &Path, name: &str) -> Result<(PathBuf, File), WriteError> {
+pub fn create_partial(dir: &Path, name: &str) -> Result<(PathBuf, File), WriteError> {
     let path = partial_path(dir, name);
     let file = OpenOptions::new()
         .write(true)
@@ -334,7 +340,7 @@ fn create_partial(dir: &Path, name: &str) -> Result<(PathBuf, File), WriteError>
 }
 
 /// Gives `dir/NAME.partial` its final name.
-fn commit(dir: &Path, name: &str) -> Result<(), WriteError> {
+pub fn commit(dir: &Path, name: &str) -> Result<(), WriteError> {
     let final_path = dir.join(name);
     fs::rename(partial_path(dir, name), &final_path).map_err(write_err(&final_path, "renaming"))
 }

@@ -58,6 +58,10 @@ pub struct ControllerArgs {
     /// past the tick's start, then block).
     #[arg(long, value_enum, default_value_t = StateWait::Block)]
     pub wait: StateWait,
+    /// Open-loop replay for `asv replay --controller-bin`: answer the input frames on stdin
+    /// with commands on stdout ([`crate::replay`]) instead of joining a run.
+    #[arg(long, hide = true)]
+    pub replay: bool,
     /// Test-only misbehaviour: `crash-at=N`, `hang-at=N` or `nan-at=N` (tick N).
     #[cfg(feature = "fault-injection")]
     #[arg(long, hide = true, value_parser = fault::parse_fault)]
@@ -128,6 +132,11 @@ where
                 "controller name `{name}`: must be 1 to 32 lowercase letters, digits or `-`, starting with a letter"
             ))
         })?;
+    if args.controller.replay {
+        let mut law = law;
+        crate::replay::serve(&mut law, std::io::stdin().lock(), std::io::stdout().lock())?;
+        return Ok(());
+    }
     let epoch = args.controller.epoch;
     let ports = IpcPorts::open(&args.node.prefix, epoch, wire_name)?;
     crate::apply_rt_priority(args.node.rt_priority, "controller");

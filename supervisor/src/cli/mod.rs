@@ -5,6 +5,7 @@ mod bench;
 mod compare;
 mod completions;
 mod man;
+mod replay;
 mod report;
 mod run;
 mod simulate;
@@ -62,6 +63,8 @@ enum Command {
     Status(status::Args),
     /// Measure the loop's latency and jitter against ping-pong and cyclictest baselines.
     Bench(bench::Args),
+    /// Feed a recorded run's states to a controller, open loop, beside the recorded commands.
+    Replay(replay::Args),
     /// Print the shell completion script for asv (bash, zsh, fish, elvish, powershell).
     Completions(completions::Args),
     /// Print the manual page of asv, or of one of its subcommands (roff, for man).
@@ -79,6 +82,7 @@ impl Cli {
             Command::Swap(a) => swap::run(a),
             Command::Status(a) => status::run(a),
             Command::Bench(a) => bench::run(a),
+            Command::Replay(a) => replay::run(a),
             Command::Completions(a) => completions::run(a),
             Command::Man(a) => man::run(a),
         }

@@ -16,6 +16,7 @@ pub mod timing_csv;
 
 pub use column::{Column, LOG_HEADER};
 pub use histograms::TimingHistograms;
+pub use number::{write_f64, write_u64};
 pub use reader::{read_rows, LogReadError, LogReader, LogRow};
 pub use timing_csv::{TickTiming, TimingReader, TimingWriter, Verdict};
 

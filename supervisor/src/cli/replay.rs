@@ -1,0 +1,244 @@
+//! `asv replay`: a recorded run's states fed open loop to a controller, its commands written
+//! beside the recorded ones.
+
+use std::fs::File;
+use std::io::{BufReader, BufWriter};
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use asv::output::{self, BadInput, OutPlan, REPLAY_CSV, REPLAY_JSON};
+use asv::record::{read_rows, RowWriter};
+use asv::replay::{replay_into, ExternalLaw, Law, ReplayError, ReplayFormat, Summarizer};
+use asv::run_info::{RunInfo, ScenarioRef, SCENARIO_COPY};
+use asv::scenario::Scenario;
+use asv::table::{Align, Table};
+use asv_controller::ControllerKind;
+
+use super::KindParser;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A run folder (with log.csv, and scenario.toml unless --scenario is given).
+    dir: PathBuf,
+    /// Replay this built-in controller from tick 0 instead of the run's own controllers.
+    #[arg(long, value_parser = KindParser, conflicts_with = "controller_bin")]
+    controller: Option<ControllerKind>,
+    /// Replay this controller binary (one over asv-node) from tick 0.
+    #[arg(long, value_name = "PATH")]
+    controller_bin: Option<PathBuf>,
+    /// The scenario of the run (default: DIR/scenario.toml, the copy the run kept).
+    #[arg(long, value_name = "FILE")]
+    scenario: Option<PathBuf>,
+    /// Exit 1 when a replayed command differs from the recorded one by more than this on any
+    /// axis (N, N, N·m); 0 asks for the same commands to the bit.
+    #[arg(long, value_name = "ABS", allow_negative_numbers = true)]
+    tolerance: Option<f64>,
+    /// Output folder (default: runs/<UTC time>_replay_<scenario>_<controller>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Reuse a non-empty --out that holds only a replay's files.
+    #[arg(long)]
+    force: bool,
+    /// Print only the output folder.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// `replay.json`: the summary, what was replayed, and against what.
+#[derive(Debug, serde::Serialize)]
+struct ReplayJson<'a> {
+    /// The run folder replayed.
+    source: String,
+    #[serde(flatten)]
+    summary: &'a asv::replay::ReplaySummary,
+    /// `--tolerance`, if given.
+    tolerance: Option<f64>,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if let Some(t) = args.tolerance {
+        if !(t.is_finite() && t >= 0.0) {
+            return Err(
+                BadInput(format!("--tolerance: must be a finite number ≥ 0, got {t}")).into(),
+            );
+        }
+    }
+    // Resolved now: `runs/latest` moves to the replay's own folder once that is created.
+    let source = std::fs::canonicalize(&args.dir)
+        .map_err(|e| BadInput(format!("{}: {e}", args.dir.display())))?;
+    let log_path = source.join("log.csv");
+    let log_file = match File::open(&log_path) {
+        Ok(f) if log_path.is_file() => f,
+        _ => {
+            return Err(BadInput(format!(
+                "{}: not a finished run folder (no log.csv)",
+                args.dir.display()
+            ))
+            .into())
+        }
+    };
+    let scenario_path = args
+        .scenario
+        .clone()
+        .unwrap_or_else(|| source.join(SCENARIO_COPY));
+    if args.scenario.is_none() && !scenario_path.exists() {
+        return Err(BadInput(format!(
+            "{}: no {SCENARIO_COPY} (a folder written before runs kept their scenario); give --scenario FILE",
+            args.dir.display()
+        ))
+        .into());
+    }
+    let scenario = Scenario::load(&scenario_path).map_err(BadInput::from)?;
+    let timeline = match source.join(asv::run_info::RUN_JSON).exists() {
+        true => Some(
+            RunInfo::read(&source)
+                .map_err(BadInput)?
+                .controller_timeline,
+        ),
+        false => None,
+    };
+    if let (None, None, Some(t)) = (&args.controller, &args.controller_bin, &timeline) {
+        // Refused before any folder is made: the run's own laws must be built in.
+        if let Some(e) = t.iter().find(|e| {
+            let name = e.controller.split('#').next().unwrap_or_default();
+            ControllerKind::from_name(name).is_none()
+        }) {
+            return Err(BadInput(format!(
+                "{}: the run's controller `{}` is not built in; replay it with --controller-bin PATH (its binary), or try --controller KIND",
+                args.dir.display(),
+                e.controller
+            ))
+            .into());
+        }
+    }
+    let mut external = match &args.controller_bin {
+        Some(p) => {
+            let bin = asv::swap::controller_bin(p, "--controller-bin")?;
+            Some(ExternalLaw::start(&bin, &scenario_path).map_err(bad_or_fail)?)
+        }
+        None => None,
+    };
+    let who = match (&args.controller, &external) {
+        (Some(k), _) => k.name().to_string(),
+        (None, Some(e)) => asv_controller::Controller::name(e).to_string(),
+        (None, None) => "recorded".into(),
+    };
+    let plan = OutPlan::check(
+        args.out.clone(),
+        args.force,
+        &["replay", &scenario.name, &who],
+    )?;
+    let dir = plan.create()?;
+    let info = RunInfo {
+        scenario: Some(ScenarioRef::of(&scenario)),
+        controller: Some(who.clone()),
+        mode: Some("replay".into()),
+        ..RunInfo::new("replay", plan.stamp(), &dir)
+    };
+    output::describe_dir(&dir, &info, Some(scenario.text()))?;
+
+    let law = match (args.controller, external.as_mut()) {
+        (Some(kind), _) => Law::Kind(kind),
+        (None, Some(e)) => Law::Other(e),
+        (None, None) => Law::Recorded(timeline),
+    };
+    let rows = read_rows(BufReader::with_capacity(1 << 16, log_file));
+    let (csv_path, csv_file) = output::create_partial(&dir, REPLAY_CSV)?;
+    let mut csv = RowWriter::<_, ReplayFormat>::new(BufWriter::with_capacity(1 << 16, csv_file))
+        .with_context(|| format!("{}: writing", csv_path.display()))?;
+    let mut summary = Summarizer::default();
+    let log_name = log_path.display().to_string();
+    let result = replay_into(
+        &scenario,
+        rows.map(|r| r.map_err(|e| format!("{log_name}: {e}"))),
+        law,
+        &mut |row| {
+            summary.push(row);
+            csv.row(row)
+                .map_err(|e| ReplayError::Io(format!("{}: {e}", csv_path.display())))
+        },
+    );
+    if let Some(e) = external.take() {
+        e.finish().map_err(bad_or_fail)?;
+    }
+    result.map_err(bad_or_fail)?;
+    csv.finish()
+        .and_then(|w| w.into_inner().map_err(|e| e.into_error()))
+        .and_then(|f| f.sync_all())
+        .with_context(|| format!("{}: writing", csv_path.display()))?;
+    let s = summary.finish();
+    output::write_json(
+        &dir.join(REPLAY_JSON),
+        &ReplayJson {
+            source: args.dir.display().to_string(),
+            summary: &s,
+            tolerance: args.tolerance,
+        },
+    )?;
+    output::commit(&dir, REPLAY_CSV)?;
+    match args.quiet {
+        true => println!("{}", dir.display()),
+        false => {
+            print!("{}", table(&args.dir, &s));
+            println!("wrote {}", dir.display());
+        }
+    }
+    if let Some(t) = args.tolerance {
+        let worst =
+            (0..3).max_by(|&a, &b| s.max_abs_difference[a].total_cmp(&s.max_abs_difference[b]));
+        if let Some(i) = worst.filter(|&i| s.max_abs_difference[i] > t) {
+            anyhow::bail!(
+                "the replayed commands differ from the recorded ones by up to {} on {} (more than --tolerance {t}), first at tick {}",
+                s.max_abs_difference[i],
+                ["tau_x", "tau_y", "tau_psi"][i],
+                s.first_difference.unwrap_or(0)
+            );
+        }
+    }
+    Ok(())
+}
+
+/// A mismatch of the folder and the scenario, or an unreplayable controller, is bad input.
+fn bad_or_fail(e: ReplayError) -> anyhow::Error {
+    match e {
+        ReplayError::Mismatch(m) | ReplayError::Unsupported(m) => BadInput(m).into(),
+        ReplayError::Io(m) => anyhow::anyhow!(m),
+    }
+}
+
+/// The summary as a table: per axis the largest and RMS difference, then the verdict.
+fn table(source: &Path, s: &asv::replay::ReplaySummary) -> String {
+    let mut t = Table::new(
+        &[Align::Left, Align::Right, Align::Right],
+        &["axis", "max |Δτ|", "RMS Δτ"],
+    );
+    for (i, (axis, unit)) in [("x", "N"), ("y", "N"), ("ψ", "N·m")].iter().enumerate() {
+        let number = |v: f64| match v {
+            0.0 => "0".to_string(),
+            v => format!("{v:.4e}"),
+        };
+        t.row(vec![
+            format!("{axis} [{unit}]"),
+            number(s.max_abs_difference[i]),
+            number(s.rms_difference[i]),
+        ]);
+    }
+    let verdict = match s.first_difference {
+        None => format!(
+            "identical to the recorded commands on all {} ticks",
+            s.ticks
+        ),
+        Some(k) => format!(
+            "differs on {} of {} ticks, first at tick {k}",
+            s.ticks - s.identical_ticks,
+            s.ticks
+        ),
+    };
+    format!(
+        "replay of {} ({}) by {}\n{}{verdict}\n",
+        source.display(),
+        s.recorded,
+        s.replayed,
+        t.render()
+    )
+}
