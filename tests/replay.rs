@@ -28,16 +28,6 @@ fn utf8(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")
 }
 
-/// Records a run (`asv ARGS --out <tmp>/run -q`, ARGS split at spaces) and returns the folder.
-fn record(tmp: &Path, args: &str) -> PathBuf {
-    let dir = tmp.join("run");
-    let mut all: Vec<&str> = args.split_whitespace().collect();
-    all.extend(["-q", "--out", utf8(&dir)]);
-    let o = asv_in(&repo(), &all);
-    assert!(o.status.success(), "{args:?}: {}", stderr(&o));
-    dir
-}
-
 /// Replays `dir` (`asv replay DIR ARGS --out <tmp>/NAME -q`); returns the output and folder.
 fn replay(tmp: &Path, dir: &Path, name: &str, args: &[&str]) -> (Output, PathBuf) {
     let out = tmp.join(name);
@@ -95,7 +85,7 @@ fn assert_reproduced(run: &Path, replayed: &Path) {
 #[test]
 fn a_simulated_run_replays_to_the_bit_and_another_controller_does_not() {
     let tmp = tempfile::tempdir().expect("temp dir");
-    let run = record(
+    let run = support::record_in(
         tmp.path(),
         "simulate config/circular.toml --duration 20 --swap-at 8=fuzzy-pid",
     );
@@ -125,7 +115,7 @@ fn a_simulated_run_replays_to_the_bit_and_another_controller_does_not() {
         "{}",
         stderr(&o)
     );
-    let closed = record(
+    let closed = support::record_in(
         &tmp.path().join("closed"),
         "simulate config/circular.toml --duration 1 --controller fuzzy-pid",
     );
@@ -171,7 +161,7 @@ fn a_simulated_run_replays_to_the_bit_and_another_controller_does_not() {
 #[test]
 fn a_multiprocess_run_with_a_restart_and_a_swap_replays_to_the_bit() {
     let tmp = tempfile::tempdir().expect("temp dir");
-    let run = record(
+    let run = support::record_in(
         tmp.path(),
         "run config/circular.toml --lockstep --duration 10 --swap-at 6=fuzzy-pid --inject-fault crash-at=200",
     );
@@ -189,7 +179,7 @@ fn an_external_controller_replays_through_its_binary() {
         "run config/circular.toml --lockstep --duration 5 --controller-bin {}",
         utf8(&bin)
     );
-    let run = record(tmp.path(), &args);
+    let run = support::record_in(tmp.path(), &args);
     let (o, own) = replay(tmp.path(), &run, "own", &["--controller-bin", utf8(&bin)]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_reproduced(&run, &own);
@@ -211,7 +201,7 @@ fn an_external_controller_replays_through_its_binary() {
 #[test]
 fn folders_that_cannot_be_replayed_are_refused_with_exit_2() {
     let tmp = tempfile::tempdir().expect("temp dir");
-    let run = record(tmp.path(), "simulate config/circular.toml --duration 1");
+    let run = support::record_in(tmp.path(), "simulate config/circular.toml --duration 1");
     let cases: Vec<(Vec<String>, String)> = vec![
         (
             vec!["replay".into(), utf8(&tmp.path().join("missing")).into()],

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod children;
 pub mod compare;
+pub mod export;
 pub mod host;
 pub mod metrics;
 pub mod output;

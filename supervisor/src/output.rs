@@ -24,6 +24,7 @@ use serde::Serialize;
 
 use crate::metrics::{Accumulator, Metrics};
 use crate::record::histograms::{to_hdr, HDR_SUFFIX, HISTOGRAMS_DIR};
+use crate::record::mcap_log::{McapLog, RUN_MCAP};
 use crate::record::{
     read_rows, write_log, LogWriter, TickRecord, TickTiming, TimingHistograms, TimingWriter,
 };
@@ -59,7 +60,7 @@ fn write_err<'a>(path: &'a Path, what: &'static str) -> impl FnOnce(io::Error) -
 }
 
 /// The files a run writes into its folder: all `--force` deletes.
-const RUN_FILES: [&str; 8] = [
+const RUN_FILES: [&str; 9] = [
     "log.csv",
     "metrics.json",
     "timing.json",
@@ -68,6 +69,7 @@ const RUN_FILES: [&str; 8] = [
     SCENARIO_COPY,
     REPLAY_CSV,
     REPLAY_JSON,
+    RUN_MCAP,
 ];
 /// `asv replay`'s per-tick file.
 pub const REPLAY_CSV: &str = "replay.csv";
@@ -274,6 +276,26 @@ fn create_new_dir(root: &Path, name: impl Fn(u32) -> String) -> Result<PathBuf> 
     ))
 }
 
+/// Finishes `dir/run.mcap.partial` (the scene, the summary), syncs it and gives it its name.
+fn finish_mcap(dir: &Path, log: McapLog<BufWriter<File>>) -> Result<(), WriteError> {
+    finish_mcap_as(dir, RUN_MCAP, log)
+}
+
+/// Finishes `dir/NAME.partial` as an MCAP file, syncs it and renames it `NAME`.
+pub fn finish_mcap_as(
+    dir: &Path,
+    name: &str,
+    log: McapLog<BufWriter<File>>,
+) -> Result<(), WriteError> {
+    let path = partial_path(dir, name);
+    log.finish()
+        .map_err(io::Error::other)
+        .and_then(|w| w.into_inner().map_err(|e| e.into_error()))
+        .and_then(|f| f.sync_all())
+        .map_err(write_err(&path, "writing"))?;
+    commit(dir, name)
+}
+
 /// Writes `dir/run.json` and, when there is a scenario, `dir/scenario.toml` (its text as
 /// read): what every command's folder says about what produced it.
 pub fn describe_dir(dir: &Path, info: &RunInfo, scenario_text: Option<&str>) -> Result<()> {
@@ -401,6 +423,8 @@ pub struct RunOutput {
     /// `run.json`, once [`RunOutput::describe`] gave it; its timeline is built from the rows.
     info: Option<RunInfo>,
     timeline: TimelineBuilder,
+    /// `run.mcap.partial` as it grows (`--mcap`).
+    mcap: Option<McapLog<BufWriter<File>>>,
 }
 
 /// `timing.csv.partial` as it grows, and the histograms of its rows.
@@ -467,7 +491,18 @@ impl RunOutput {
             timing: None,
             info: None,
             timeline: TimelineBuilder::default(),
+            mcap: None,
         })
+    }
+
+    /// Also writes `run.mcap` (every row as it is pushed; renamed at the end, before
+    /// `log.csv`), for Foxglove and the MCAP tools.
+    pub fn with_mcap(&mut self, planned: u64) -> Result<(), WriteError> {
+        let (path, file) = create_partial(&self.dir, RUN_MCAP)?;
+        let log = McapLog::new(BufWriter::with_capacity(1 << 16, file), planned)
+            .map_err(|e| write_err(&path, "writing")(io::Error::other(e)))?;
+        self.mcap = Some(log);
+        Ok(())
     }
 
     /// Makes the folder describe itself: `scenario.toml` (the scenario file as it was read,
@@ -497,6 +532,11 @@ impl RunOutput {
         }
         self.metrics.push(r);
         self.timeline.push(r.k, r.controller);
+        if let Some(m) = &mut self.mcap {
+            m.push(r).map_err(|e| {
+                write_err(&partial_path(&self.dir, RUN_MCAP), "writing")(io::Error::other(e))
+            })?;
+        }
         if let Some(t) = &r.timing {
             let out = match &mut self.timing {
                 Some(o) => o,
@@ -533,6 +573,7 @@ impl RunOutput {
             timing: timing_rows,
             info,
             timeline,
+            mcap,
         } = self;
         let file = match log.finish() {
             Ok(w) => w.into_inner().map_err(|e| e.into_error()),
@@ -558,6 +599,9 @@ impl RunOutput {
         let m = metrics.finish(scenario, complete);
         if let Some(m) = &m {
             write_json(&dir.join("metrics.json"), m)?;
+        }
+        if let Some(m) = mcap {
+            finish_mcap(&dir, m)?;
         }
         if let Some(mut info) = info {
             let events = timing.map(|t| (t.swaps.as_slice(), t.restarts.as_slice()));

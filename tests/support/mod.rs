@@ -65,3 +65,23 @@ pub fn run_to_end(args: &[&str]) -> tempfile::TempDir {
 pub fn wait_until_listed(prefix: &str, within: std::time::Duration) {
     asv_testkit::process::wait_until_listed(|| asv(&["status"]), prefix, within)
 }
+
+/// Runs `asv ARGS -q --out DIR/run` from the repository root (ARGS split at spaces), which
+/// must succeed; returns the folder.
+pub fn record_in(dir: &Path, args: &str) -> std::path::PathBuf {
+    let out = dir.join("run");
+    let mut all: Vec<&str> = args.split_whitespace().collect();
+    all.extend(["-q", "--out", out.to_str().expect("utf-8 path")]);
+    let o = asv_command()
+        .args(&all)
+        .current_dir(repo())
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("asv starts");
+    assert!(
+        o.status.success(),
+        "{args}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    out
+}

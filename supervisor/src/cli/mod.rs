@@ -4,6 +4,7 @@
 mod bench;
 mod compare;
 mod completions;
+mod export;
 mod man;
 mod replay;
 mod report;
@@ -63,6 +64,8 @@ enum Command {
     Status(status::Args),
     /// Measure the loop's latency and jitter against ping-pong and cyclictest baselines.
     Bench(bench::Args),
+    /// Convert a run folder for other tools (--mcap: run.mcap for Foxglove and rerun).
+    Export(export::Args),
     /// Feed a recorded run's states to a controller, open loop, beside the recorded commands.
     Replay(replay::Args),
     /// Print the shell completion script for asv (bash, zsh, fish, elvish, powershell).
@@ -83,6 +86,7 @@ impl Cli {
             Command::Status(a) => status::run(a),
             Command::Bench(a) => bench::run(a),
             Command::Replay(a) => replay::run(a),
+            Command::Export(a) => export::run(a),
             Command::Completions(a) => completions::run(a),
             Command::Man(a) => man::run(a),
         }
@@ -149,6 +153,9 @@ struct ScenarioArgs {
     /// scenario's `[[swap]]` list).
     #[arg(long = "swap-at", value_name = "S=KIND", value_parser = swap_at)]
     swap_at: Vec<String>,
+    /// Also write run.mcap (for Foxglove, rerun and the MCAP tools) beside log.csv.
+    #[arg(long)]
+    mcap: bool,
 }
 
 impl ScenarioArgs {
@@ -279,6 +286,8 @@ struct Described<'a> {
     controller: &'a str,
     /// `simulate`, `realtime` or `lockstep`.
     mode: &'a str,
+    /// Whether the folder gets `run.mcap` too.
+    mcap: bool,
 }
 
 impl Described<'_> {
@@ -307,6 +316,9 @@ fn push_row(
             let s = described.scenario;
             let mut o = RunOutput::create(plan, s.dt, s.ticks())?;
             o.describe(described.info(plan.stamp(), o.dir()), Some(s.text()))?;
+            if described.mcap {
+                o.with_mcap(s.ticks())?;
+            }
             output.insert(o)
         }
     };

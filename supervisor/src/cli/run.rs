@@ -112,6 +112,7 @@ pub fn run(args: Args) -> Result<()> {
         scenario: &opts.scenario,
         controller: &folder_name,
         mode,
+        mcap: args.scenario.mcap,
     };
     supervise(&opts, &plan, &described, args.plots, args.quiet)
 }

@@ -34,6 +34,7 @@ pub fn run(args: Args) -> Result<()> {
         scenario: &scenario,
         controller: kind.name(),
         mode: "simulate",
+        mcap: scenario_args.mcap,
     };
     tracing::info!(scenario = %scenario.name, controller = %kind, ticks = scenario.ticks(), "simulating in process");
     let mut output: Option<RunOutput> = None;

@@ -10,6 +10,7 @@ use asv_ipc::samples::ControllerName;
 
 mod column;
 pub mod histograms;
+pub mod mcap_log;
 mod number;
 mod reader;
 pub mod timing_csv;
@@ -17,7 +18,7 @@ pub mod timing_csv;
 pub use column::{Column, LOG_HEADER};
 pub use histograms::TimingHistograms;
 pub use number::{write_f64, write_u64};
-pub use reader::{read_rows, LogReadError, LogReader, LogRow};
+pub use reader::{count_rows, read_rows, LogReadError, LogReader, LogRow};
 pub use timing_csv::{TickTiming, TimingReader, TimingWriter, Verdict};
 
 /// The controller instance that produced a command: its law's name and its epoch

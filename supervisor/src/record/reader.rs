@@ -206,6 +206,21 @@ impl<R: BufRead> Iterator for LogReader<R> {
     }
 }
 
+/// Whole rows (lines after the header) of a CSV file, counted without holding it.
+pub fn count_rows(path: &std::path::Path) -> io::Result<u64> {
+    let mut r = io::BufReader::new(std::fs::File::open(path)?);
+    let mut lines = 0u64;
+    loop {
+        let buf = r.fill_buf()?;
+        if buf.is_empty() {
+            return Ok(lines.saturating_sub(1));
+        }
+        lines += buf.iter().filter(|b| **b == b'\n').count() as u64;
+        let n = buf.len();
+        r.consume(n);
+    }
+}
+
 /// Reads the rows of a log back as the writer's records (the controller column must name a
 /// built-in kind), exactly, one at a time.
 pub fn read_rows(input: impl BufRead) -> impl Iterator<Item = Result<TickRecord, LogReadError>> {

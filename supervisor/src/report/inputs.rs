@@ -3,7 +3,7 @@
 
 use std::collections::HashSet;
 use std::fs;
-use std::io::{self, BufRead};
+use std::io;
 use std::path::{Path, PathBuf};
 
 use plotters::style::RGBColor;
@@ -145,21 +145,10 @@ pub(super) fn read_optional_json<T: DeserializeOwned>(
 
 /// Whole rows (lines after the header) of a log, counted without holding it.
 fn count_rows(path: &Path) -> Result<u64, ReportError> {
-    let read_err = |source| ReportError::Read {
+    crate::record::count_rows(path).map_err(|source| ReportError::Read {
         path: path.to_path_buf(),
         source,
-    };
-    let mut r = io::BufReader::new(fs::File::open(path).map_err(read_err)?);
-    let mut lines = 0u64;
-    loop {
-        let buf = r.fill_buf().map_err(read_err)?;
-        if buf.is_empty() {
-            return Ok(lines.saturating_sub(1));
-        }
-        lines += buf.iter().filter(|b| **b == b'\n').count() as u64;
-        let n = buf.len();
-        r.consume(n);
-    }
+    })
 }
 
 /// A fault reading `path` (`log.csv` or `timing.csv`), naming the file and the line.

@@ -1,0 +1,100 @@
+//! `asv export`: a finished run folder in another format — today `run.mcap`, from `log.csv`
+//! and (for `asv run` folders) `timing.csv`, through the same writer as `asv run --mcap`, so
+//! that the two give the same bytes.
+
+use std::fs::File;
+use std::io::{BufReader, BufWriter};
+use std::path::Path;
+
+use crate::output::{create_partial, BadInput, WriteError};
+use crate::record::mcap_log::McapLog;
+use crate::record::{count_rows, read_rows, TimingReader, LOG_HEADER};
+
+/// Why an export failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// A file of the folder is missing or not what a run writes (exit 2).
+    #[error(transparent)]
+    Bad(#[from] BadInput),
+    /// The output could not be written (exit 1).
+    #[error(transparent)]
+    Write(#[from] WriteError),
+}
+
+/// Writes `out_dir/name` (atomically, 0600) as the MCAP of the run in `dir`; returns the rows
+/// exported.
+pub fn export_mcap(dir: &Path, out_dir: &Path, name: &str) -> Result<u64, ExportError> {
+    let log_path = dir.join("log.csv");
+    let bad = |path: &Path, e: &dyn std::fmt::Display| BadInput(format!("{}: {e}", path.display()));
+    let planned = count_rows(&log_path).map_err(|e| bad(&log_path, &e))?;
+    let timing_path = dir.join(crate::output::TIMING_CSV);
+    let mut timing = match File::open(&timing_path) {
+        Ok(f) => Some(TimingReader::new(BufReader::with_capacity(1 << 16, f))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => return Err(bad(&timing_path, &e).into()),
+    };
+    let (partial, file) = create_partial(out_dir, name)?;
+    let result = write_rows(dir, planned, file, timing.as_mut(), &partial);
+    match result {
+        Ok((rows, out)) => {
+            crate::output::finish_mcap_as(out_dir, name, out)?;
+            Ok(rows)
+        }
+        Err(e) => {
+            // Nothing half-written stays behind.
+            let _ = std::fs::remove_file(&partial);
+            Err(e)
+        }
+    }
+}
+
+type Timing = TimingReader<BufReader<File>>;
+
+fn write_rows(
+    dir: &Path,
+    planned: u64,
+    file: File,
+    mut timing: Option<&mut Timing>,
+    partial: &Path,
+) -> Result<(u64, McapLog<BufWriter<File>>), ExportError> {
+    let log_path = dir.join("log.csv");
+    let timing_path = dir.join(crate::output::TIMING_CSV);
+    let bad = |path: &Path, e: &dyn std::fmt::Display| BadInput(format!("{}: {e}", path.display()));
+    let log = File::open(&log_path).map_err(|e| bad(&log_path, &e))?;
+    let write = |e: &dyn std::fmt::Display| WriteError {
+        path: partial.to_path_buf(),
+        what: "writing",
+        cause: std::io::Error::other(e.to_string()),
+    };
+    let mut out =
+        McapLog::new(BufWriter::with_capacity(1 << 16, file), planned).map_err(|e| write(&e))?;
+    let mut rows = 0;
+    for row in read_rows(BufReader::with_capacity(1 << 16, log)) {
+        let mut r = row.map_err(|e| bad(&log_path, &e))?;
+        if let Some(t) = timing.as_mut() {
+            let tick = match t.next() {
+                Some(Ok(tick)) if tick.tick == r.k => tick,
+                Some(Ok(tick)) => {
+                    return Err(bad(
+                        &timing_path,
+                        &format!("tick {} where log.csv has tick {}", tick.tick, r.k),
+                    )
+                    .into())
+                }
+                Some(Err(e)) => return Err(bad(&timing_path, &e).into()),
+                None => return Err(bad(&timing_path, &format!("ends before tick {}", r.k)).into()),
+            };
+            r = r.with_timing(tick);
+        }
+        out.push(&r).map_err(|e| write(&e))?;
+        rows += 1;
+    }
+    if rows == 0 {
+        return Err(bad(
+            &log_path,
+            &format!("no rows after the header `{LOG_HEADER}`"),
+        )
+        .into());
+    }
+    Ok((rows, out))
+}

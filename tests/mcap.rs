@@ -1,0 +1,262 @@
+//! `run.mcap` read back with the MCAP library: one message per channel per tick, each equal
+//! to the log's row to the bit, timestamps on the tick clock, Foxglove's schemas for the 3-D
+//! panel; `asv export` of the folder gives the same bytes as `--mcap` did.
+
+mod support;
+
+use std::collections::BTreeMap;
+use std::fs;
+use std::os::unix::fs::PermissionsExt;
+use std::path::Path;
+use std::process::Output;
+
+use serde_json::Value;
+use support::{read_log, repo};
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn asv(args: &[&str]) -> Output {
+    support::asv_command()
+        .args(args)
+        .current_dir(repo())
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("asv starts")
+}
+
+fn utf8(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+/// Every message of the file, by topic: (log time, JSON).
+fn read_mcap(path: &Path) -> BTreeMap<String, Vec<(u64, Value)>> {
+    let bytes = fs::read(path).expect("run.mcap");
+    let mut by_topic: BTreeMap<String, Vec<(u64, Value)>> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).expect("an MCAP file") {
+        let m = m.expect("a message");
+        assert_eq!(m.channel.message_encoding, "json");
+        let schema = m
+            .channel
+            .schema
+            .as_ref()
+            .expect("every channel has a schema");
+        assert_eq!(schema.encoding, "jsonschema");
+        serde_json::from_slice::<Value>(&schema.data).expect("the schema is JSON");
+        assert_eq!(m.log_time, m.publish_time);
+        let v: Value = serde_json::from_slice(&m.data).expect("a JSON message");
+        by_topic
+            .entry(m.channel.topic.clone())
+            .or_default()
+            .push((m.log_time, v));
+    }
+    let summary = mcap::Summary::read(&bytes)
+        .expect("a summary")
+        .expect("with a summary");
+    let schemas: Vec<&str> = summary.schemas.values().map(|s| s.name.as_str()).collect();
+    for name in [
+        "asv.State",
+        "foxglove.PoseInFrame",
+        "foxglove.SceneUpdate",
+        "foxglove.FrameTransform",
+    ] {
+        assert!(schemas.contains(&name), "{schemas:?}");
+    }
+    by_topic
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().expect("a number")
+}
+
+/// The file says what the log says, tick by tick.
+fn assert_matches_log(dir: &Path, with_timing: bool) {
+    let log = read_log(&dir.join("log.csv"));
+    let m = read_mcap(&dir.join("run.mcap"));
+    let n = log.rows.len();
+    let count = |topic: &str| m.get(topic).map_or(0, Vec::len);
+    for topic in [
+        "/asv/state",
+        "/asv/reference",
+        "/asv/command",
+        "/asv/pose",
+        "/asv/reference_pose",
+    ] {
+        assert_eq!(count(topic), n, "{topic}");
+    }
+    let timed = if with_timing { n } else { 0 };
+    assert_eq!(
+        (count("/asv/applied"), count("/asv/timing")),
+        (timed, timed)
+    );
+    assert_eq!((count("/asv/scene"), count("/tf")), (1, 1));
+    for (k, row) in log.rows.iter().enumerate() {
+        let ns = (row.get("t") * 1e9).round() as u64;
+        let (t, state) = &m["/asv/state"][k];
+        assert_eq!(*t, ns, "tick {k}: the tick clock");
+        assert_eq!(state["tick"], k as u64);
+        for c in ["x", "y", "psi", "u", "v", "r"] {
+            assert_eq!(f(&state[c]).to_bits(), row.get(c).to_bits(), "tick {k} {c}");
+        }
+        let (_, reference) = &m["/asv/reference"][k];
+        for c in ["x_ref", "y_ref", "psi_ref", "e_x", "e_y", "e_psi"] {
+            assert_eq!(
+                f(&reference[c]).to_bits(),
+                row.get(c).to_bits(),
+                "tick {k} {c}"
+            );
+        }
+        let (_, command) = &m["/asv/command"][k];
+        for c in ["tau_x", "tau_y", "tau_psi", "kp_x", "ki_y", "kd_psi"] {
+            assert_eq!(
+                f(&command[c]).to_bits(),
+                row.get(c).to_bits(),
+                "tick {k} {c}"
+            );
+        }
+        assert_eq!(command["controller"], row.controller.as_str());
+        let (_, pose) = &m["/asv/pose"][k];
+        assert_eq!(pose["frame_id"], "ned");
+        assert_eq!(
+            f(&pose["timestamp"]["sec"]) * 1e9 + f(&pose["timestamp"]["nsec"]),
+            ns as f64
+        );
+        let p = &pose["pose"];
+        assert_eq!(f(&p["position"]["x"]).to_bits(), row.get("x").to_bits());
+        assert_eq!(f(&p["position"]["y"]).to_bits(), row.get("y").to_bits());
+        let half = row.get("psi") / 2.0;
+        assert_eq!(f(&p["orientation"]["z"]).to_bits(), half.sin().to_bits());
+        assert_eq!(f(&p["orientation"]["w"]).to_bits(), half.cos().to_bits());
+    }
+    if with_timing {
+        let timing = fs::read_to_string(dir.join("timing.csv")).expect("timing.csv");
+        let header: Vec<&str> = timing
+            .lines()
+            .next()
+            .expect("a header")
+            .split(',')
+            .collect();
+        for (line, (_, t)) in timing.lines().skip(1).zip(&m["/asv/timing"]) {
+            for (name, field) in header.iter().zip(line.split(',')) {
+                if name.ends_with("_ns") {
+                    let want = field
+                        .parse::<u64>()
+                        .ok()
+                        .map(Value::from)
+                        .unwrap_or(Value::Null);
+                    assert_eq!(t[*name], want, "{name}");
+                }
+            }
+        }
+        for (line, (_, a)) in timing.lines().skip(1).zip(&m["/asv/applied"]) {
+            let verdict = header
+                .iter()
+                .position(|h| *h == "verdict")
+                .expect("a verdict column");
+            assert_eq!(
+                a["verdict"],
+                line.split(',').nth(verdict).expect("a verdict")
+            );
+        }
+    }
+    // The scene: the reference path and the track, one point per tick of a short run.
+    let (_, scene) = &m["/asv/scene"][0];
+    let entities = scene["entities"].as_array().expect("entities");
+    let ids: Vec<&str> = entities
+        .iter()
+        .map(|e| e["id"].as_str().expect("an id"))
+        .collect();
+    assert_eq!(ids, ["reference", "track"]);
+    let path = entities[0]["lines"][0]["points"]
+        .as_array()
+        .expect("points");
+    assert_eq!(path.len(), n);
+    assert_eq!(
+        f(&path[n - 1]["x"]).to_bits(),
+        log.rows[n - 1].get("x_ref").to_bits()
+    );
+    // `world` is z-up: north and east swap and down flips.
+    let (t, tf) = &m["/tf"][0];
+    assert_eq!(
+        (*t, &tf["parent_frame_id"], &tf["child_frame_id"]),
+        (0, &Value::from("world"), &Value::from("ned"))
+    );
+}
+
+#[test]
+fn a_simulated_run_opens_as_mcap_with_every_tick() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = support::record_in(
+        tmp.path(),
+        "simulate config/circular.toml --duration 10 --swap-at 4=fuzzy-pid --mcap",
+    );
+    assert_matches_log(&out, false);
+    assert_eq!(
+        fs::metadata(out.join("run.mcap"))
+            .expect("run.mcap")
+            .permissions()
+            .mode()
+            & 0o777,
+        0o600
+    );
+}
+
+#[test]
+fn a_multiprocess_run_carries_its_timing_and_export_gives_the_same_bytes() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = support::record_in(
+        tmp.path(),
+        "run config/circular.toml --lockstep --duration 10 --swap-at 4=fuzzy-pid --mcap",
+    );
+    assert_matches_log(&out, true);
+    let again = tmp.path().join("again.mcap");
+    let o = asv(&["export", utf8(&out), "--mcap", "--out", utf8(&again)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        fs::read(&again).expect("export"),
+        fs::read(out.join("run.mcap")).expect("run.mcap")
+    );
+    // The folder's own file exists: replaced only with --force.
+    let o = asv(&["export", utf8(&out), "--mcap"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("exists (pass --force to replace it)"),
+        "{}",
+        stderr(&o)
+    );
+    let o = asv(&["export", utf8(&out), "--mcap", "--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[test]
+fn exporting_a_broken_folder_is_refused_and_leaves_nothing() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = tmp.path().join("run");
+    let o = asv(&[
+        "simulate",
+        "config/circular.toml",
+        "--duration",
+        "1",
+        "-q",
+        "--out",
+        utf8(&out),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut text = fs::read_to_string(out.join("log.csv")).expect("log.csv");
+    text = text.replacen("\n5,", "\n5x,", 1);
+    fs::write(out.join("log.csv"), text).expect("breaking the log");
+    let o = asv(&["export", utf8(&out), "--mcap"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("log.csv: line 7"), "{}", stderr(&o));
+    let left: Vec<_> = fs::read_dir(&out)
+        .expect("listing")
+        .map(|e| e.expect("entry").file_name())
+        .collect();
+    assert!(
+        !left.iter().any(|n| n.to_string_lossy().contains("mcap")),
+        "{left:?}"
+    );
+    let o = asv(&["export", utf8(&tmp.path().join("missing")), "--mcap"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
