@@ -263,9 +263,25 @@ fn bin_dir_or_default(bin_dir: Option<PathBuf>) -> Result<PathBuf> {
     }
 }
 
+/// `--plots` of `asv simulate` and `asv run`: the figures of `dir` into `dir/plots`.
+fn draw_run_plots(dir: &Path, quiet: bool) -> Result<()> {
+    let opts = asv::report::ReportOptions::default();
+    draw_plots(
+        std::slice::from_ref(&dir.to_path_buf()),
+        &dir.join("plots"),
+        &opts,
+        quiet,
+    )
+}
+
 /// Draws the report plots; bad run folders are bad input (exit 2).
-fn draw_plots(dirs: &[PathBuf], out: &Path, quiet: bool) -> Result<()> {
-    match asv::report::report(dirs, out) {
+fn draw_plots(
+    dirs: &[PathBuf],
+    out: &Path,
+    opts: &asv::report::ReportOptions,
+    quiet: bool,
+) -> Result<()> {
+    match asv::report::report_with(dirs, out, opts) {
         Ok(files) => {
             if !quiet {
                 println!("wrote {} plot files to {}", files.len(), out.display());

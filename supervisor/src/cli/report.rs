@@ -16,6 +16,32 @@ pub struct Args {
     /// Output folder (default: DIR/plots for one folder, runs/<UTC time>_report for several).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Heading in degrees (default: radians).
+    #[arg(long)]
+    degrees: bool,
+    /// Every figure at WIDTHxHEIGHT pixels (320 to 8000 each), e.g. 1600x1200.
+    #[arg(long, value_name = "WxH", value_parser = figure_size)]
+    size: Option<(u32, u32)>,
+}
+
+/// `WxH`, each within [`asv::report::SIZE_LIMITS`].
+fn figure_size(text: &str) -> Result<(u32, u32), String> {
+    let (lo, hi) = asv::report::SIZE_LIMITS;
+    let (w, h) = text
+        .split_once(['x', 'X'])
+        .ok_or("expected WIDTHxHEIGHT, e.g. 1600x1200")?;
+    let side = |s: &str| -> Result<u32, String> {
+        let v: u32 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{s}` is not a whole number of pixels"))?;
+        if (lo..=hi).contains(&v) {
+            Ok(v)
+        } else {
+            Err(format!("{v} px is outside {lo} to {hi}"))
+        }
+    };
+    Ok((side(w)?, side(h)?))
 }
 
 /// Draws the plots of one run, or of several overlaid.
@@ -26,7 +52,11 @@ pub fn run(args: Args) -> Result<()> {
         None if args.dirs.len() == 1 => (args.dirs[0].join("plots"), false),
         None => (output::prepare_named_dir(stamp, &["report"])?, true),
     };
-    draw_plots(&args.dirs, &out, false)?;
+    let opts = asv::report::ReportOptions {
+        degrees: args.degrees,
+        size: args.size,
+    };
+    draw_plots(&args.dirs, &out, &opts, false)?;
     if new_folder {
         // A folder of its own says what it overlays; DIR/plots belongs to DIR's run.
         output::describe_dir(&out, &RunInfo::new("report", stamp, &out), None)?;

@@ -5,7 +5,7 @@ use asv::metrics;
 use asv::output::{BadInput, Interrupted, OutPlan, RunOutput};
 use asv::run::{run_into, timing_table, CpuPins, RunOptions, Tuning};
 
-use super::{bin_dir_or_default, draw_plots, push_row, Described, ScenarioArgs};
+use super::{bin_dir_or_default, draw_run_plots, push_row, Described, ScenarioArgs};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -170,7 +170,7 @@ fn supervise(
         }
     }
     if plots {
-        draw_plots(std::slice::from_ref(&dir), &dir.join("plots"), quiet)?;
+        draw_run_plots(&dir, quiet)?;
     }
     match report.failure {
         None => Ok(()),

@@ -5,7 +5,7 @@ use asv::metrics;
 use asv::output::{BadInput, RunOutput};
 use asv::sim::{simulate_into, SimOptions};
 
-use super::{draw_plots, push_row, Described, ScenarioArgs};
+use super::{draw_run_plots, push_row, Described, ScenarioArgs};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -62,7 +62,7 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     if plots {
-        draw_plots(std::slice::from_ref(&dir), &dir.join("plots"), quiet)?;
+        draw_run_plots(&dir, quiet)?;
     }
     Ok(())
 }

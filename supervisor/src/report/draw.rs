@@ -43,6 +43,46 @@ pub(super) struct Line {
     pub points: Vec<(f64, f64)>,
     pub color: RGBColor,
     pub dashed: bool,
+    /// Stroke width of a solid line, px (dashed lines are 1 px).
+    pub width: u32,
+}
+
+/// Stroke width of run `i` of `n` overlaid: the first drawn is the widest, so that a later
+/// run on the same values leaves it visible as a border.
+pub(super) fn overlay_width(i: usize, n: usize) -> u32 {
+    (2 + n.saturating_sub(i + 1)).min(6) as u32
+}
+
+/// A vertical marker across a time panel: a swap or a restart.
+pub(super) struct Mark {
+    pub x: f64,
+    pub color: RGBColor,
+    /// Written at the top of the panel, beside the line.
+    pub label: String,
+}
+
+/// A horizontal limit line (an actuator limit), drawn dashed in [`LIMIT`] and labelled;
+/// a limit far beyond the data is named in the caption instead of squashing the data.
+pub(super) struct Limit {
+    pub y: f64,
+    pub label: String,
+}
+
+/// Colour of limit lines.
+pub(super) const LIMIT: RGBColor = RGBColor(200, 30, 30);
+
+/// What one panel against time shows.
+pub(super) struct Panel<'a> {
+    pub caption: &'a str,
+    pub y_desc: &'a str,
+    pub t: Range<f64>,
+    pub lines: &'a [Line],
+    pub marks: &'a [Mark],
+    pub limits: &'a [Limit],
+    /// The last row: it carries the `t [s]` description.
+    pub x_desc: bool,
+    /// A panel of a grid wider than one column: smaller type.
+    pub small: bool,
 }
 
 /// One entry of a figure's legend.
@@ -179,19 +219,36 @@ fn padded(lo: f64, hi: f64) -> Range<f64> {
     (lo - 0.05 * span)..(hi + 0.05 * span)
 }
 
-/// Draws one panel of lines against time.
-#[allow(clippy::too_many_arguments)]
+/// Limits within this factor of the data's largest magnitude are drawn; others are named in
+/// the caption.
+const LIMIT_IN_VIEW: f64 = 3.0;
+
+/// Draws one panel of lines against time, with its markers and limits.
 pub(super) fn time_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
-    caption: &str,
-    y_desc: &str,
-    t: Range<f64>,
-    lines: &[Line],
-    x_desc: bool,
-    small: bool,
+    p: &Panel,
     bitmap: bool,
 ) -> DrawResult<(), DB> {
-    let y = value_range(lines, false);
+    let (small, x_desc) = (p.small, p.x_desc);
+    let data = value_range(p.lines, false);
+    let biggest = data.start.abs().max(data.end.abs());
+    let (shown, hidden): (Vec<&Limit>, Vec<&Limit>) = p
+        .limits
+        .iter()
+        .partition(|l| l.y.abs() <= LIMIT_IN_VIEW * biggest);
+    let mut caption = p.caption.to_string();
+    if let Some(l) = hidden.first() {
+        caption = format!("{caption} ({}, off scale)", l.label);
+    }
+    let y = match shown.is_empty() {
+        true => data,
+        false => {
+            let lo = shown.iter().map(|l| l.y).fold(data.start, f64::min);
+            let hi = shown.iter().map(|l| l.y).fold(data.end, f64::max);
+            let pad = 0.04 * (hi - lo);
+            (lo - pad)..(hi + pad)
+        }
+    };
     let (cap, lab, desc) = if small { (14, 12, 13) } else { (16, 13, 14) };
     let mut chart = ChartBuilder::on(area)
         .margin(8)
@@ -199,7 +256,8 @@ pub(super) fn time_panel<DB: DrawingBackend>(
         .caption(caption, text_style(cap))
         .x_label_area_size(if x_desc { 42 } else { 26 })
         .y_label_area_size(if small { 58 } else { 64 })
-        .build_cartesian_2d(t, y)?;
+        .build_cartesian_2d(p.t.clone(), y.clone())?;
+    let (t, y_desc, lines) = (p.t.clone(), p.y_desc, p.lines);
     let mut mesh = chart.configure_mesh();
     mesh.light_line_style(RGBColor(235, 235, 235))
         .bold_line_style(RGBColor(205, 205, 205))
@@ -214,7 +272,46 @@ pub(super) fn time_panel<DB: DrawingBackend>(
         mesh.x_desc("t [s]");
     }
     mesh.draw()?;
-    draw_lines(&mut chart, lines, bitmap)
+    let label_at = |x: f64, v: f64, text: &str, color: &'static RGBColor, anchor| {
+        Text::new(
+            text.to_string(),
+            (x, v),
+            text_style(lab).color(color).pos(anchor),
+        )
+    };
+    for l in &shown {
+        let style = ShapeStyle::from(LIMIT).stroke_width(1);
+        chart.draw_series(DashedLineSeries::new(
+            [(t.start, l.y), (t.end, l.y)],
+            9,
+            4,
+            style,
+        ))?;
+        // Beside the line, inside the panel, at the right end (clear of the start transient).
+        let v = l.y + 0.015 * (y.end - y.start);
+        let anchor = Pos::new(HPos::Right, VPos::Bottom);
+        chart.draw_series(std::iter::once(label_at(
+            t.end, v, &l.label, &LIMIT, anchor,
+        )))?;
+    }
+    draw_lines(&mut chart, lines, bitmap)?;
+    for m in p.marks {
+        let style = ShapeStyle::from(m.color).stroke_width(1);
+        chart.draw_series(DashedLineSeries::new(
+            [(m.x, y.start), (m.x, y.end)],
+            3,
+            3,
+            style,
+        ))?;
+        chart.draw_series(std::iter::once(Text::new(
+            format!(" {}", m.label),
+            (m.x, y.end),
+            text_style(lab)
+                .color(&m.color)
+                .pos(Pos::new(HPos::Left, VPos::Top)),
+        )))?;
+    }
+    Ok(())
 }
 
 pub(super) fn draw_lines<DB: DrawingBackend, X, Y>(
@@ -231,7 +328,7 @@ where
             let style = ShapeStyle::from(l.color).stroke_width(1);
             chart.draw_series(DashedLineSeries::new(l.points.iter().copied(), 7, 5, style))?;
         } else {
-            let style = ShapeStyle::from(l.color).stroke_width(2);
+            let style = ShapeStyle::from(l.color).stroke_width(l.width);
             if bitmap {
                 chart.draw_series(
                     l.points

@@ -7,8 +7,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::draw::{
-    decimate, draw_lines, header, stacked, text_style, tick_label, time_panel, value_range, Entry,
-    Line, REFERENCE,
+    decimate, draw_lines, header, overlay_width, stacked, text_style, tick_label, time_panel,
+    value_range, Entry, Limit, Line, Mark, Panel, LIMIT, REFERENCE,
 };
 use super::inputs::Run;
 use super::{latency, timeline, Drawing};
@@ -59,7 +59,7 @@ impl Figure {
             Figure::Path => (900, 860),
             Figure::Pose | Figure::Errors | Figure::Commands => (1000, 900),
             Figure::Gains => (1200, 900),
-            Figure::Latency => (1000, 480),
+            Figure::Latency => (1500, 520),
             Figure::Timing => (1200, 800),
         }
     }
@@ -81,6 +81,8 @@ impl Figure {
 pub(super) struct FigureOf<'a> {
     pub fig: Figure,
     pub runs: &'a [Run],
+    /// Heading in degrees.
+    pub degrees: bool,
 }
 
 impl Drawing for FigureOf<'_> {
@@ -114,7 +116,7 @@ impl Drawing for FigureOf<'_> {
         }
         for (i, r) in shown.iter().enumerate() {
             entries.push(Entry {
-                label: r.label.clone(),
+                label: legend_label(fig, r, self.degrees),
                 color: r.color,
                 dashed: false,
             });
@@ -130,25 +132,38 @@ impl Drawing for FigureOf<'_> {
             entries.extend(timeline::legend());
         }
         let body = header(root, &title, &entries)?;
+        let (heading, heading_scale) = match self.degrees {
+            true => ("deg", 180.0 / std::f64::consts::PI),
+            false => ("rad", 1.0),
+        };
         let three = |cols: [Column; 3], descs: [&str; 3], captions: [&str; 3]| -> Vec<Series> {
             (0..3)
                 .map(|a| Series {
                     column: cols[a],
                     caption: captions[a].to_string(),
                     desc: descs[a].to_string(),
+                    // ψ, ψ_ref and e_ψ; τ_ψ stays in N·m.
+                    scale: if a == 2 && fig != Figure::Commands {
+                        heading_scale
+                    } else {
+                        1.0
+                    },
+                    limit: (fig == Figure::Commands).then_some(a),
                 })
                 .collect()
         };
+        let psi = format!("ψ [{heading}]");
+        let e_psi = format!("e_ψ [{heading}]");
         let (grid, series, references) = match fig {
             Figure::Path => return draw_path(&body, runs, bitmap),
-            Figure::Latency => return latency::draw_latency(&body, &shown),
+            Figure::Latency => return latency::draw_latency(&body, &shown, bitmap),
             Figure::Timing => return timeline::draw_timeline(&body, &shown, bitmap),
             // Fig. 6/10: x, y, ψ and their references against time.
             Figure::Pose => (
                 (3, 1),
                 three(
                     Column::ETA,
-                    ["x [m]", "y [m]", "ψ [rad]"],
+                    ["x [m]", "y [m]", &psi],
                     ["North position x", "East position y", "Heading ψ"],
                 ),
                 Some(Column::ETA_REF),
@@ -158,7 +173,7 @@ impl Drawing for FigureOf<'_> {
                 (3, 1),
                 three(
                     Column::ERROR,
-                    ["e_x [m]", "e_y [m]", "e_ψ [rad]"],
+                    ["e_x [m]", "e_y [m]", &e_psi],
                     ["North error e_x", "East error e_y", "Heading error e_ψ"],
                 ),
                 None,
@@ -184,6 +199,71 @@ struct Series {
     column: Column,
     caption: String,
     desc: String,
+    /// Values are drawn times this (radians to degrees, or 1).
+    scale: f64,
+    /// The axis whose actuator limit `±τ_max` the panel shows.
+    limit: Option<usize>,
+}
+
+/// A run's legend entry: its label, with the RMSE where the figure is about the error (the
+/// planar position's on the path, each axis' on the errors).
+fn legend_label(fig: Figure, r: &Run, degrees: bool) -> String {
+    let Some([x, y, psi, position]) = r.rmse else {
+        return r.label.clone();
+    };
+    let (psi, unit) = match degrees {
+        true => (psi.to_degrees(), "deg"),
+        false => (psi, "rad"),
+    };
+    match fig {
+        Figure::Path => format!("{} — RMSE {position:.3} m", r.label),
+        Figure::Errors => format!(
+            "{} — RMSE x {x:.3} m, y {y:.3} m, ψ {psi:.3} {unit}",
+            r.label
+        ),
+        _ => r.label.clone(),
+    }
+}
+
+/// The swaps and restarts of every run, as markers: a restart in the limit colour, a swap in
+/// its run's colour, each named by the instance that took over.
+fn marks(runs: &[Run]) -> Vec<Mark> {
+    runs.iter()
+        .flat_map(|r| {
+            r.events.iter().map(|e| Mark {
+                x: e.t,
+                color: if e.restart { LIMIT } else { r.color },
+                label: match e.restart {
+                    true => format!("restart → {}", e.controller),
+                    false => format!("→ {}", e.controller),
+                },
+            })
+        })
+        .filter(|m| m.x.is_finite())
+        .collect()
+}
+
+/// `±τ_max` of `axis`, of every distinct limit among the runs.
+fn limits(runs: &[Run], axis: usize) -> Vec<Limit> {
+    let unit = ["N", "N", "N·m"][axis];
+    let mut values: Vec<f64> = runs.iter().filter_map(|r| Some(r.tau_max?[axis])).collect();
+    values.sort_by(f64::total_cmp);
+    values.dedup();
+    values
+        .into_iter()
+        .flat_map(|v| {
+            [
+                Limit {
+                    y: v,
+                    label: format!("τ_max {} {unit}", tick_label(&v)),
+                },
+                Limit {
+                    y: -v,
+                    label: format!("−τ_max {} {unit}", tick_label(&v)),
+                },
+            ]
+        })
+        .collect()
 }
 
 /// The nine gains: rows x, y, ψ; columns Kp, Ki, Kd.
@@ -204,6 +284,8 @@ fn gains() -> Vec<Series> {
                 column,
                 caption: format!("{} ({})", names[g], axes[a]),
                 desc: format!("[{}]", units[a][g]),
+                scale: 1.0,
+                limit: None,
             }
         })
         .collect()
@@ -222,37 +304,50 @@ fn draw_time_series<DB: DrawingBackend>(
     bitmap: bool,
 ) -> DrawResult<(), DB> {
     let t = time_range(runs);
+    let marks = marks(runs);
+    let scaled = |r: &Run, c: Column, scale: f64| {
+        let mut points = decimate(r.col(Column::T), r.col(c));
+        if scale != 1.0 {
+            points.iter_mut().for_each(|p| p.1 *= scale);
+        }
+        points
+    };
     stacked(area, grid, |p, panel, bottom| {
         let s = &series[p];
         let mut lines: Vec<Line> = runs
             .iter()
-            .map(|r| Line {
-                points: decimate(r.col(Column::T), r.col(s.column)),
+            .enumerate()
+            .map(|(i, r)| Line {
+                points: scaled(r, s.column, s.scale),
                 color: r.color,
                 dashed: false,
+                width: overlay_width(i, runs.len()),
             })
             .collect();
         if let Some(reference) = references.map(|cols| cols[p]) {
             for (i, r) in runs.iter().enumerate() {
                 if i == 0 || own_reference(runs, i) {
                     lines.push(Line {
-                        points: decimate(r.col(Column::T), r.col(reference)),
+                        points: scaled(r, reference, s.scale),
                         color: if i == 0 { REFERENCE } else { r.color },
                         dashed: true,
+                        width: 1,
                     });
                 }
             }
         }
-        time_panel(
-            panel,
-            &s.caption,
-            &s.desc,
-            t.clone(),
-            &lines,
-            bottom,
-            grid.1 > 1,
-            bitmap,
-        )
+        let limits = s.limit.map(|a| limits(runs, a)).unwrap_or_default();
+        let spec = Panel {
+            caption: &s.caption,
+            y_desc: &s.desc,
+            t: t.clone(),
+            lines: &lines,
+            marks: &marks,
+            limits: &limits,
+            x_desc: bottom,
+            small: grid.1 > 1,
+        };
+        time_panel(panel, &spec, bitmap)
     })
 }
 
@@ -289,7 +384,7 @@ fn draw_path<DB: DrawingBackend>(
     bitmap: bool,
 ) -> DrawResult<(), DB> {
     let mut lines = Vec::new();
-    let path = |r: &Run, x: Column, y: Column, color, dashed| {
+    let path = |r: &Run, x: Column, y: Column, color, dashed, width| {
         let n = r.col(x).len();
         let stride = n.div_ceil(PATH_POINTS).max(1);
         let mut points: Vec<(f64, f64)> = (0..n)
@@ -303,16 +398,18 @@ fn draw_path<DB: DrawingBackend>(
             points,
             color,
             dashed,
+            width,
         }
     };
     for (i, r) in runs.iter().enumerate() {
         if i == 0 || own_reference(runs, i) {
             let color = if i == 0 { REFERENCE } else { r.color };
-            lines.push(path(r, Column::XRef, Column::YRef, color, true));
+            lines.push(path(r, Column::XRef, Column::YRef, color, true, 1));
         }
     }
-    for r in runs {
-        lines.push(path(r, Column::X, Column::Y, r.color, false));
+    for (i, r) in runs.iter().enumerate() {
+        let width = overlay_width(i, runs.len());
+        lines.push(path(r, Column::X, Column::Y, r.color, false, width));
     }
     // References on top, as in the pose figure.
     let refs = lines.len() - runs.len();
@@ -330,6 +427,7 @@ fn draw_path<DB: DrawingBackend>(
         (c - 0.5 * scale * px)..(c + 0.5 * scale * px)
     };
     let (east, north) = (widen(east, pw), widen(north, ph));
+    let glyph = 0.035 * (east.end - east.start).max(north.end - north.start);
     let mut chart = ChartBuilder::on(area)
         .margin(margin)
         .x_label_area_size(x_area)
@@ -347,10 +445,64 @@ fn draw_path<DB: DrawingBackend>(
         .y_label_formatter(&tick_label)
         .draw()?;
     draw_lines(&mut chart, &lines, bitmap)?;
-    // Mark the start of each run.
+    // The start (a circle) and the end (a square) of each run, each with a glyph pointing
+    // along the heading there; swaps and restarts as diamonds on the track.
     for r in runs {
-        let p = (r.col(Column::Y)[0], r.col(Column::X)[0]);
-        chart.draw_series(std::iter::once(Circle::new(p, 5, r.color.filled())))?;
+        let last = r.col(Column::X).len() - 1;
+        let at = |k: usize| {
+            (
+                (r.col(Column::Y)[k], r.col(Column::X)[k]),
+                r.col(Column::Psi)[k],
+            )
+        };
+        let ((start, psi0), (end, psi1)) = (at(0), at(last));
+        chart.draw_series(std::iter::once(Circle::new(start, 5, r.color.filled())))?;
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [
+                (end.0 - 0.25 * glyph, end.1 - 0.25 * glyph),
+                (end.0 + 0.25 * glyph, end.1 + 0.25 * glyph),
+            ],
+            r.color.filled(),
+        )))?;
+        for (p, psi) in [(start, psi0), (end, psi1)] {
+            chart.draw_series(std::iter::once(Polygon::new(
+                heading_glyph(p, psi, glyph),
+                r.color.mix(0.85).filled(),
+            )))?;
+        }
+        for e in &r.events {
+            let k = r
+                .col(Column::Tick)
+                .partition_point(|t| *t < e.tick as f64)
+                .min(last);
+            let (p, _) = at(k);
+            let d = 0.3 * glyph;
+            let color = if e.restart { LIMIT } else { r.color };
+            chart.draw_series(std::iter::once(Polygon::new(
+                vec![
+                    (p.0, p.1 + d),
+                    (p.0 + d, p.1),
+                    (p.0, p.1 - d),
+                    (p.0 - d, p.1),
+                ],
+                color.filled(),
+            )))?;
+        }
     }
     Ok(())
+}
+
+/// A triangle of length `len` at `p` (east, north) pointing along heading `psi` (from
+/// north, clockwise: east is `sin ψ`, north `cos ψ`).
+fn heading_glyph(p: (f64, f64), psi: f64, len: f64) -> Vec<(f64, f64)> {
+    let (d_e, d_n) = (psi.sin(), psi.cos());
+    let (n_e, n_n) = (d_n, -d_e);
+    let tip = (p.0 + len * d_e, p.1 + len * d_n);
+    let back = (p.0 - 0.3 * len * d_e, p.1 - 0.3 * len * d_n);
+    let w = 0.35 * len;
+    vec![
+        tip,
+        (back.0 + w * n_e, back.1 + w * n_n),
+        (back.0 - w * n_e, back.1 - w * n_n),
+    ]
 }

@@ -16,6 +16,8 @@ use crate::metrics::{self, Metrics};
 use crate::output::TIMING_CSV;
 use crate::record::{Column, LogReadError, LogReader};
 use crate::run::Timing;
+use crate::run_info::{RunInfo, RUN_JSON, SCENARIO_COPY};
+use crate::scenario::Scenario;
 
 /// One run folder, read.
 #[derive(Debug, Clone)]
@@ -29,6 +31,25 @@ pub(super) struct Run {
     /// `timing.csv`, as the timing figure draws it (absent from older runs' folders).
     pub ticks: Option<TickSeries>,
     pub color: RGBColor,
+    /// Where another controller instance took over: the time plots mark them.
+    pub events: Vec<Event>,
+    /// `controller.tau_max` of the folder's `scenario.toml`, if it has one (N, N, N·m).
+    pub tau_max: Option<[f64; 3]>,
+    /// RMSE of x, y, ψ and of the planar position, from `metrics.json`.
+    pub rmse: Option<[f64; 4]>,
+}
+
+/// A change of controller instance during a run.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct Event {
+    /// `t` of its first tick, s.
+    pub t: f64,
+    /// Its first tick.
+    pub tick: u64,
+    /// The new instance, e.g. `fuzzy-pid#2`.
+    pub controller: String,
+    /// A restart after a failure (else a swap).
+    pub restart: bool,
 }
 
 impl Run {
@@ -59,6 +80,11 @@ pub(super) fn read_run(dir: &Path) -> Result<Run, ReportError> {
     }
     let (cols, controllers) = read_log(&dir.join("log.csv"))?;
     let metrics = read_optional_json::<Metrics>(&dir.join("metrics.json"))?;
+    let events = read_events(dir, &cols, &controllers)?;
+    let tau_max = read_tau_max(dir)?;
+    let rmse = metrics
+        .as_ref()
+        .map(|m| [m.x.rmse, m.y.rmse, m.psi.rmse, m.position.rmse]);
     let timing = read_optional_json::<Timing>(&dir.join("timing.json"))?;
     let rows = cols[Column::Tick.index()].len() as u64;
     let ticks = read_ticks(&dir.join(TIMING_CSV), rows)?;
@@ -91,7 +117,62 @@ pub(super) fn read_run(dir: &Path) -> Result<Run, ReportError> {
         timing,
         ticks,
         color: PALETTE[0],
+        events,
+        tau_max,
+        rmse,
     })
+}
+
+/// The controller changes of a run: from `run.json`'s timeline when the folder has one
+/// (which tells restarts from swaps), else from the log's `controller` column (a new epoch
+/// of the same law counts as a restart).
+fn read_events(dir: &Path, cols: &[Vec<f64>], log: &Timeline) -> Result<Vec<Event>, ReportError> {
+    let ticks = &cols[Column::Tick.index()];
+    let times = &cols[Column::T.index()];
+    let t_of = |tick: u64| {
+        let i = ticks.partition_point(|k| *k < tick as f64);
+        times.get(i).copied().unwrap_or(f64::NAN)
+    };
+    if dir.join(RUN_JSON).exists() {
+        let info = RunInfo::read(dir).map_err(|reason| ReportError::Json {
+            path: dir.join(RUN_JSON),
+            reason,
+        })?;
+        return Ok(info
+            .controller_timeline
+            .iter()
+            .skip(1)
+            .map(|e| Event {
+                t: t_of(e.first_tick),
+                tick: e.first_tick,
+                controller: e.controller.clone(),
+                restart: e.cause == "restart",
+            })
+            .collect());
+    }
+    let name = |label: &str| label.split('#').next().unwrap_or_default().to_string();
+    Ok(log
+        .windows(2)
+        .map(|w| Event {
+            t: t_of(w[1].0),
+            tick: w[1].0,
+            controller: w[1].1.clone(),
+            restart: name(&w[0].1) == name(&w[1].1),
+        })
+        .collect())
+}
+
+/// `controller.tau_max` of `DIR/scenario.toml`, when the folder kept its scenario.
+fn read_tau_max(dir: &Path) -> Result<Option<[f64; 3]>, ReportError> {
+    let path = dir.join(SCENARIO_COPY);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let s = Scenario::load(&path).map_err(|e| ReportError::Json {
+        path: path.clone(),
+        reason: format!("{}: {}", e.key, e.reason),
+    })?;
+    Ok(Some(s.controller.pid.tau_max))
 }
 
 /// Makes labels unique (appending the folder name, then a number) and assigns colours.

@@ -6,9 +6,11 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::draw::{
-    bar_label, centred_note, header, log_axis, stacked, text_style, tick_label, Entry, PALETTE,
+    bar_label, centred_note, draw_lines, header, log_axis, overlay_width, stacked, text_style,
+    tick_label, Entry, Line, PALETTE,
 };
 use super::inputs::Run;
+use super::timeline::{hist_edge, FAILSAFE, HIST_BINS};
 use super::Drawing;
 use crate::bench::{BenchReport, BenchRow};
 use crate::run::{LatencyStats, Mode};
@@ -21,16 +23,39 @@ fn percentiles(l: &LatencyStats) -> [f64; 5] {
     [l.p50, l.p90, l.p99, l.p999, l.max]
 }
 
-/// Percentiles of wake-up lateness and loop latency as grouped bars on a log scale.
+/// The distinct command deadlines of the paced runs (lockstep waits for every command), µs.
+fn deadlines(runs: &[&Run]) -> Vec<(f64, RGBColor)> {
+    let mut d: Vec<(f64, RGBColor)> = runs
+        .iter()
+        .filter_map(|r| {
+            let t = r.timing.as_ref().filter(|t| t.mode == Mode::Realtime)?;
+            Some((t.command_deadline_us?, r.color))
+        })
+        .collect();
+    d.sort_by(|a, b| a.0.total_cmp(&b.0));
+    d.dedup_by(|a, b| a.0 == b.0);
+    d
+}
+
+/// Percentiles of wake-up lateness and loop latency as grouped bars on a log scale, the
+/// command deadline across the loop latency's; and, for runs with `timing.csv`, the
+/// histogram of every tick's state→cmd with the deadline.
 pub(super) fn draw_latency<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     runs: &[&Run],
+    bitmap: bool,
 ) -> DrawResult<(), DB> {
     let titles = [
         "Wake-up lateness (after t₀ + k·T)",
         "Loop latency (state_k → cmd_k)",
     ];
-    stacked(area, (1, 2), |m, panel, _| {
+    let deadlines = deadlines(runs);
+    let with_histogram = runs.iter().any(|r| r.ticks.is_some());
+    let panels = if with_histogram { 3 } else { 2 };
+    stacked(area, (1, panels), |m, panel, _| {
+        if m == 2 {
+            return draw_histogram(panel, runs, &deadlines, bitmap);
+        }
         let stats: Vec<(&Run, LatencyStats, Mode)> = runs
             .iter()
             .filter_map(|r| {
@@ -51,6 +76,10 @@ pub(super) fn draw_latency<DB: DrawingBackend>(
         let (lo, hi) = positive.fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
             (lo.min(v), hi.max(v))
         });
+        let hi = match m {
+            1 => deadlines.iter().map(|d| d.0).fold(hi, f64::max),
+            _ => hi,
+        };
         if !lo.is_finite() {
             let lockstep = stats.iter().all(|s| s.2 == Mode::Lockstep);
             let why = if !stats.is_empty() && lockstep {
@@ -117,8 +146,128 @@ pub(super) fn draw_latency<DB: DrawingBackend>(
                 }
             }
         }
+        if m == 1 {
+            for (d, _) in &deadlines {
+                chart.draw_series(DashedLineSeries::new(
+                    [(-0.5, *d), (4.5, *d)],
+                    8,
+                    4,
+                    ShapeStyle::from(FAILSAFE).stroke_width(1),
+                ))?;
+                chart.draw_series(std::iter::once(Text::new(
+                    format!("command deadline {} µs", bar_label(*d)),
+                    (-0.45, *d),
+                    text_style(12)
+                        .color(&FAILSAFE)
+                        .pos(Pos::new(HPos::Left, VPos::Bottom)),
+                )))?;
+            }
+        }
         Ok(())
     })
+}
+
+/// Where an empty bin sits on the histogram's log count axis.
+const FLOOR: f64 = 0.5;
+
+/// Every tick's state→cmd as a histogram (log-spaced bins, a step line per run so that
+/// overlays stay visible), with the command deadline.
+fn draw_histogram<DB: DrawingBackend>(
+    panel: &DrawingArea<DB, Shift>,
+    runs: &[&Run],
+    deadlines: &[(f64, RGBColor)],
+    bitmap: bool,
+) -> DrawResult<(), DB> {
+    let title = "state_k → cmd_k, every tick";
+    let hists: Vec<(&Run, &[u64])> = runs
+        .iter()
+        .filter_map(|r| Some((*r, r.ticks.as_ref()?.hist.as_slice())))
+        .filter(|(_, h)| h.iter().any(|c| *c > 0))
+        .collect();
+    let occupied = |h: &[u64]| {
+        let first = h.iter().position(|c| *c > 0).unwrap_or(0);
+        let last = h.iter().rposition(|c| *c > 0).unwrap_or(0);
+        (first, last)
+    };
+    let Some((lo, hi)) = hists
+        .iter()
+        .map(|(_, h)| occupied(h))
+        .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
+    else {
+        panel.draw(&Text::new(
+            title,
+            (panel.dim_in_pixel().0 as i32 / 2, 12),
+            text_style(16).pos(Pos::new(HPos::Center, VPos::Top)),
+        ))?;
+        return centred_note(panel, "no samples");
+    };
+    let x_lo = hist_edge(lo.saturating_sub(1));
+    let x_hi = deadlines
+        .iter()
+        .map(|d| d.0 * 1.5)
+        .fold(hist_edge((hi + 2).min(HIST_BINS)), f64::max);
+    let top = hists
+        .iter()
+        .flat_map(|(_, h)| h.iter())
+        .copied()
+        .max()
+        .unwrap_or(1) as f64;
+    let mut chart = ChartBuilder::on(panel)
+        .margin(10)
+        .margin_right(20)
+        .caption(title, text_style(16))
+        .x_label_area_size(36)
+        .y_label_area_size(70)
+        // Counts on a log scale too: the tail is a handful of ticks against thousands.
+        .build_cartesian_2d(log_axis(x_lo, x_hi), log_axis(FLOOR, top * 2.0))?;
+    chart
+        .configure_mesh()
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .label_style(text_style(13))
+        .axis_desc_style(text_style(14))
+        .x_desc("latency [µs] (log scale)")
+        .y_desc("ticks per bin (log scale)")
+        .x_label_formatter(&tick_label)
+        .y_label_formatter(&tick_label)
+        .draw()?;
+    let n = hists.len();
+    let lines: Vec<Line> = hists
+        .iter()
+        .enumerate()
+        .map(|(i, (r, h))| {
+            let count = |c: u64| (c as f64).max(FLOOR);
+            let mut points = vec![(hist_edge(lo), FLOOR)];
+            for (b, c) in h.iter().enumerate().take(hi + 1).skip(lo) {
+                points.push((hist_edge(b), count(*c)));
+                points.push((hist_edge(b + 1), count(*c)));
+            }
+            points.push((hist_edge(hi + 1), FLOOR));
+            Line {
+                points,
+                color: r.color,
+                dashed: false,
+                width: overlay_width(i, n),
+            }
+        })
+        .collect();
+    draw_lines(&mut chart, &lines, bitmap)?;
+    for (d, _) in deadlines {
+        chart.draw_series(DashedLineSeries::new(
+            [(*d, FLOOR), (*d, top * 2.0)],
+            8,
+            4,
+            ShapeStyle::from(FAILSAFE).stroke_width(1),
+        ))?;
+        chart.draw_series(std::iter::once(Text::new(
+            " deadline",
+            (*d, top * 1.8),
+            text_style(12)
+                .color(&FAILSAFE)
+                .pos(Pos::new(HPos::Left, VPos::Top)),
+        )))?;
+    }
+    Ok(())
 }
 
 /// Stem of the benchmark figure's files.

@@ -102,12 +102,33 @@ impl ReportError {
     }
 }
 
+/// How the figures are drawn (`asv report`'s options).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ReportOptions {
+    /// Heading (ψ, ψ_ref, e_ψ, τ_ψ's axis stays N·m) in degrees instead of radians.
+    pub degrees: bool,
+    /// Every figure at this size (px in the PNG, user units in the SVG) instead of its own.
+    pub size: Option<(u32, u32)>,
+}
+
+/// The smallest and largest figure [`ReportOptions::size`] allows, px.
+pub const SIZE_LIMITS: (u32, u32) = (320, 8000);
+
+/// Draws the figures of the runs in `dirs` into `out` with the default options ([`report_with`]).
+pub fn report(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, ReportError> {
+    report_with(dirs, out, &ReportOptions::default())
+}
+
 /// Draws the figures of the runs in `dirs` into `out` (created if missing): `path`, `pose`,
 /// `errors`, `commands`, `gains`, when any run has `timing.json` `latency`, and when any
 /// has `timing.csv` `timing` (per tick; a folder without it gets a warning), each as
 /// `.svg` and `.png`. With several runs the figures overlay them, one colour per run, labelled
 /// `controller / scenario`. Returns the files written, in order.
-pub fn report(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, ReportError> {
+pub fn report_with(
+    dirs: &[PathBuf],
+    out: &Path,
+    opts: &ReportOptions,
+) -> Result<Vec<PathBuf>, ReportError> {
     if dirs.is_empty() {
         return Err(ReportError::NoRuns);
     }
@@ -126,12 +147,16 @@ pub fn report(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, ReportError>
         if fig == Figure::Timing && runs.iter().all(|r| r.ticks.is_none()) {
             continue;
         }
-        let size = fig.size();
+        let size = opts.size.unwrap_or_else(|| fig.size());
         write_figure(
             out,
             fig.name(),
             size,
-            &FigureOf { fig, runs: &runs },
+            &FigureOf {
+                fig,
+                runs: &runs,
+                degrees: opts.degrees,
+            },
             &mut written,
         )?;
     }

@@ -127,6 +127,13 @@ fn svg_texts(path: &Path) -> Vec<String> {
         .collect()
 }
 
+/// Whether a legend entry is `label`, alone or followed by the run's RMSE (path, errors).
+fn has_legend(texts: &[String], label: &str) -> bool {
+    texts
+        .iter()
+        .any(|t| t == label || t.starts_with(&format!("{label} — RMSE ")))
+}
+
 /// Decodes the PNG; returns its size and its distinct RGB colours.
 fn png_colours(path: &Path) -> ((u32, u32), HashSet<[u8; 3]>) {
     let file = fs::File::open(path).expect("opening the PNG");
@@ -178,7 +185,7 @@ fn one_run_gives_every_figure_as_svg_and_png() {
         if f.extension().is_some_and(|e| e == "svg") {
             let texts = svg_texts(f);
             assert!(
-                texts.iter().any(|t| t == "pid / circular"),
+                has_legend(&texts, "pid / circular"),
                 "{}: no legend",
                 f.display()
             );
@@ -213,11 +220,7 @@ fn two_runs_are_overlaid_with_a_legend_entry_each() {
         if f.extension().is_some_and(|e| e == "svg") {
             let texts = svg_texts(f);
             for label in ["pid / circular", "fuzzy-pid / circular"] {
-                assert!(
-                    texts.iter().any(|t| t == label),
-                    "{}: no `{label}`",
-                    f.display()
-                );
+                assert!(has_legend(&texts, label), "{}: no `{label}`", f.display());
             }
         } else {
             let (_, colours) = png_colours(f);
@@ -343,7 +346,7 @@ fn an_interrupted_run_is_labelled_partial() {
     fs::write(&path, edited).expect("writing metrics.json");
     let out = tmp.path().join("plots");
     report(std::slice::from_ref(&dir), &out).expect("report");
-    let texts = svg_texts(&out.join("errors.svg"));
+    let texts = svg_texts(&out.join("commands.svg"));
     let label = format!("pid / {} (partial: {} ticks)", s.name, s.ticks());
     assert!(texts.contains(&label), "no `{label}` in {texts:?}");
 }
@@ -591,8 +594,8 @@ fn write_timing_csv(dir: &Path, n: u64) {
     fs::write(dir.join("timing.csv"), w.finish().expect("flushes")).expect("writing timing.csv");
 }
 
-#[test]
-fn timing_csv_adds_the_timing_figure_with_the_deadline_and_the_failsafes() {
+/// Both runs, the first with `timing.json` and 500 rows of `timing.csv`.
+fn timed_runs() -> (tempfile::TempDir, Vec<PathBuf>) {
     let tmp = tempfile::tempdir().expect("temp dir");
     let dirs = both_runs(tmp.path());
     write_json(
@@ -601,6 +604,12 @@ fn timing_csv_adds_the_timing_figure_with_the_deadline_and_the_failsafes() {
     )
     .expect("writing timing.json");
     write_timing_csv(&dirs[0], 500);
+    (tmp, dirs)
+}
+
+#[test]
+fn timing_csv_adds_the_timing_figure_with_the_deadline_and_the_failsafes() {
+    let (tmp, dirs) = timed_runs();
     let out = tmp.path().join("plots");
     let files = report(&dirs, &out).expect("report");
     let mut want = expected_files(&out, true);
@@ -629,6 +638,177 @@ fn timing_csv_adds_the_timing_figure_with_the_deadline_and_the_failsafes() {
         "no deadline line or miss marks"
     );
     assert!(colours.contains(&[PALETTE[0].0, PALETTE[0].1, PALETTE[0].2]));
+}
+
+#[test]
+fn the_latency_figure_has_the_deadline_and_every_ticks_histogram() {
+    let (tmp, dirs) = timed_runs();
+    let out = tmp.path().join("plots");
+    report(&dirs, &out).expect("report");
+    let texts = svg_texts(&out.join("latency.svg"));
+    for t in [
+        "command deadline 8000 µs",
+        "state_k → cmd_k, every tick",
+        "ticks per bin (log scale)",
+        "deadline",
+    ] {
+        assert!(
+            texts.iter().any(|x| x == t),
+            "latency.svg lacks `{t}`: {texts:?}"
+        );
+    }
+    // 500 rows, every 50th a miss and every 70th skipped: the bins hold the applied ones,
+    // 11.000 to 11.499 µs (two bins of a tenth of a decade: 10^1.0..10^1.1).
+    let series = super::timeline::read_ticks(&dirs[0].join("timing.csv"), 500)
+        .expect("reads")
+        .expect("exists");
+    let applied = (0..500u64).filter(|k| k % 50 != 49 && k % 70 != 69).count() as u64;
+    assert_eq!(series.hist.iter().sum::<u64>(), applied);
+    let bin = super::timeline::hist_bin(11.2);
+    assert_eq!(series.hist[bin], applied, "all in one bin");
+    assert!(
+        super::timeline::hist_edge(bin) <= 11.0 && 11.499 < super::timeline::hist_edge(bin + 1)
+    );
+}
+
+/// A run of `s` with a swap at tick 100 and another instance of the same law at 300, its
+/// `run.json` saying the second was a restart when `restart` (else no `run.json`), and the
+/// scenario kept beside it.
+fn write_run_with_events(root: &Path, s: &Scenario, run_json: bool) -> PathBuf {
+    use crate::run_info::{RunInfo, Stamp, TimelineBuilder};
+    let dir = root.join("events");
+    fs::create_dir_all(&dir).expect("creating the run folder");
+    let swaps = vec![
+        crate::sim::ScheduledSwap {
+            tick: 100,
+            kind: ControllerKind::FuzzyPid,
+        },
+        crate::sim::ScheduledSwap {
+            tick: 300,
+            kind: ControllerKind::FuzzyPid,
+        },
+    ];
+    let records = simulate(
+        s,
+        &SimOptions {
+            controller: ControllerKind::Pid,
+            swaps,
+        },
+    );
+    write_log_file(&dir, &records).expect("writing log.csv");
+    let m = metrics::compute(&s.name, &records, s.dt).expect("the run has ticks");
+    write_json(&dir.join("metrics.json"), &m).expect("writing metrics.json");
+    fs::write(dir.join("scenario.toml"), s.text()).expect("the scenario copy");
+    if run_json {
+        let mut b = TimelineBuilder::default();
+        records.iter().for_each(|r| b.push(r.k, r.controller));
+        let swap = SwapRecord {
+            tick: 100,
+            from: "pid#1".into(),
+            to: "fuzzy-pid#2".into(),
+            command_jump: 0.0,
+        };
+        let restart = RestartRecord {
+            tick: 299,
+            process: "controller".into(),
+            reason: "killed by signal 9".into(),
+        };
+        let info = RunInfo {
+            controller_timeline: b.entries(Some((&[swap], &[restart]))),
+            ..RunInfo::new("simulate", Stamp::now(), &dir)
+        };
+        write_json(&dir.join("run.json"), &info).expect("writing run.json");
+    }
+    dir
+}
+
+#[test]
+fn time_plots_mark_swaps_and_restarts_and_the_commands_their_limits() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let s = scenario();
+    let dir = write_run_with_events(tmp.path(), &s, true);
+    let out = tmp.path().join("plots");
+    report(std::slice::from_ref(&dir), &out).expect("report");
+    for fig in ["pose", "errors", "commands", "gains"] {
+        let texts = svg_texts(&out.join(format!("{fig}.svg")));
+        let panels = if fig == "gains" { 9 } else { 3 };
+        let count = |t: &str| texts.iter().filter(|x| *x == t).count();
+        assert_eq!(
+            count("→ fuzzy-pid#2"),
+            panels,
+            "{fig}: the swap on every panel"
+        );
+        assert_eq!(count("restart → fuzzy-pid#3"), panels, "{fig}: the restart");
+    }
+    let texts = svg_texts(&out.join("commands.svg"));
+    // τ_x saturates at the start: its limits are drawn; the other two stay far below theirs
+    // in 5 s, which their captions say instead of squashing the commands.
+    for t in [
+        "τ_max 20 N",
+        "−τ_max 20 N",
+        "Sway force τ_y (τ_max 20 N, off scale)",
+        "Yaw moment τ_ψ (τ_max 5 N·m, off scale)",
+    ] {
+        assert_eq!(
+            texts.iter().filter(|x| *x == t).count(),
+            1,
+            "`{t}`: {texts:?}"
+        );
+    }
+    // Without run.json the log alone tells a new epoch of the same law: a restart too.
+    fs::remove_file(dir.join("run.json")).expect("removing run.json");
+    fs::remove_file(dir.join("scenario.toml")).expect("removing the scenario");
+    report(std::slice::from_ref(&dir), &out).expect("report");
+    let texts = svg_texts(&out.join("pose.svg"));
+    assert!(texts.iter().any(|t| t == "restart → fuzzy-pid#3"));
+    let texts = svg_texts(&out.join("commands.svg"));
+    assert!(
+        !texts.iter().any(|t| t.contains("τ_max")),
+        "no scenario, no limits"
+    );
+}
+
+#[test]
+fn legends_carry_the_rmse_and_heading_can_be_in_degrees() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let s = scenario();
+    let dir = write_run(tmp.path(), &s, ControllerKind::Pid);
+    let m: crate::metrics::Metrics =
+        serde_json::from_str(&fs::read_to_string(dir.join("metrics.json")).expect("metrics"))
+            .expect("metrics.json");
+    let out = tmp.path().join("plots");
+    let opts = ReportOptions {
+        degrees: true,
+        size: Some((640, 480)),
+    };
+    report_with(std::slice::from_ref(&dir), &out, &opts).expect("report");
+    let errors = svg_texts(&out.join("errors.svg"));
+    let want = format!(
+        "pid / circular — RMSE x {:.3} m, y {:.3} m, ψ {:.3} deg",
+        m.x.rmse,
+        m.y.rmse,
+        m.psi.rmse.to_degrees()
+    );
+    assert!(errors.contains(&want), "no `{want}` in {errors:?}");
+    assert!(errors.iter().any(|t| t == "e_ψ [deg]"));
+    let path = svg_texts(&out.join("path.svg"));
+    let want = format!("pid / circular — RMSE {:.3} m", m.position.rmse);
+    assert!(path.contains(&want), "no `{want}` in {path:?}");
+    let pose = svg_texts(&out.join("pose.svg"));
+    assert!(pose.iter().any(|t| t == "ψ [deg]"));
+    // Every figure at the size asked for.
+    for fig in FIGURES {
+        let (size, _) = png_colours(&out.join(format!("{fig}.png")));
+        assert_eq!(size, (640, 480), "{fig}");
+    }
+    // The path's start and end each carry a heading glyph, and the end a square.
+    let text = fs::read_to_string(out.join("path.svg")).expect("path.svg");
+    assert!(text.matches("<polygon").count() >= 2, "heading glyphs");
+    // Radians by default.
+    report(std::slice::from_ref(&dir), &out).expect("report");
+    assert!(svg_texts(&out.join("pose.svg"))
+        .iter()
+        .any(|t| t == "ψ [rad]"));
 }
 
 #[test]

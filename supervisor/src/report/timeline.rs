@@ -21,7 +21,7 @@ use crate::record::{TimingReader, Verdict};
 use crate::run::Mode;
 
 /// The deadline line and the marks of deadline misses and rejected commands.
-const FAILSAFE: RGBColor = RGBColor(200, 0, 0);
+pub(super) const FAILSAFE: RGBColor = RGBColor(200, 0, 0);
 /// The marks of skipped ticks.
 const SKIPPED: RGBColor = RGBColor(0, 0, 0);
 
@@ -107,6 +107,29 @@ pub(super) struct TickSeries {
     end: u64,
     /// Ticks per bucket.
     size: u64,
+    /// state→cmd in log-spaced bins ([`hist_bin`]), for the latency figure's histogram.
+    pub hist: Vec<u64>,
+}
+
+/// The histogram's bins: [`HIST_PER_DECADE`] per decade from 10^[`HIST_LO_EXP`] µs over
+/// [`HIST_DECADES`] decades, values outside clamped into the first and last.
+pub(super) const HIST_LO_EXP: i32 = -1;
+/// Decades the histogram spans (0.1 µs to 1 s).
+pub(super) const HIST_DECADES: usize = 7;
+/// Bins per decade.
+pub(super) const HIST_PER_DECADE: usize = 10;
+/// Bins in all.
+pub(super) const HIST_BINS: usize = HIST_DECADES * HIST_PER_DECADE;
+
+/// The bin of `us` µs.
+pub(super) fn hist_bin(us: f64) -> usize {
+    let x = (us.max(1e-12).log10() - f64::from(HIST_LO_EXP)) * HIST_PER_DECADE as f64;
+    (x.floor().max(0.0) as usize).min(HIST_BINS - 1)
+}
+
+/// The lower edge of bin `i`, µs.
+pub(super) fn hist_edge(i: usize) -> f64 {
+    10f64.powf(f64::from(HIST_LO_EXP) + i as f64 / HIST_PER_DECADE as f64)
 }
 
 /// Notes `tick` in `marks` unless its bucket is noted already.
@@ -138,6 +161,7 @@ pub(super) fn read_ticks(path: &Path, rows: u64) -> Result<Option<TickSeries>, R
     };
     let mut s = TickSeries {
         size: rows.div_ceil(TIME_BUCKETS as u64).max(1),
+        hist: vec![0; HIST_BINS],
         ..TickSeries::default()
     };
     for row in TimingReader::new(io::BufReader::with_capacity(1 << 16, file)) {
@@ -151,6 +175,7 @@ pub(super) fn read_ticks(path: &Path, rows: u64) -> Result<Option<TickSeries>, R
         }
         if let Some(v) = t.state_to_cmd_ns {
             s.latency.add(bucket, k, v as f64 / 1e3);
+            s.hist[hist_bin(v as f64 / 1e3)] += 1;
         }
         match t.verdict {
             Verdict::DeadlineMiss | Verdict::Rejected => mark(&mut s.failsafe, size, k),
@@ -234,12 +259,14 @@ pub(super) fn draw_timeline<'a, DB: DrawingBackend>(
                     .collect(),
                 color: r.color,
                 dashed: false,
+                width: 2,
             })
             .collect();
         lines.extend(deadlines.iter().map(|d| Line {
             points: vec![(0.0, *d), (end, *d)],
             color: FAILSAFE,
             dashed: true,
+            width: 1,
         }));
         draw_lines(&mut chart, &lines, bitmap)?;
         // Marks rise from the floor a fifth of a decade.
