@@ -49,6 +49,7 @@
 mod error;
 mod log_bridge;
 mod permissions;
+pub mod pingpong;
 mod prefix;
 mod receiver;
 pub mod samples;

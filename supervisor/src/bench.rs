@@ -113,15 +113,12 @@ fn pingpong(
     extra: &[String],
     rt: Option<i32>,
 ) -> Result<BenchRow> {
-    let bin = bin_dir.join("asv-pingpong");
-    let mut cmd = match rt {
-        Some(p) => {
-            let mut c = Command::new("chrt");
-            c.args(["-f", &p.to_string()]).arg(&bin);
-            c
-        }
-        None => Command::new(&bin),
-    };
+    let program = crate::children::Program::find(bin_dir, "asv-pingpong")?;
+    let bin = program.path.clone();
+    let mut cmd = program.command();
+    if let Some(p) = rt {
+        fifo_before_exec(&mut cmd, p);
+    }
     cmd.args(["--transport", transport, "--json"]).args(extra);
     let out = cmd
         .output()
@@ -303,6 +300,25 @@ pub fn startup_ratio(totals_ms: &[f64]) -> Option<BenchRatio> {
         goal: "≤ 1".into(),
         met: m <= STARTUP_GOAL_MS,
     })
+}
+
+/// Makes `cmd`'s process SCHED_FIFO at `priority` before it executes (as `chrt -f` does; a
+/// refusal fails the spawn, which names the error).
+fn fifo_before_exec(cmd: &mut Command, priority: i32) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: the closure runs in the forked child before exec and calls only
+    // sched_setscheduler, an async-signal-safe system call, on plain stack data.
+    unsafe {
+        cmd.pre_exec(move || {
+            let param = libc::sched_param {
+                sched_priority: priority,
+            };
+            match libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) {
+                0 => Ok(()),
+                _ => Err(std::io::Error::last_os_error()),
+            }
+        });
+    }
 }
 
 /// Whether this process may use SCHED_FIFO (root or CAP_SYS_NICE): `chrt` says.

@@ -178,15 +178,67 @@ pub fn default_bin_dir() -> Result<PathBuf> {
         .unwrap_or_else(|| PathBuf::from(".")))
 }
 
-/// Starts `bin_dir/<role binary> args…`; stdout is discarded, stderr shared with ours.
+/// How to start a loop process: its own binary in the bin folder (beside `asv`), else `asv`
+/// itself under the process's name (`asv` is a multi-call binary: `src/main.rs`), which is
+/// what an `asv` installed alone (`cargo install --path supervisor`) has.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Program {
+    /// The file to execute.
+    pub path: PathBuf,
+    /// `argv[0]`, when it is not the path (`asv` run as `asv-plant`).
+    pub arg0: Option<std::ffi::OsString>,
+}
+
+impl Program {
+    /// `bin_dir/name` if it is a file, else this `asv` as `name`.
+    pub fn find(bin_dir: &Path, name: &str) -> Result<Self> {
+        let own = bin_dir.join(name);
+        if own.is_file() {
+            return Ok(Self {
+                path: own,
+                arg0: None,
+            });
+        }
+        Ok(Self {
+            path: std::env::current_exe().context("locating the asv binary")?,
+            arg0: Some(name.into()),
+        })
+    }
+
+    /// The binary at `path`, as itself (a user's controller).
+    pub fn at(path: &Path) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            arg0: None,
+        }
+    }
+
+    /// A command that runs it.
+    pub fn command(&self) -> Command {
+        use std::os::unix::process::CommandExt;
+        let mut c = Command::new(&self.path);
+        if let Some(name) = &self.arg0 {
+            c.arg0(name);
+        }
+        c
+    }
+}
+
+/// Starts the process of `role` from `bin_dir` ([`Program::find`]) with `args`; stdout is
+/// discarded, stderr shared with ours.
 pub fn spawn(bin_dir: &Path, role: Role, epoch: u32, args: &[String]) -> Result<Child> {
-    spawn_binary(&bin_dir.join(role.binary()), role, epoch, args)
+    spawn_program(&Program::find(bin_dir, role.binary())?, role, epoch, args)
 }
 
 /// Starts the binary at `path` in `role` (e.g. another controller binary for a swap).
 pub fn spawn_binary(path: &Path, role: Role, epoch: u32, args: &[String]) -> Result<Child> {
-    let path = path.to_path_buf();
-    let child = Command::new(&path)
+    spawn_program(&Program::at(path), role, epoch, args)
+}
+
+fn spawn_program(program: &Program, role: Role, epoch: u32, args: &[String]) -> Result<Child> {
+    let path = program.path.clone();
+    let child = program
+        .command()
         .args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::null())

@@ -14,6 +14,7 @@ pub mod replay;
 pub mod report;
 pub mod run;
 pub mod run_info;
+pub mod shipped;
 pub mod sim;
 pub mod swap;
 pub mod table;

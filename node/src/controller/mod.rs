@@ -159,6 +159,20 @@ where
     Ok(())
 }
 
+/// The built-in controller's own argument (`asv-controller --kind`).
+#[derive(Debug, Clone, Args)]
+pub struct BuiltinKind {
+    /// Controller kind: pid or fuzzy-pid.
+    #[arg(long)]
+    pub kind: asv_controller::ControllerKind,
+}
+
+/// The `asv-controller` process: the paper's PID or Fuzzy-PID (`--kind`) over
+/// [`run_controller_with`], the same runtime a user's controller gets.
+pub fn builtin_main() -> ExitCode {
+    run_controller_with(|scenario, args: &BuiltinKind| Ok(scenario.controller(args.kind)))
+}
+
 /// While it waits longer than usual for a state, a controller says it is alive, well within
 /// the supervisor's hang timeout (a plant that does not tick is not the controller's hang):
 /// a quarter of it, between 1 and 50 ms.

@@ -14,9 +14,9 @@ const MIN_COMMAND_TICKS: u64 = 100;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Scenario whose loop is measured.
-    #[arg(default_value = "config/circular.toml")]
-    scenario: PathBuf,
+    /// Scenario whose loop is measured (default: the shipped config/circular.toml, found
+    /// beside the asv binary, in <prefix>/share/asv/, or compiled in).
+    scenario: Option<PathBuf>,
     /// Seconds of each realtime loop (and of each paced baseline and of each cyclictest).
     #[arg(long, default_value_t = 10.0)]
     duration: f64,
@@ -50,7 +50,15 @@ pub struct Args {
 
 /// Measures, prints the table, and writes the JSON and the percentile plot.
 pub fn run(args: Args) -> Result<()> {
-    let scenario = load_scenario(&args.scenario, None, &[])?;
+    // Kept until the end: a compiled-in default is a temporary file the processes read.
+    let (path, _shipped) = match &args.scenario {
+        Some(p) => (p.clone(), None),
+        None => {
+            let s = asv::shipped::default_scenario()?;
+            (s.path.clone(), Some(s))
+        }
+    };
+    let scenario = load_scenario(&path, None, &[])?;
     let bin_dir = bin_dir_or_default(args.bin_dir)?;
     let duration = args.duration;
     if !(duration.is_finite() && duration >= 1.0) {
