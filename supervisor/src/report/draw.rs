@@ -43,7 +43,7 @@ pub(super) struct Line {
     pub points: Vec<(f64, f64)>,
     pub color: RGBColor,
     pub dashed: bool,
-    /// Stroke width of a solid line, px (dashed lines are 1 px).
+    /// Stroke width, px.
     pub width: u32,
 }
 
@@ -325,7 +325,7 @@ where
 {
     for l in lines {
         if l.dashed {
-            let style = ShapeStyle::from(l.color).stroke_width(1);
+            let style = ShapeStyle::from(l.color).stroke_width(l.width);
             chart.draw_series(DashedLineSeries::new(l.points.iter().copied(), 7, 5, style))?;
         } else {
             let style = ShapeStyle::from(l.color).stroke_width(l.width);

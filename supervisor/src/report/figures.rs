@@ -331,7 +331,8 @@ fn draw_time_series<DB: DrawingBackend>(
                         points: scaled(r, reference, s.scale),
                         color: if i == 0 { REFERENCE } else { r.color },
                         dashed: true,
-                        width: 1,
+                        // Over the runs and wide enough to be seen on them.
+                        width: 2,
                     });
                 }
             }
@@ -404,7 +405,7 @@ fn draw_path<DB: DrawingBackend>(
     for (i, r) in runs.iter().enumerate() {
         if i == 0 || own_reference(runs, i) {
             let color = if i == 0 { REFERENCE } else { r.color };
-            lines.push(path(r, Column::XRef, Column::YRef, color, true, 1));
+            lines.push(path(r, Column::XRef, Column::YRef, color, true, 2));
         }
     }
     for (i, r) in runs.iter().enumerate() {
