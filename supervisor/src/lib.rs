@@ -18,6 +18,7 @@ pub mod shipped;
 pub mod sim;
 pub mod swap;
 pub mod table;
+pub mod tune;
 
 // The scenario, the tick and the wire belong to the node runtime, which the processes share.
 /// The node runtime (`asv_node`), under the name the supervisor's modules use for it.

@@ -12,6 +12,7 @@ mod run;
 mod simulate;
 mod status;
 mod swap;
+mod tune;
 
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
@@ -64,6 +65,8 @@ enum Command {
     Status(status::Args),
     /// Measure the loop's latency and jitter against ping-pong and cyclictest baselines.
     Bench(bench::Args),
+    /// Optimise a controller's parameters in process and write the tuned scenario.
+    Tune(tune::Args),
     /// Convert a run folder for other tools (--mcap: run.mcap for Foxglove and rerun).
     Export(export::Args),
     /// Feed a recorded run's states to a controller, open loop, beside the recorded commands.
@@ -85,6 +88,7 @@ impl Cli {
             Command::Swap(a) => swap::run(a),
             Command::Status(a) => status::run(a),
             Command::Bench(a) => bench::run(a),
+            Command::Tune(a) => tune::run(a),
             Command::Replay(a) => replay::run(a),
             Command::Export(a) => export::run(a),
             Command::Completions(a) => completions::run(a),

@@ -1,0 +1,236 @@
+//! `asv tune`: a controller's parameters optimised in process (`asv::tune`).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Result;
+use asv::output::{self, BadInput};
+use asv::run_info::{RunInfo, ScenarioRef, Stamp};
+use asv::table::{Align, Table};
+use asv::tune::{
+    tune, tuned_scenario, TuneError, TuneOptions, TuneResult, LAMBDA_TV, MU_SATURATION,
+};
+use asv_controller::ControllerKind;
+
+use super::{load_scenario, KindParser};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Scenario to tune on; the tuned file is a copy of it with the tuned values.
+    scenario: PathBuf,
+    /// The law to tune: pid (the nine gains) or fuzzy-pid (also its scaling factors).
+    #[arg(long, value_parser = KindParser)]
+    controller: ControllerKind,
+    /// Also evaluate on this scenario's trajectory (repeatable), with the same parameters.
+    #[arg(long, value_name = "FILE")]
+    also: Vec<PathBuf>,
+    /// Cost evaluations at most (each simulates every trajectory once; 12 to 100000).
+    #[arg(long, default_value_t = 200)]
+    budget: usize,
+    /// Seed of the swarm: the same seed gives the same file.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Length of every trajectory in seconds (default: each scenario's).
+    #[arg(long, allow_negative_numbers = true)]
+    duration: Option<f64>,
+    /// Write the tuned scenario to this file (default: tuned.toml in a new folder under runs/).
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+    /// Replace --out if it exists.
+    #[arg(long)]
+    force: bool,
+    /// Print only where the tuned scenario went.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// `tune.json`: the result, and how long it took.
+#[derive(Debug, serde::Serialize)]
+struct TuneJson<'a> {
+    #[serde(flatten)]
+    result: &'a TuneResult,
+    /// The cost's weights.
+    lambda_total_variation: f64,
+    mu_saturation: f64,
+    /// Wall-clock time of the optimisation, s.
+    wall_time_s: f64,
+    /// Evaluations per second of wall-clock time.
+    evaluations_per_s: f64,
+    /// Threads the evaluations ran on.
+    threads: usize,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let stamp = Stamp::now();
+    let mut scenarios = vec![load_scenario(&args.scenario, args.duration, &[])?];
+    for p in &args.also {
+        scenarios.push(load_scenario(p, args.duration, &[])?);
+    }
+    if let Some(out) = &args.out {
+        if out.exists() && !args.force {
+            return Err(BadInput(format!(
+                "--out: {}: exists (pass --force to replace it)",
+                out.display()
+            ))
+            .into());
+        }
+    }
+    let opts = TuneOptions {
+        kind: args.controller,
+        budget: args.budget,
+        seed: args.seed,
+    };
+    if let Err(e) = asv::tune::check_budget(opts.budget) {
+        return Err(BadInput(e.to_string()).into());
+    }
+    let bar = (!args.quiet && std::io::IsTerminal::is_terminal(&std::io::stderr())).then(|| {
+        let pb = indicatif::ProgressBar::new(opts.budget as u64);
+        pb.set_style(
+            indicatif::ProgressStyle::with_template(
+                "tune {msg} [{bar:30}] {pos}/{len} evaluations, {per_sec}",
+            )
+            .expect("a valid template")
+            .progress_chars("=> "),
+        );
+        pb
+    });
+    let started = Instant::now();
+    let result = tune(&scenarios, &opts, &|n, best| {
+        if let Some(pb) = &bar {
+            pb.set_position(n as u64);
+            pb.set_message(format!("{} · best {best:.4}", opts.kind));
+        }
+    })
+    .map_err(|e| match e {
+        TuneError::Budget(_) | TuneError::Scenarios(_) => {
+            anyhow::Error::from(BadInput(e.to_string()))
+        }
+        TuneError::Solver(_) => e.into(),
+    })?;
+    let wall = started.elapsed().as_secs_f64();
+    if let Some(pb) = bar {
+        pb.finish_and_clear();
+    }
+    let names: Vec<String> = scenarios.iter().map(|s| s.name.clone()).collect();
+    let header = format!(
+        "# Tuned by `asv tune` (asv {}{}): the {} parameters of\n\
+         # `{}`, optimised by particle swarm (argmin; {} particles, {} iterations,\n\
+         # {} evaluations, seed {}) on the trajectories of {}.\n\
+         # Cost: mean over trajectories and axes of IAE / IAE of the untuned PID, plus {LAMBDA_TV} × the\n\
+         # same ratio of the commands' total variation, plus {MU_SATURATION} × the saturated fraction\n\
+         # of ticks·axes (docs/tuning.md). Cost {:.4} at the start, {:.4} tuned.\n\
+         # Everything below but the tuned values is the original file.\n\n",
+        env!("CARGO_PKG_VERSION"),
+        option_env!("ASV_GIT_COMMIT")
+            .filter(|c| !c.is_empty())
+            .map(|c| format!(", commit {}", &c[..c.len().min(12)]))
+            .unwrap_or_default(),
+        result.controller,
+        args.scenario.display(),
+        result.particles,
+        result.iterations,
+        result.evaluations,
+        result.seed,
+        names.join(", "),
+        result.start_cost,
+        result.best_cost,
+    );
+    let text = tuned_scenario(scenarios[0].text(), &result, &header)
+        .map_err(|e| anyhow::Error::from(BadInput(e.to_string())))?;
+    let json = TuneJson {
+        result: &result,
+        lambda_total_variation: LAMBDA_TV,
+        mu_saturation: MU_SATURATION,
+        wall_time_s: wall,
+        evaluations_per_s: result.evaluations as f64 / wall.max(1e-9),
+        threads: rayon::current_num_threads(),
+    };
+    let written = match &args.out {
+        Some(out) => {
+            let (dir, name) = split(out)?;
+            output::write_file(&dir, &name, text.as_bytes())?;
+            out.clone()
+        }
+        None => {
+            let dir =
+                output::prepare_named_dir(stamp, &["tune", &scenarios[0].name, opts.kind.name()])?;
+            let info = RunInfo {
+                scenario: Some(ScenarioRef::of(&scenarios[0])),
+                controller: Some(opts.kind.name().into()),
+                mode: Some("simulate".into()),
+                ..RunInfo::new("tune", stamp, &dir)
+            };
+            output::describe_dir(&dir, &info, Some(scenarios[0].text()))?;
+            output::write_json(&dir.join("tune.json"), &json)?;
+            output::write_file(&dir, "tuned.toml", text.as_bytes())?;
+            dir.join("tuned.toml")
+        }
+    };
+    if args.quiet {
+        println!("{}", written.display());
+        return Ok(());
+    }
+    print!("{}", table(&result));
+    println!(
+        "{} evaluations in {wall:.1} s ({:.0}/s on {} threads); wrote {}",
+        result.evaluations,
+        json.evaluations_per_s,
+        json.threads,
+        written.display()
+    );
+    Ok(())
+}
+
+fn split(path: &std::path::Path) -> Result<(PathBuf, String)> {
+    let name = path
+        .file_name()
+        .ok_or_else(|| BadInput(format!("--out: {}: not a file name", path.display())))?
+        .to_string_lossy()
+        .into_owned();
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    Ok((dir, name))
+}
+
+/// The cost and each trajectory's IAE per axis, before and after.
+fn table(r: &TuneResult) -> String {
+    let mut t = Table::new(
+        &[
+            Align::Left,
+            Align::Right,
+            Align::Right,
+            Align::Right,
+            Align::Right,
+        ],
+        &[
+            "trajectory",
+            "cost",
+            "IAE x [m·s]",
+            "IAE y [m·s]",
+            "IAE ψ [rad·s]",
+        ],
+    );
+    for tr in &r.trajectories {
+        for (label, cost, iae) in [
+            ("start", tr.start_cost, tr.start_iae),
+            ("tuned", tr.tuned_cost, tr.tuned_iae),
+        ] {
+            t.row(vec![
+                format!("{} ({label})", tr.scenario),
+                format!("{cost:.4}"),
+                format!("{:.4}", iae[0]),
+                format!("{:.4}", iae[1]),
+                format!("{:.4}", iae[2]),
+            ]);
+        }
+    }
+    format!(
+        "{} tuned: cost {:.4} → {:.4}\n{}",
+        r.controller,
+        r.start_cost,
+        r.best_cost,
+        t.render()
+    )
+}
