@@ -119,7 +119,8 @@ pub fn run(args: Args) -> Result<()> {
          # Cost: mean over trajectories and axes of IAE / IAE of the untuned PID, plus {LAMBDA_TV} × the\n\
          # same ratio of the commands' total variation, plus {MU_SATURATION} × the saturated fraction\n\
          # of ticks·axes (docs/tuning.md). Cost {:.4} at the start, {:.4} tuned.\n\
-         # Everything below but the tuned values is the original file.\n\n",
+         # Below is the original file, but for its name, description, controller.default\n\
+         # and the tuned values.\n\n",
         env!("CARGO_PKG_VERSION"),
         option_env!("ASV_GIT_COMMIT")
             .filter(|c| !c.is_empty())
