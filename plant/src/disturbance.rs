@@ -44,6 +44,68 @@ pub enum DisturbanceSpec {
         /// Seed of the generator.
         seed: u64,
     },
+    /// First-order wave forces: `ω_i(t) = g_i ζ(t)`, with the wave elevation
+    /// `ζ(t) = Σ_j a_j cos(Ω_j t + φ_j)` a sum of `components` sinusoids whose amplitudes
+    /// `a_j = sqrt(2 S(Ω_j) ΔΩ)` follow a JONSWAP spectrum `S` of significant height `hs` and
+    /// peak period `tp` (DNV-RP-C205), over `[0.5, 3]·ω_p` in equal bins, each frequency
+    /// jittered within its bin and each phase uniform, both from `seed`.
+    Waves {
+        /// Significant wave height `H_s`, m (> 0).
+        hs: f64,
+        /// Peak period `T_p`, s (> 0).
+        tp: f64,
+        /// Peak enhancement `γ` (1 to 10; 3.3 is the North Sea's, 1 Pierson–Moskowitz).
+        #[serde(default = "default_gamma")]
+        gamma: f64,
+        /// Force per metre of elevation per axis: N/m, N/m, N·m/m.
+        gain: [f64; 3],
+        /// Sinusoids in the sum (1 to [`MAX_WAVE_COMPONENTS`]).
+        #[serde(default = "default_components")]
+        components: u32,
+        /// Seed of the frequencies' jitter and the phases.
+        seed: u64,
+    },
+}
+
+/// The most sinusoids a wave disturbance sums.
+pub const MAX_WAVE_COMPONENTS: u32 = 256;
+
+fn default_gamma() -> f64 {
+    3.3
+}
+
+fn default_components() -> u32 {
+    64
+}
+
+/// The JONSWAP spectrum `S(ω)` of significant height `hs` (m), peak frequency `wp` (rad/s)
+/// and peak enhancement `gamma`, m²·s (DNV-RP-C205 §3.5.5): the Pierson–Moskowitz spectrum
+/// times `γ^exp(−(ω−ω_p)²/(2σ²ω_p²))`, normalised by `1 − 0.287 ln γ`.
+pub fn jonswap(w: f64, hs: f64, wp: f64, gamma: f64) -> f64 {
+    if w <= 0.0 {
+        return 0.0;
+    }
+    let pm = 5.0 / 16.0 * hs * hs * wp.powi(4) * w.powi(-5) * (-1.25 * (w / wp).powi(-4)).exp();
+    let sigma = if w <= wp { 0.07 } else { 0.09 };
+    let r = (-(w - wp).powi(2) / (2.0 * sigma * sigma * wp * wp)).exp();
+    (1.0 - 0.287 * gamma.ln()) * pm * gamma.powf(r)
+}
+
+/// The wave components `(Ω_j, a_j, φ_j)` of a [`DisturbanceSpec::Waves`].
+fn wave_components(hs: f64, tp: f64, gamma: f64, n: u32, seed: u64) -> Vec<[f64; 3]> {
+    use rand::Rng;
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    let wp = std::f64::consts::TAU / tp;
+    let (lo, hi) = (0.5 * wp, 3.0 * wp);
+    let n = n.clamp(1, MAX_WAVE_COMPONENTS);
+    let dw = (hi - lo) / f64::from(n);
+    (0..n)
+        .map(|j| {
+            let w = lo + dw * (f64::from(j) + rng.gen::<f64>());
+            let phase = std::f64::consts::TAU * rng.gen::<f64>();
+            [w, (2.0 * jonswap(w, hs, wp, gamma) * dw).sqrt(), phase]
+        })
+        .collect()
 }
 
 /// A running disturbance: the spec plus its generator state.
@@ -53,6 +115,8 @@ pub struct Disturbance {
     /// Gauss–Markov deviation from the mean at the current tick.
     gm_state: Vector3<f64>,
     rng: Pcg64Mcg,
+    /// Waves: `(Ω_j, a_j, φ_j)`, built once (no allocation per tick).
+    waves: Vec<[f64; 3]>,
 }
 
 impl Disturbance {
@@ -62,11 +126,31 @@ impl Disturbance {
             DisturbanceSpec::GaussMarkov { seed, .. } => seed,
             _ => 0,
         };
+        let waves = match spec {
+            DisturbanceSpec::Waves {
+                hs,
+                tp,
+                gamma,
+                components,
+                seed,
+                ..
+            } => wave_components(hs, tp, gamma, components, seed),
+            _ => Vec::new(),
+        };
         Self {
             spec,
             gm_state: Vector3::zeros(),
             rng: Pcg64Mcg::seed_from_u64(seed),
+            waves,
         }
+    }
+
+    /// Waves: the elevation `ζ(t)`, m (0 for the other kinds).
+    pub fn elevation(&self, t: f64) -> f64 {
+        self.waves
+            .iter()
+            .map(|[w, a, phase]| a * (w * t + phase).cos())
+            .sum()
     }
 
     /// Earth-frame `ω(t)` in N, N, N·m. Pure in `t` for the deterministic kinds; for
@@ -84,13 +168,17 @@ impl Disturbance {
                 amplitude[i] * (std::f64::consts::TAU * frequency[i] * t + phase[i]).sin()
             }),
             DisturbanceSpec::GaussMarkov { mean, .. } => Vector3::from(mean) + self.gm_state,
+            DisturbanceSpec::Waves { gain, .. } => Vector3::from(gain) * self.elevation(t),
         }
     }
 
     /// Whether `ω` changes within a tick (and so must be evaluated at each RK4 stage time).
     #[inline]
     pub fn varies_within_tick(&self) -> bool {
-        matches!(self.spec, DisturbanceSpec::Sinusoid { .. })
+        matches!(
+            self.spec,
+            DisturbanceSpec::Sinusoid { .. } | DisturbanceSpec::Waves { .. }
+        )
     }
 
     /// Advances the Gauss–Markov process by one tick of `dt` seconds.
@@ -152,6 +240,73 @@ mod tests {
         for (got, want) in std.iter().zip([1.0, 2.0, 0.1]) {
             assert!((got / want - 1.0).abs() < 0.05, "σ {got} vs {want}");
         }
+    }
+
+    fn waves(seed: u64) -> Disturbance {
+        Disturbance::new(DisturbanceSpec::Waves {
+            hs: 0.5,
+            tp: 4.0,
+            gamma: 3.3,
+            gain: [10.0, 20.0, 1.0],
+            components: 128,
+            seed,
+        })
+    }
+
+    #[test]
+    fn waves_have_the_spectrum_s_variance_and_peak() {
+        // m0 = ∫S dω = H_s²/16 for JONSWAP (to about 1 % with the DNV normalisation); the
+        // band [0.5, 3]·ω_p holds almost all of it.
+        let (hs, tp) = (0.5, 4.0);
+        let wp = std::f64::consts::TAU / tp;
+        let m0_band: f64 = (0..200_000)
+            .map(|i| {
+                let w = 0.5 * wp + 2.5 * wp * (i as f64 + 0.5) / 200_000.0;
+                jonswap(w, hs, wp, 3.3) * 2.5 * wp / 200_000.0
+            })
+            .sum();
+        assert!(
+            (m0_band / (hs * hs / 16.0) - 1.0).abs() < 0.05,
+            "m0 {m0_band}"
+        );
+        // The sum's variance Σ a_j²/2 is that band's m0, and over a long record the
+        // elevation's sample variance is too.
+        let d = waves(3);
+        let sum: f64 = d.waves.iter().map(|c| c[1] * c[1] / 2.0).sum();
+        assert!(
+            (sum / m0_band - 1.0).abs() < 0.05,
+            "Σa²/2 {sum} vs {m0_band}"
+        );
+        let n = 200_000;
+        let var: f64 = (0..n)
+            .map(|k| d.elevation(k as f64 * 0.05).powi(2))
+            .sum::<f64>()
+            / n as f64;
+        assert!(
+            (var / sum - 1.0).abs() < 0.1,
+            "sample variance {var} vs {sum}"
+        );
+        // The peak is at ω_p, and γ raises it.
+        let peak = (1..400)
+            .map(|i| 0.5 * wp + 2.5 * wp * i as f64 / 400.0)
+            .max_by(|a, b| jonswap(*a, hs, wp, 3.3).total_cmp(&jonswap(*b, hs, wp, 3.3)))
+            .expect("a peak");
+        assert!((peak / wp - 1.0).abs() < 0.02, "peak {peak} vs {wp}");
+        assert!(jonswap(wp, hs, wp, 3.3) > jonswap(wp, hs, wp, 1.0));
+        // Forces are the elevation times each axis' gain.
+        let w = d.omega(12.3);
+        assert_eq!(w[1], 20.0 * d.elevation(12.3));
+        assert!(d.varies_within_tick());
+    }
+
+    #[test]
+    fn waves_are_reproducible_and_seed_dependent() {
+        let (a, b, c) = (waves(1), waves(1), waves(2));
+        for k in 0..100 {
+            let t = k as f64 * 0.37;
+            assert_eq!(a.omega(t), b.omega(t));
+        }
+        assert_ne!(a.omega(5.0), c.omega(5.0));
     }
 
     #[test]

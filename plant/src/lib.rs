@@ -14,7 +14,7 @@ mod paper;
 pub mod disturbance;
 pub mod model;
 
-pub use disturbance::{Disturbance, DisturbanceSpec};
+pub use disturbance::{jonswap, Disturbance, DisturbanceSpec, MAX_WAVE_COMPONENTS};
 pub use model::{rotation, AddedMass, Damping, ModelError, VesselModel, VesselParams, VesselState};
 
 use nalgebra::Vector3;

@@ -202,6 +202,24 @@ pub(super) enum DisturbanceFile {
         mean: [f64; 3],
         seed: u64,
     },
+    Waves {
+        hs: f64,
+        tp: f64,
+        #[serde(default = "default_gamma")]
+        gamma: f64,
+        gain: [f64; 3],
+        #[serde(default = "default_components")]
+        components: i64,
+        seed: u64,
+    },
+}
+
+fn default_gamma() -> f64 {
+    3.3
+}
+
+fn default_components() -> i64 {
+    64
 }
 
 impl From<DisturbanceFile> for DisturbanceSpec {
@@ -227,6 +245,22 @@ impl From<DisturbanceFile> for DisturbanceSpec {
                 time_constant,
                 sigma,
                 mean,
+                seed,
+            },
+            DisturbanceFile::Waves {
+                hs,
+                tp,
+                gamma,
+                gain,
+                components,
+                seed,
+            } => DisturbanceSpec::Waves {
+                hs,
+                tp,
+                gamma,
+                gain,
+                // Checked against the limit before this conversion (scenario validation).
+                components: u32::try_from(components.clamp(1, 1 << 16)).unwrap_or(1),
                 seed,
             },
         }

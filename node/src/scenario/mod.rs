@@ -279,6 +279,28 @@ impl Scenario {
         positive("vessel.iz", f.vessel.iz)?;
         let model =
             VesselModel::new(f.vessel).map_err(|e| err("vessel.added_mass", e.to_string()))?;
+        if let Some(DisturbanceFile::Waves {
+            hs,
+            tp,
+            gamma,
+            components,
+            ..
+        }) = &f.disturbance
+        {
+            positive("disturbance.hs", *hs)?;
+            positive("disturbance.tp", *tp)?;
+            if !(1.0..=10.0).contains(gamma) {
+                return Err(err(
+                    "disturbance.gamma",
+                    format!("must be 1 to 10 (3.3: JONSWAP's North Sea), got {gamma}"),
+                ));
+            }
+            whole_in(
+                "disturbance.components",
+                *components,
+                1..=i64::from(asv_plant::MAX_WAVE_COMPONENTS),
+            )?;
+        }
         let disturbance: DisturbanceSpec = f.disturbance.map(Into::into).unwrap_or_default();
         match disturbance {
             DisturbanceSpec::GaussMarkov {
@@ -292,7 +314,9 @@ impl Scenario {
             DisturbanceSpec::Sinusoid { frequency, .. } => {
                 non_negative("disturbance.frequency", &frequency)?;
             }
-            DisturbanceSpec::None | DisturbanceSpec::Constant { .. } => {}
+            DisturbanceSpec::None
+            | DisturbanceSpec::Constant { .. }
+            | DisturbanceSpec::Waves { .. } => {}
         }
         let trajectory: Trajectory = f.reference.into();
         match trajectory {
