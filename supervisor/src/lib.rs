@@ -16,6 +16,7 @@ pub mod run;
 pub mod run_info;
 pub mod shipped;
 pub mod sim;
+pub mod study;
 pub mod swap;
 pub mod table;
 pub mod tune;

@@ -11,6 +11,7 @@ mod report;
 mod run;
 mod simulate;
 mod status;
+mod study;
 mod swap;
 mod tune;
 
@@ -67,6 +68,8 @@ enum Command {
     Bench(bench::Args),
     /// Optimise a controller's parameters in process and write the tuned scenario.
     Tune(tune::Args),
+    /// Simulate a matrix of paths, controllers, disturbances and seeds, with its statistics.
+    Study(study::Args),
     /// Convert a run folder for other tools (--mcap: run.mcap for Foxglove and rerun).
     Export(export::Args),
     /// Feed a recorded run's states to a controller, open loop, beside the recorded commands.
@@ -89,6 +92,7 @@ impl Cli {
             Command::Status(a) => status::run(a),
             Command::Bench(a) => bench::run(a),
             Command::Tune(a) => tune::run(a),
+            Command::Study(a) => study::run(a),
             Command::Replay(a) => replay::run(a),
             Command::Export(a) => export::run(a),
             Command::Completions(a) => completions::run(a),
