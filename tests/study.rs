@@ -111,6 +111,15 @@ fn one_row_per_run_the_summary_follows_and_the_same_spec_gives_the_same_bytes() 
         "{hw}"
     );
     assert!(a.join("run.json").is_file() && a.join("study.toml").is_file());
+    // The distributions' figure: a panel per path and axis.
+    let svg = fs::read_to_string(a.join("study.svg")).expect("study.svg");
+    for caption in ["circular: x RMSE [m]", "eight: ψ RMSE [rad]"] {
+        assert!(svg.contains(caption), "no `{caption}` in study.svg");
+    }
+    assert!(fs::metadata(a.join("study.png")).expect("study.png").len() > 1000);
+    // --force replaces a study's own files.
+    let o = asv_in(tmp.path(), &["study", "small.toml", "-q", "--force", "--out", "a"]);
+    assert!(o.status.success(), "{}", stderr(&o));
 }
 
 #[test]

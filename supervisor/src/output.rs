@@ -60,8 +60,10 @@ fn write_err<'a>(path: &'a Path, what: &'static str) -> impl FnOnce(io::Error) -
 }
 
 /// The files a run writes into its folder: all `--force` deletes.
-const RUN_FILES: [&str; 12] = [
+const RUN_FILES: [&str; 14] = [
     "study.csv",
+    "study.svg",
+    "study.png",
     "study.toml",
     "summary.json",
     "log.csv",

@@ -70,6 +70,7 @@ pub fn run(args: Args) -> Result<()> {
             summary: &summary,
         },
     )?;
+    asv::report::study_plot(&rows, &summary, &dir)?;
     output::write_file(&dir, "study.csv", csv.as_bytes())?;
     if args.quiet {
         println!("{}", dir.display());

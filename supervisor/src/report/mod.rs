@@ -27,6 +27,7 @@ mod draw;
 mod figures;
 mod inputs;
 mod latency;
+mod study;
 #[cfg(test)]
 mod tests;
 mod timeline;
@@ -175,6 +176,20 @@ pub fn bench_plot(
     let fig = BenchFigure::new(report);
     let mut written = Vec::new();
     write_figure(out, latency::BENCH_STEM, fig.size(), &fig, &mut written)?;
+    Ok(written)
+}
+
+/// Draws the study figure (every run's RMSE per path, axis and case, each law's mean with its
+/// 95 % interval) into `out/study.svg` and `out/study.png`. Returns the files written.
+pub fn study_plot(
+    rows: &[crate::study::StudyRow],
+    summary: &crate::study::Summary,
+    out: &Path,
+) -> Result<Vec<PathBuf>, ReportError> {
+    draw::register_font()?;
+    let fig = study::StudyFigure::new(rows, summary);
+    let mut written = Vec::new();
+    write_figure(out, study::STUDY_STEM, fig.size(), &fig, &mut written)?;
     Ok(written)
 }
 

@@ -1,0 +1,206 @@
+//! The study figure (`asv study`'s `study.svg`/`.png`): the distribution of each run's RMSE
+//! per path and axis, every run a dot and each law's mean with its 95 % interval, side by
+//! side per disturbance case.
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use super::draw::{header, stacked, text_style, tick_label, Entry, PALETTE};
+use super::Drawing;
+use crate::study::{Estimate, StudyRow, Summary};
+
+/// Stem of the figure's files.
+pub(super) const STUDY_STEM: &str = "study";
+/// Height of one path's row of panels, px.
+const ROW_H: u32 = 300;
+
+/// The study's rows and summary, ready to draw.
+pub(super) struct StudyFigure<'a> {
+    rows: &'a [StudyRow],
+    summary: &'a Summary,
+    labels: Vec<String>,
+    cases: Vec<String>,
+    controllers: Vec<String>,
+}
+
+impl<'a> StudyFigure<'a> {
+    pub(super) fn new(rows: &'a [StudyRow], summary: &'a Summary) -> Self {
+        let mut labels = Vec::new();
+        let mut cases = Vec::new();
+        let mut controllers = Vec::new();
+        for r in rows {
+            for (list, v) in [
+                (&mut labels, &r.label),
+                (&mut cases, &r.case),
+                (&mut controllers, &r.controller),
+            ] {
+                if !list.contains(v) {
+                    list.push(v.clone());
+                }
+            }
+        }
+        Self {
+            rows,
+            summary,
+            labels,
+            cases,
+            controllers,
+        }
+    }
+
+    pub(super) fn size(&self) -> (u32, u32) {
+        (1500, 90 + ROW_H * self.labels.len().max(1) as u32)
+    }
+
+    fn color(&self, controller: &str) -> RGBColor {
+        let i = self
+            .controllers
+            .iter()
+            .position(|c| c == controller)
+            .unwrap_or(0);
+        PALETTE[i % PALETTE.len()]
+    }
+
+    fn estimate(
+        &self,
+        label: &str,
+        case: &str,
+        controller: &str,
+        metric: &str,
+    ) -> Option<Estimate> {
+        self.summary
+            .groups
+            .iter()
+            .find(|g| g.label == label && g.case == case && g.controller == controller)
+            .and_then(|g| g.metrics.get(metric).copied())
+    }
+}
+
+impl Drawing for StudyFigure<'_> {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        _bitmap: bool,
+    ) -> DrawResult<(), DB> {
+        root.fill(&WHITE)?;
+        let entries: Vec<Entry> = self
+            .controllers
+            .iter()
+            .map(|c| Entry {
+                label: format!("{c} (dots: runs; bar: mean ± 95 %)"),
+                color: self.color(c),
+                dashed: false,
+            })
+            .collect();
+        let body = header(root, "RMSE of every run, per path, axis and case", &entries)?;
+        let axes = [
+            ("x_rmse", "x RMSE [m]", 0usize),
+            ("y_rmse", "y RMSE [m]", 1),
+            ("psi_rmse", "ψ RMSE [rad]", 2),
+        ];
+        let n_ctl = self.controllers.len().max(1) as f64;
+        stacked(&body, (self.labels.len().max(1), 3), |p, panel, bottom| {
+            let (label, (metric, desc, axis)) = (&self.labels[p / 3], axes[p % 3]);
+            let values: Vec<(usize, usize, f64)> = self
+                .rows
+                .iter()
+                .filter(|r| &r.label == label)
+                .filter_map(|r| {
+                    let c = self.cases.iter().position(|c| *c == r.case)?;
+                    let k = self.controllers.iter().position(|k| *k == r.controller)?;
+                    Some((c, k, r.rmse[axis]))
+                })
+                .filter(|v| v.2.is_finite())
+                .collect();
+            let (lo, hi) = values
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                    (lo.min(v.2), hi.max(v.2))
+                });
+            let pad = ((hi - lo) * 0.1).max(hi.abs() * 0.02).max(1e-9);
+            let (lo, hi) = if lo.is_finite() {
+                (lo - pad, hi + pad)
+            } else {
+                (0.0, 1.0)
+            };
+            let n_cases = self.cases.len();
+            let mut chart = ChartBuilder::on(panel)
+                .margin(8)
+                .margin_right(16)
+                .caption(format!("{label}: {desc}"), text_style(15))
+                .x_label_area_size(if bottom { 40 } else { 30 })
+                .y_label_area_size(70)
+                .build_cartesian_2d(-0.5f64..n_cases as f64 - 0.5, lo..hi)?;
+            let cases = &self.cases;
+            chart
+                .configure_mesh()
+                .disable_x_mesh()
+                .light_line_style(RGBColor(235, 235, 235))
+                .bold_line_style(RGBColor(205, 205, 205))
+                .label_style(text_style(12))
+                .axis_desc_style(text_style(13))
+                .y_desc(desc)
+                .x_labels(n_cases.max(1) * 2 + 1)
+                .x_label_formatter(&|v| {
+                    let k = v.round();
+                    match (v - k).abs() < 1e-6 && k >= 0.0 {
+                        true => cases.get(k as usize).cloned().unwrap_or_default(),
+                        false => String::new(),
+                    }
+                })
+                .y_label_formatter(&tick_label)
+                .draw()?;
+            let offset = |k: usize| (k as f64 - (n_ctl - 1.0) / 2.0) * 0.3;
+            // Each run's dot, spread a little sideways so that equal values stay visible.
+            let mut seen = std::collections::HashMap::<(usize, usize), usize>::new();
+            for (c, k, v) in &values {
+                let n = seen.entry((*c, *k)).or_default();
+                let jitter = ((*n % 7) as f64 - 3.0) * 0.012;
+                *n += 1;
+                let x = *c as f64 + offset(*k) + jitter;
+                let color = self.color(&self.controllers[*k]);
+                chart.draw_series(std::iter::once(Circle::new(
+                    (x, *v),
+                    3,
+                    color.mix(0.6).filled(),
+                )))?;
+            }
+            for (c, case) in self.cases.iter().enumerate() {
+                for (k, ctl) in self.controllers.iter().enumerate() {
+                    let Some(e) = self.estimate(label, case, ctl, metric) else {
+                        continue;
+                    };
+                    let x = c as f64 + offset(k) + 0.09;
+                    let color = self.color(ctl);
+                    let style = ShapeStyle::from(color).stroke_width(2);
+                    if e.half_width.is_finite() {
+                        let (a, b) = (e.mean - e.half_width, e.mean + e.half_width);
+                        chart.draw_series(std::iter::once(PathElement::new(
+                            vec![(x, a), (x, b)],
+                            style,
+                        )))?;
+                        for y in [a, b] {
+                            chart.draw_series(std::iter::once(PathElement::new(
+                                vec![(x - 0.03, y), (x + 0.03, y)],
+                                style,
+                            )))?;
+                        }
+                    }
+                    chart.draw_series(std::iter::once(PathElement::new(
+                        vec![(x - 0.05, e.mean), (x + 0.05, e.mean)],
+                        ShapeStyle::from(color).stroke_width(3),
+                    )))?;
+                }
+            }
+            if values.is_empty() {
+                chart.draw_series(std::iter::once(Text::new(
+                    "no runs",
+                    (0.0, 0.5 * (lo + hi)),
+                    text_style(14).pos(Pos::new(HPos::Center, VPos::Center)),
+                )))?;
+            }
+            Ok(())
+        })
+    }
+}
