@@ -118,7 +118,10 @@ fn one_row_per_run_the_summary_follows_and_the_same_spec_gives_the_same_bytes() 
     }
     assert!(fs::metadata(a.join("study.png")).expect("study.png").len() > 1000);
     // --force replaces a study's own files.
-    let o = asv_in(tmp.path(), &["study", "small.toml", "-q", "--force", "--out", "a"]);
+    let o = asv_in(
+        tmp.path(),
+        &["study", "small.toml", "-q", "--force", "--out", "a"],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
