@@ -47,6 +47,7 @@
 //!   killed process leaves everything. See [`remove_prefix_files`].
 
 mod error;
+pub mod layout;
 mod log_bridge;
 mod permissions;
 pub mod pingpong;
