@@ -70,12 +70,17 @@ pub enum DisturbanceSpec {
 /// The most sinusoids a wave disturbance sums.
 pub const MAX_WAVE_COMPONENTS: u32 = 256;
 
+/// The peak enhancement `γ` when none is given (JONSWAP's North Sea).
+pub const DEFAULT_GAMMA: f64 = 3.3;
+/// The sinusoids a wave disturbance sums when not told.
+pub const DEFAULT_WAVE_COMPONENTS: u32 = 64;
+
 fn default_gamma() -> f64 {
-    3.3
+    DEFAULT_GAMMA
 }
 
 fn default_components() -> u32 {
-    64
+    DEFAULT_WAVE_COMPONENTS
 }
 
 /// The JONSWAP spectrum `S(ω)` of significant height `hs` (m), peak frequency `wp` (rad/s)

@@ -14,7 +14,10 @@ mod paper;
 pub mod disturbance;
 pub mod model;
 
-pub use disturbance::{jonswap, Disturbance, DisturbanceSpec, MAX_WAVE_COMPONENTS};
+pub use disturbance::{
+    jonswap, Disturbance, DisturbanceSpec, DEFAULT_GAMMA, DEFAULT_WAVE_COMPONENTS,
+    MAX_WAVE_COMPONENTS,
+};
 pub use model::{rotation, AddedMass, Damping, ModelError, VesselModel, VesselParams, VesselState};
 
 use nalgebra::Vector3;

@@ -136,7 +136,8 @@ pub struct Accumulator {
     rows: u64,
     /// x, y, ψ and the planar error (with a zero command).
     axes: [AxisSums; 4],
-    timeline: Vec<(u64, ControllerLabel)>,
+    /// Each controller instance's stretch of rows: first tick, last tick, instance.
+    timeline: Vec<(u64, u64, ControllerLabel)>,
 }
 
 impl Accumulator {
@@ -160,10 +161,17 @@ impl Accumulator {
             axis.push(k, r.error[i], r.tau[i], self.dt, in_tail);
         }
         self.axes[3].push(k, planar, 0.0, self.dt, in_tail);
-        if self.timeline.last().is_none_or(|(_, l)| *l != r.controller) {
-            self.timeline.push((r.k, r.controller));
+        match self.timeline.last_mut() {
+            Some((_, last, l)) if *l == r.controller => *last = r.k,
+            _ => self.timeline.push((r.k, r.k, r.controller)),
         }
         self.rows += 1;
+    }
+
+    /// Each controller instance's stretch of the rows so far, in order: its first and last
+    /// tick and the instance (what `run.json`'s timeline is built from).
+    pub fn stretches(&self) -> &[(u64, u64, ControllerLabel)] {
+        &self.timeline
     }
 
     /// Rows added so far.
@@ -208,7 +216,7 @@ impl Accumulator {
         let timeline: Vec<TimelineEntry> = self
             .timeline
             .iter()
-            .map(|(tick, l)| TimelineEntry {
+            .map(|(tick, _, l)| TimelineEntry {
                 tick: *tick,
                 controller: l.to_string(),
             })

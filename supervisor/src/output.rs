@@ -29,7 +29,7 @@ use crate::record::{
     read_rows, write_log, LogWriter, TickRecord, TickTiming, TimingHistograms, TimingWriter,
 };
 use crate::run::Timing;
-use crate::run_info::{folder_name, RunInfo, Stamp, TimelineBuilder, RUN_JSON, SCENARIO_COPY};
+use crate::run_info::{folder_name, timeline, RunInfo, Stamp, RUN_JSON, SCENARIO_COPY};
 
 /// Input the user must fix (a bad scenario or argument): `asv` exits with code 2.
 pub use asv_node::BadInput;
@@ -281,11 +281,6 @@ fn create_new_dir(root: &Path, name: impl Fn(u32) -> String) -> Result<PathBuf> 
     ))
 }
 
-/// Finishes `dir/run.mcap.partial` (the scene, the summary), syncs it and gives it its name.
-fn finish_mcap(dir: &Path, log: McapLog<BufWriter<File>>) -> Result<(), WriteError> {
-    finish_mcap_as(dir, RUN_MCAP, log)
-}
-
 /// Finishes `dir/NAME.partial` as an MCAP file, syncs it and renames it `NAME`.
 pub fn finish_mcap_as(
     dir: &Path,
@@ -299,6 +294,28 @@ pub fn finish_mcap_as(
         .and_then(|f| f.sync_all())
         .map_err(write_err(&path, "writing"))?;
     commit(dir, name)
+}
+
+/// Reads a small text file: a regular file (opened without waiting, so a FIFO is refused,
+/// not waited on) of at most `max` bytes; the error is the reason alone.
+pub fn read_limited(path: &Path, max: u64) -> Result<String, String> {
+    use std::io::Read;
+    let file = OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK | libc::O_CLOEXEC)
+        .open(path)
+        .map_err(|e| e.to_string())?;
+    if !file.metadata().map_err(|e| e.to_string())?.is_file() {
+        return Err("not a regular file".into());
+    }
+    let mut text = String::new();
+    file.take(max + 1)
+        .read_to_string(&mut text)
+        .map_err(|e| e.to_string())?;
+    if text.len() as u64 > max {
+        return Err(format!("larger than {max} bytes"));
+    }
+    Ok(text)
 }
 
 /// Writes `dir/run.json` and, when there is a scenario, `dir/scenario.toml` (its text as
@@ -425,9 +442,9 @@ pub struct RunOutput {
     log: LogWriter<BufWriter<File>>,
     metrics: Accumulator,
     timing: Option<TimingOutput>,
-    /// `run.json`, once [`RunOutput::describe`] gave it; its timeline is built from the rows.
+    /// `run.json`, once [`RunOutput::describe`] gave it; its timeline comes from the metrics'
+    /// stretches of the same rows.
     info: Option<RunInfo>,
-    timeline: TimelineBuilder,
     /// `run.mcap.partial` as it grows (`--mcap`).
     mcap: Option<McapLog<BufWriter<File>>>,
 }
@@ -495,7 +512,6 @@ impl RunOutput {
             metrics: Accumulator::new(dt, planned),
             timing: None,
             info: None,
-            timeline: TimelineBuilder::default(),
             mcap: None,
         })
     }
@@ -536,7 +552,6 @@ impl RunOutput {
             return Err(self.log_error(source));
         }
         self.metrics.push(r);
-        self.timeline.push(r.k, r.controller);
         if let Some(m) = &mut self.mcap {
             m.push(r).map_err(|e| {
                 write_err(&partial_path(&self.dir, RUN_MCAP), "writing")(io::Error::other(e))
@@ -577,7 +592,6 @@ impl RunOutput {
             mut metrics,
             timing: timing_rows,
             info,
-            timeline,
             mcap,
         } = self;
         let file = match log.finish() {
@@ -601,16 +615,17 @@ impl RunOutput {
         if let Some(t) = timing {
             write_json(&dir.join("timing.json"), t)?;
         }
+        let stretches = metrics.stretches().to_vec();
         let m = metrics.finish(scenario, complete);
         if let Some(m) = &m {
             write_json(&dir.join("metrics.json"), m)?;
         }
         if let Some(m) = mcap {
-            finish_mcap(&dir, m)?;
+            finish_mcap_as(&dir, RUN_MCAP, m)?;
         }
         if let Some(mut info) = info {
             let events = timing.map(|t| (t.swaps.as_slice(), t.restarts.as_slice()));
-            info.controller_timeline = timeline.entries(events);
+            info.controller_timeline = timeline(&stretches, events);
             write_json(&dir.join(RUN_JSON), &info)?;
         }
         commit(&dir, "log.csv")?;

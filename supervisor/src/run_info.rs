@@ -224,75 +224,50 @@ impl RunInfo {
     /// Reads `DIR/run.json` (at most [`MAX_RUN_JSON_BYTES`]); the error reads
     /// `DIR/run.json: reason`.
     pub fn read(dir: &Path) -> Result<Self, String> {
-        use std::io::Read;
         let path = dir.join(RUN_JSON);
         let err = |why: String| format!("{}: {why}", path.display());
-        let file = std::fs::File::open(&path).map_err(|e| err(e.to_string()))?;
-        let mut text = String::new();
-        file.take(MAX_RUN_JSON_BYTES + 1)
-            .read_to_string(&mut text)
-            .map_err(|e| err(e.to_string()))?;
-        if text.len() as u64 > MAX_RUN_JSON_BYTES {
-            return Err(err(format!("larger than {MAX_RUN_JSON_BYTES} bytes")));
-        }
+        let text = crate::output::read_limited(&path, MAX_RUN_JSON_BYTES).map_err(err)?;
         serde_json::from_str(&text).map_err(|e| err(e.to_string()))
     }
 }
 
-/// Builds the controller timeline from the rows as they are written: one entry per run of
-/// equal labels, no allocation per tick.
-#[derive(Debug, Default, Clone)]
-pub struct TimelineBuilder {
-    done: Vec<(u64, u64, ControllerLabel)>,
-    current: Option<(u64, u64, ControllerLabel)>,
-}
-
-impl TimelineBuilder {
-    /// Row `k` was produced by `label`.
-    pub fn push(&mut self, k: u64, label: ControllerLabel) {
-        match &mut self.current {
-            Some((_, last, l)) if *l == label => *last = k,
-            current => {
-                if let Some(c) = current.replace((k, k, label)) {
-                    self.done.push(c);
-                }
-            }
-        }
-    }
-
-    /// The entries, each change named a swap when `swaps` lists it (or when there is no such
-    /// list: in-process runs have no restarts), else a restart, with the reason of the last
-    /// controller restart at or before it.
-    pub fn entries(&self, events: Option<(&[SwapRecord], &[RestartRecord])>) -> Vec<TimelineEntry> {
-        let all = self.done.iter().chain(self.current.iter());
-        all.enumerate()
-            .map(|(i, &(first, last, label))| {
-                let controller = label.to_string();
-                let (cause, reason) = match (i, events) {
-                    (0, _) => ("start", None),
-                    (_, None) => ("swap", None),
-                    (_, Some((swaps, restarts))) => {
-                        if swaps.iter().any(|s| s.tick == first && s.to == controller) {
-                            ("swap", None)
-                        } else {
-                            let reason = restarts
-                                .iter()
-                                .rfind(|r| r.process == "controller" && r.tick <= first)
-                                .map(|r| r.reason.clone());
-                            ("restart", reason)
-                        }
+/// The timeline of a run from its stretches ([`crate::metrics::Accumulator::stretches`]):
+/// each change named a swap when `swaps` lists it (or when there is no such list: in-process
+/// runs have no restarts), else a restart, with the reason of the last controller restart at
+/// or before it.
+pub fn timeline(
+    stretches: &[(u64, u64, ControllerLabel)],
+    events: Option<(&[SwapRecord], &[RestartRecord])>,
+) -> Vec<TimelineEntry> {
+    stretches
+        .iter()
+        .enumerate()
+        .map(|(i, &(first, last, label))| {
+            let controller = label.to_string();
+            let (cause, reason) = match (i, events) {
+                (0, _) => ("start", None),
+                (_, None) => ("swap", None),
+                (_, Some((swaps, restarts))) => {
+                    if swaps.iter().any(|s| s.tick == first && s.to == controller) {
+                        ("swap", None)
+                    } else {
+                        let reason = restarts
+                            .iter()
+                            .rfind(|r| r.process == "controller" && r.tick <= first)
+                            .map(|r| r.reason.clone());
+                        ("restart", reason)
                     }
-                };
-                TimelineEntry {
-                    first_tick: first,
-                    last_tick: last,
-                    controller,
-                    cause: cause.into(),
-                    reason,
                 }
-            })
-            .collect()
-    }
+            };
+            TimelineEntry {
+                first_tick: first,
+                last_tick: last,
+                controller,
+                cause: cause.into(),
+                reason,
+            }
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -342,16 +317,7 @@ mod tests {
     fn the_timeline_names_swaps_and_restarts() {
         let pid = |e| ControllerLabel::builtin(ControllerKind::Pid, e);
         let fuzzy = |e| ControllerLabel::builtin(ControllerKind::FuzzyPid, e);
-        let mut b = TimelineBuilder::default();
-        for k in 0..10 {
-            b.push(k, pid(1));
-        }
-        for k in 10..20 {
-            b.push(k, pid(2));
-        }
-        for k in 20..25 {
-            b.push(k, fuzzy(3));
-        }
+        let b = [(0, 9, pid(1)), (10, 19, pid(2)), (20, 24, fuzzy(3))];
         let swaps = [SwapRecord {
             tick: 20,
             from: "pid#2".into(),
@@ -363,7 +329,7 @@ mod tests {
             process: "controller".into(),
             reason: "exited with signal 9".into(),
         }];
-        let e = b.entries(Some((&swaps, &restarts)));
+        let e = timeline(&b, Some((&swaps, &restarts)));
         let summary: Vec<_> = e
             .iter()
             .map(|e| {
@@ -385,10 +351,10 @@ mod tests {
             ]
         );
         assert_eq!(
-            b.entries(None)[1].cause,
+            timeline(&b, None)[1].cause,
             "swap",
             "in process, every change is a swap"
         );
-        assert!(TimelineBuilder::default().entries(None).is_empty());
+        assert!(timeline(&[], None).is_empty());
     }
 }

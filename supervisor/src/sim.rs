@@ -40,6 +40,25 @@ pub fn simulate(scenario: &Scenario, options: &SimOptions) -> Vec<TickRecord> {
     }
 }
 
+/// Runs the scenario in process under one controller and returns its metrics, accumulated
+/// row by row (no log is kept: `asv tune` and `asv study` run thousands); `each` sees every
+/// row as well. `None` for a run without ticks.
+pub fn simulate_metrics(
+    scenario: &Scenario,
+    kind: ControllerKind,
+    each: &mut dyn FnMut(&TickRecord),
+) -> Option<crate::metrics::Metrics> {
+    let mut acc = crate::metrics::Accumulator::new(scenario.dt, scenario.ticks());
+    let never: Result<(), std::convert::Infallible> =
+        simulate_into(scenario, &SimOptions::single(kind), &mut |r| {
+            acc.push(r);
+            each(r);
+            Ok(())
+        });
+    let Ok(()) = never;
+    acc.finish(&scenario.name, true)
+}
+
 /// Runs the scenario in process and hands every tick's record to `sink` as it completes,
 /// holding none: memory stays constant however long the run. Stops at the first error of
 /// `sink`.

@@ -11,9 +11,8 @@ use serde::{Deserialize, Serialize};
 
 use asv_controller::ControllerKind;
 
-use crate::metrics::Accumulator;
 use crate::scenario::Scenario;
-use crate::sim::{simulate_into, SimOptions};
+use crate::sim::simulate_metrics;
 
 /// The most runs a study may have.
 pub const MAX_RUNS: usize = 100_000;
@@ -370,15 +369,7 @@ pub fn run(study: &Study) -> Vec<StudyRow> {
 }
 
 fn run_one(job: &Job) -> StudyRow {
-    let s = &job.run;
-    let mut acc = Accumulator::new(s.dt, s.ticks());
-    let never: Result<(), std::convert::Infallible> =
-        simulate_into(s, &SimOptions::single(job.controller), &mut |r| {
-            acc.push(r);
-            Ok(())
-        });
-    let Ok(()) = never;
-    let m = acc.finish(&s.name, true);
+    let m = simulate_metrics(&job.run, job.controller, &mut |_| {});
     let (rmse, iae, position_rmse) = match m {
         Some(m) => (
             [m.x.rmse, m.y.rmse, m.psi.rmse],

@@ -30,9 +30,9 @@ use asv_controller::{ControllerConfig, ControllerKind};
 use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use crate::metrics::{Accumulator, AxisMetrics};
+use crate::metrics::AxisMetrics;
 use crate::scenario::Scenario;
-use crate::sim::{simulate_into, SimOptions};
+use crate::sim::simulate_metrics;
 
 /// Weight of the actuator total variation in the cost.
 pub const LAMBDA_TV: f64 = 0.1;
@@ -156,20 +156,14 @@ pub struct Outcome {
 pub fn outcome(scenario: &Scenario, kind: ControllerKind, config: &ControllerConfig) -> Outcome {
     let mut s = scenario.clone().without_swaps();
     s.controller = *config;
-    let mut acc = Accumulator::new(s.dt, s.ticks());
     let mut saturated = 0u64;
     let limit = config.pid.tau_max;
-    let never: Result<(), std::convert::Infallible> =
-        simulate_into(&s, &SimOptions::single(kind), &mut |r| {
-            acc.push(r);
-            saturated += (0..3)
-                .filter(|&a| r.tau[a].abs() >= limit[a] * (1.0 - 1e-9))
-                .count() as u64;
-            Ok(())
-        });
-    let Ok(()) = never;
+    let m = simulate_metrics(&s, kind, &mut |r| {
+        saturated += (0..3)
+            .filter(|&a| r.tau[a].abs() >= limit[a] * (1.0 - 1e-9))
+            .count() as u64;
+    });
     let ticks = s.ticks().max(1);
-    let m = acc.finish(&s.name, true);
     let axes = |m: &crate::metrics::Metrics| -> [AxisMetrics; 3] { [m.x, m.y, m.psi] };
     match m {
         Some(m) => {

@@ -215,11 +215,11 @@ pub(super) enum DisturbanceFile {
 }
 
 fn default_gamma() -> f64 {
-    3.3
+    asv_plant::DEFAULT_GAMMA
 }
 
 fn default_components() -> i64 {
-    64
+    i64::from(asv_plant::DEFAULT_WAVE_COMPONENTS)
 }
 
 impl From<DisturbanceFile> for DisturbanceSpec {

@@ -87,20 +87,8 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 fn read_spec(path: &std::path::Path) -> Result<String> {
-    use std::io::Read;
-    let bad = |why: String| BadInput(format!("{}: (file): {why}", path.display()));
-    let file = std::fs::File::open(path).map_err(|e| bad(e.to_string()))?;
-    if !file.metadata().map_err(|e| bad(e.to_string()))?.is_file() {
-        return Err(bad("not a regular file".into()).into());
-    }
-    let mut text = String::new();
-    file.take(MAX_SPEC_BYTES + 1)
-        .read_to_string(&mut text)
-        .map_err(|e| bad(e.to_string()))?;
-    if text.len() as u64 > MAX_SPEC_BYTES {
-        return Err(bad(format!("larger than {MAX_SPEC_BYTES} bytes")).into());
-    }
-    Ok(text)
+    output::read_limited(path, MAX_SPEC_BYTES)
+        .map_err(|why| BadInput(format!("{}: (file): {why}", path.display())).into())
 }
 
 /// `mean ± half-width`, and a `*` where the interval excludes 0 (differences).

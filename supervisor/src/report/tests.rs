@@ -675,7 +675,7 @@ fn the_latency_figure_has_the_deadline_and_every_ticks_histogram() {
 /// `run.json` saying the second was a restart when `restart` (else no `run.json`), and the
 /// scenario kept beside it.
 fn write_run_with_events(root: &Path, s: &Scenario, run_json: bool) -> PathBuf {
-    use crate::run_info::{RunInfo, Stamp, TimelineBuilder};
+    use crate::run_info::{timeline, RunInfo, Stamp};
     let dir = root.join("events");
     fs::create_dir_all(&dir).expect("creating the run folder");
     let swaps = vec![
@@ -700,8 +700,8 @@ fn write_run_with_events(root: &Path, s: &Scenario, run_json: bool) -> PathBuf {
     write_json(&dir.join("metrics.json"), &m).expect("writing metrics.json");
     fs::write(dir.join("scenario.toml"), s.text()).expect("the scenario copy");
     if run_json {
-        let mut b = TimelineBuilder::default();
-        records.iter().for_each(|r| b.push(r.k, r.controller));
+        let mut acc = metrics::Accumulator::new(s.dt, s.ticks());
+        records.iter().for_each(|r| acc.push(r));
         let swap = SwapRecord {
             tick: 100,
             from: "pid#1".into(),
@@ -714,7 +714,7 @@ fn write_run_with_events(root: &Path, s: &Scenario, run_json: bool) -> PathBuf {
             reason: "killed by signal 9".into(),
         };
         let info = RunInfo {
-            controller_timeline: b.entries(Some((&[swap], &[restart]))),
+            controller_timeline: timeline(acc.stretches(), Some((&[swap], &[restart]))),
             ..RunInfo::new("simulate", Stamp::now(), &dir)
         };
         write_json(&dir.join("run.json"), &info).expect("writing run.json");
