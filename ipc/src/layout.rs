@@ -153,9 +153,56 @@ impl Element {
     }
 }
 
+/// The constants of each payload the protocol needs (flags, statuses, kinds), by Rust name.
+pub fn constants() -> Vec<(&'static str, Vec<(&'static str, u64)>)> {
+    vec![
+        (
+            "StateSample",
+            vec![
+                ("FLAG_FINAL", StateSample::FLAG_FINAL.into()),
+                ("FLAG_SKIPPED", StateSample::FLAG_SKIPPED.into()),
+            ],
+        ),
+        (
+            "AppliedSample",
+            vec![
+                ("NO_SOURCE", AppliedSample::NO_SOURCE),
+                ("STATUS_APPLIED", AppliedSample::STATUS_APPLIED.into()),
+                (
+                    "STATUS_FAILSAFE_DEADLINE_MISS",
+                    AppliedSample::STATUS_FAILSAFE_DEADLINE_MISS.into(),
+                ),
+                (
+                    "STATUS_FAILSAFE_REJECTED",
+                    AppliedSample::STATUS_FAILSAFE_REJECTED.into(),
+                ),
+                ("STATUS_SKIPPED", AppliedSample::STATUS_SKIPPED.into()),
+            ],
+        ),
+        (
+            "ControlSample",
+            vec![
+                ("START", ControlSample::START.into()),
+                ("STOP", ControlSample::STOP.into()),
+                ("ACTIVATE_EPOCH", ControlSample::ACTIVATE_EPOCH.into()),
+            ],
+        ),
+        (
+            "ReadySample",
+            vec![
+                ("PLANT", ReadySample::PLANT.into()),
+                ("CONTROLLER", ReadySample::CONTROLLER.into()),
+                ("REFERENCE", ReadySample::REFERENCE.into()),
+            ],
+        ),
+    ]
+}
+
 /// The `ctypes` module of every payload (`python/asv_node/samples.py`): one `Structure` per
-/// type, fields in order with their element types and counts, each with `TYPE_NAME`,
-/// `SIZE`, `ALIGN` and `OFFSETS` as measured in Rust.
+/// type, fields in order with their element types and counts, each with `TYPE_NAME` (and the
+/// `type_name()` iceoryx2's Python binding asks a payload for), `SIZE`, `ALIGN`, `OFFSETS` as
+/// measured in Rust and the type's protocol constants; then every service with its QoS
+/// ([`crate::spec::ALL`]), so that a Python process opens them exactly as the Rust ones do.
 pub fn python_module() -> String {
     let all = layouts();
     let mut out = String::from(
@@ -166,6 +213,11 @@ pub fn python_module() -> String {
          import ctypes\n",
     );
     out.push_str(&format!("\nPAYLOAD_VERSION = {}\n", crate::PAYLOAD_VERSION));
+    out.push_str(&format!(
+        "# The service attribute that carries it.\nVERSION_KEY = \"{}\"\n",
+        crate::VERSION_KEY
+    ));
+    let constants = constants();
     for l in &all {
         out.push_str(&format!("\n\nclass {}(ctypes.Structure):\n", l.rust_name));
         out.push_str(&format!("    TYPE_NAME = \"{}\"\n", l.type_name));
@@ -177,6 +229,11 @@ pub fn python_module() -> String {
             .map(|f| format!("\"{}\": {}", f.name, f.offset))
             .collect();
         out.push_str(&format!("    OFFSETS = {{{}}}\n", offsets.join(", ")));
+        for (_, list) in constants.iter().filter(|(n, _)| *n == l.rust_name) {
+            for (name, value) in list {
+                out.push_str(&format!("    {name} = {value}\n"));
+            }
+        }
         out.push_str("    _fields_ = [\n");
         for f in &l.fields {
             let t = match f.count {
@@ -185,7 +242,9 @@ pub fn python_module() -> String {
             };
             out.push_str(&format!("        (\"{}\", {t}),\n", f.name));
         }
-        out.push_str("    ]\n");
+        out.push_str(
+            "    ]\n\n    @classmethod\n    def type_name(cls):\n        return cls.TYPE_NAME\n",
+        );
     }
     out.push_str("\n\nPAYLOADS = [");
     out.push_str(
@@ -195,6 +254,36 @@ pub fn python_module() -> String {
             .join(", "),
     );
     out.push_str("]\n");
+    out.push_str(
+        "\n\nclass ServiceSpec:\n    \"\"\"One publish-subscribe service and its paired event service, with the QoS every\n    process opens it with (`asv_ipc::spec`).\"\"\"\n\n    \
+         __slots__ = (\"name\", \"event_name\", \"subscriber_max_buffer_size\", \"default_buffer_size\",\n                 \
+         \"history_size\", \"max_publishers\", \"max_subscribers\", \"max_nodes\")\n\n    \
+         def __init__(self, **kw):\n        for k in self.__slots__:\n            setattr(self, k, kw[k])\n\n    \
+         def __repr__(self):\n        return f\"ServiceSpec({self.name!r})\"\n\n",
+    );
+    for s in crate::spec::ALL {
+        let var = s
+            .name
+            .trim_start_matches("asv/")
+            .replace('-', "_")
+            .to_uppercase();
+        out.push_str(&format!(
+            "\n{var} = ServiceSpec(\n    name=\"{}\",\n    event_name=\"{}\",\n    subscriber_max_buffer_size={},\n    \
+             default_buffer_size={},\n    history_size={},\n    max_publishers={},\n    max_subscribers={},\n    max_nodes={},\n)\n",
+            s.name,
+            s.event_name,
+            s.subscriber_max_buffer_size,
+            s.default_buffer_size,
+            s.history_size,
+            s.max_publishers,
+            s.max_subscribers,
+            s.max_nodes
+        ));
+    }
+    out.push_str(&format!(
+        "\n# References a late subscriber asks for (the generator runs ahead of the plant).\nREFERENCE_HISTORY = {}\n",
+        crate::spec::REFERENCE_HISTORY
+    ));
     out
 }
 

@@ -23,7 +23,7 @@ use crate::spec::{Payload, ServiceSpec, Topic};
 use crate::{log_bridge, signals, PAYLOAD_VERSION};
 
 /// Attribute key every service carries; peers with another payload version fail to open.
-const VERSION_KEY: &str = "asv.payload_version";
+pub const VERSION_KEY: &str = "asv.payload_version";
 
 /// How long `cleanup_dead_nodes` waits for another process that is cleaning the same node.
 const CLEANUP_WAIT: Duration = Duration::from_millis(200);
