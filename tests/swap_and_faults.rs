@@ -11,8 +11,8 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use support::{
-    alive, asv_run, child_pid, kill, read_log, run_files, run_to_end, timing, wait_for_loop,
-    KillOnDrop,
+    alive, asv_run, child_pid, kill, largest_jump, read_log, rmse, run_files, run_to_end, timing,
+    wait_for_controller, wait_for_loop, KillOnDrop,
 };
 
 fn out_arg(dir: &Path) -> &str {
@@ -23,19 +23,6 @@ fn assert_same_file(a: &Path, b: &Path) {
     let x = std::fs::read(a).unwrap_or_else(|e| panic!("{}: {e}", a.display()));
     let y = std::fs::read(b).unwrap_or_else(|e| panic!("{}: {e}", b.display()));
     assert!(x == y, "{} and {} differ", a.display(), b.display());
-}
-
-/// Largest per-tick command change `max_i |τ_k − τ_{k−1}|` over `rows[from..to]`.
-fn largest_jump(log: &support::Log, from: usize, to: usize) -> f64 {
-    (from.max(1)..to)
-        .map(|k| {
-            let (a, b) = (&log.rows[k - 1], &log.rows[k]);
-            ["tau_x", "tau_y", "tau_psi"]
-                .iter()
-                .map(|c| (b.get(c) - a.get(c)).abs())
-                .fold(0.0, f64::max)
-        })
-        .fold(0.0, f64::max)
 }
 
 /// A running `asv run` with its processes known and listed by `asv status`: killed with its
@@ -405,25 +392,6 @@ fn instance_changes(log: &support::Log) -> Vec<(usize, String, String, f64, f64)
             )
         })
         .collect()
-}
-
-/// `asv status` until the run `prefix` shows `label` as its controller.
-fn wait_for_controller(prefix: &str, label: &str, within: Duration) -> bool {
-    let deadline = Instant::now() + within;
-    while Instant::now() < deadline {
-        let o = support::asv(&["status", "--json"]);
-        let sessions: serde_json::Value =
-            serde_json::from_slice(&o.stdout).unwrap_or(serde_json::Value::Null);
-        let listed = sessions.as_array().is_some_and(|a| {
-            a.iter()
-                .any(|s| s["run"] == prefix && s["controller"] == label)
-        });
-        if listed {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    false
 }
 
 /// Ten SIGKILLs of the controller at random ticks of one realtime run: ten restarts, each
@@ -825,14 +793,6 @@ fn restart_limit_is_a_rate_and_restarts_keep_the_instance_settings() {
 fn fl_controller() -> String {
     let bin = support::process_binaries().join("asv-fl-controller");
     bin.to_str().expect("utf-8 path").to_string()
-}
-
-/// `metrics.json`'s `(position RMSE, heading RMSE)`.
-fn rmse(out: &Path) -> (f64, f64) {
-    let text = std::fs::read_to_string(out.join("metrics.json")).expect("metrics.json");
-    let m: serde_json::Value = serde_json::from_str(&text).expect("JSON");
-    let get = |axis: &str| m[axis]["rmse"].as_f64().expect("a number");
-    (get("position"), get("psi"))
 }
 
 /// `asv run --controller-bin` starts the run with a user's controller: lockstep is

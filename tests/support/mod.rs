@@ -61,6 +61,49 @@ pub fn run_to_end(args: &[&str]) -> tempfile::TempDir {
     out
 }
 
+/// Largest per-tick command change `max_i |τ_k − τ_{k−1}|` over `rows[from..to]`.
+pub fn largest_jump(log: &Log, from: usize, to: usize) -> f64 {
+    (from.max(1)..to)
+        .map(|k| jump_at(log, k))
+        .fold(0.0, f64::max)
+}
+
+/// The command change at tick `k`, `max_i |τ_k − τ_{k−1}|`.
+pub fn jump_at(log: &Log, k: usize) -> f64 {
+    let (a, b) = (&log.rows[k - 1], &log.rows[k]);
+    ["tau_x", "tau_y", "tau_psi"]
+        .iter()
+        .map(|c| (b.get(c) - a.get(c)).abs())
+        .fold(0.0, f64::max)
+}
+
+/// `metrics.json`'s `(position RMSE, heading RMSE)`.
+pub fn rmse(out: &Path) -> (f64, f64) {
+    let text = std::fs::read_to_string(out.join("metrics.json")).expect("metrics.json");
+    let m: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+    let get = |axis: &str| m[axis]["rmse"].as_f64().expect("a number");
+    (get("position"), get("psi"))
+}
+
+/// `asv status` until the run `prefix` shows `label` as its controller.
+pub fn wait_for_controller(prefix: &str, label: &str, within: std::time::Duration) -> bool {
+    let deadline = std::time::Instant::now() + within;
+    while std::time::Instant::now() < deadline {
+        let o = asv(&["status", "--json"]);
+        let sessions: serde_json::Value =
+            serde_json::from_slice(&o.stdout).unwrap_or(serde_json::Value::Null);
+        let listed = sessions.as_array().is_some_and(|a| {
+            a.iter()
+                .any(|s| s["run"] == prefix && s["controller"] == label)
+        });
+        if listed {
+            return true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    false
+}
+
 /// Waits until `asv status` lists the run `prefix` (see the testkit's `wait_until_listed`).
 pub fn wait_until_listed(prefix: &str, within: std::time::Duration) {
     asv_testkit::process::wait_until_listed(|| asv(&["status"]), prefix, within)

@@ -11,5 +11,6 @@ pub mod alloc;
 pub mod log;
 pub mod paper;
 pub mod process;
+pub mod python;
 
 pub use alloc::{allocations, CountingAllocator};
