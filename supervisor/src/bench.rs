@@ -34,6 +34,28 @@ pub struct BenchOptions {
     pub tuning: crate::run::Tuning,
     /// Ticks of each whole-command lockstep run ([`COMMAND_TICKS`] by default).
     pub command_ticks: u64,
+    /// A controller binary to measure in the loop beside the built-in PID (e.g. the Python
+    /// example): its realtime runs interleave with the built-in's under SCHED_OTHER.
+    pub controller_bin: Option<PathBuf>,
+}
+
+/// One controller in the loop, realtime under SCHED_OTHER (median of the runs) and lockstep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControllerRow {
+    /// The controller: `pid (built in)` or the binary's file name.
+    pub controller: String,
+    /// Realtime state→cmd of the run with the median p99, µs.
+    pub state_to_command: LatencyStats,
+    /// Its share of that: the controller's compute, µs.
+    pub compute: LatencyStats,
+    /// Deadline misses over all its realtime runs.
+    pub deadline_misses: u64,
+    /// Realtime ticks over all its runs.
+    pub ticks: u64,
+    /// The controller process's CPU use in the realtime runs, % of a core (median).
+    pub controller_cpu_percent: f64,
+    /// Lockstep ticks per second (median run).
+    pub lockstep_ticks_per_s: f64,
 }
 
 /// One measured row.
@@ -77,6 +99,9 @@ pub struct BenchReport {
     pub ratios: Vec<BenchRatio>,
     /// Things the user should know (cyclictest missing, RT not permitted, …).
     pub notes: Vec<String>,
+    /// The built-in PID and `--controller-bin` side by side (empty without it).
+    #[serde(default)]
+    pub controllers: Vec<ControllerRow>,
     /// CPU time the hypervisor stole over the whole bench, % (`/proc/stat`), and the
     /// realtime loop's involuntary context switches per process: a bad tail with these high
     /// was the host's, not the loop's (absent from older reports: zeros).
@@ -240,6 +265,29 @@ fn median_by_rate(mut runs: Vec<BenchRow>) -> BenchRow {
     });
     let mid = runs.len() / 2;
     runs.swap_remove(mid)
+}
+
+/// A controller's realtime runs and lockstep rates as one row of the comparison.
+fn controller_row(name: &str, runs: &[run::Timing], lockstep: &[f64]) -> ControllerRow {
+    let mut order: Vec<&run::Timing> = runs.iter().collect();
+    order.sort_by(|a, b| a.loop_latency_us.p99.total_cmp(&b.loop_latency_us.p99));
+    let mid = order.get(order.len() / 2);
+    ControllerRow {
+        controller: name.to_string(),
+        state_to_command: mid.map(|t| t.loop_latency_us).unwrap_or_default(),
+        compute: mid
+            .map(|t| t.breakdown_us.controller_compute)
+            .unwrap_or_default(),
+        deadline_misses: runs.iter().map(|t| t.deadline_misses).sum(),
+        ticks: runs.iter().map(|t| t.ticks).sum(),
+        controller_cpu_percent: median(
+            &runs
+                .iter()
+                .map(|t| t.cpu_percent.controller)
+                .collect::<Vec<_>>(),
+        ),
+        lockstep_ticks_per_s: median(lockstep),
+    }
 }
 
 fn row(name: &str, mut r: BenchRow) -> BenchRow {
@@ -467,6 +515,16 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
     let mut passes = Vec::new();
     let mut misses = 0;
     let mut cyclictest_missing = false;
+    // A user's controller, as `asv run --controller-bin` takes it.
+    let external = |scenario: Scenario, lockstep: bool| -> Option<RunOptions> {
+        opts.controller_bin.as_ref().map(|bin| RunOptions {
+            controller: None,
+            controller_bin: Some(bin.clone()),
+            ..run_opts(scenario, lockstep, false, None)
+        })
+    };
+    let mut external_rt: Vec<run::Timing> = Vec::new();
+    let mut external_lockstep: Vec<f64> = Vec::new();
     for (policy, rt) in &policies {
         progress(&format!(
             "realtime loop and cyclictest under {policy}, {reps} interleaved pairs"
@@ -485,6 +543,15 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
             match cyclictest(period_us, paced_n, *rt)? {
                 Some(c) => pass.cyclictest.push(c),
                 None => cyclictest_missing = true,
+            }
+            if let (None, Some(ext)) = (rt, external(rt_scenario.clone(), false)) {
+                let r = run::run(&ext)?;
+                if let Some(f) = &r.failure {
+                    return Err(anyhow!(
+                        "realtime loop with the controller binary failed: {f}"
+                    ));
+                }
+                external_rt.push(r.timing);
             }
         }
         passes.push((*policy, pass));
@@ -551,6 +618,15 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
                 });
             }
             command_rates.push(whole_command(opts, opts.command_ticks, &scratch, i)?);
+            if let Some(ext) = external(s.clone(), true) {
+                let r = run::run(&ext)?;
+                if let Some(f) = &r.failure {
+                    return Err(anyhow!(
+                        "lockstep loop with the controller binary failed: {f}"
+                    ));
+                }
+                external_lockstep.push(r.timing.ticks_per_second);
+            }
             for (j, t) in [(2, "iox-block"), (3, "iox-spin"), (4, "uds")] {
                 reps_rows[j].push(pingpong(&opts.bin_dir, t, &back_to_back, None)?);
             }
@@ -559,6 +635,23 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
     })();
     let _ = std::fs::remove_dir_all(&scratch);
     measured?;
+    let builtin_lockstep: Vec<f64> = reps_rows[0].iter().filter_map(|r| r.rate_per_s).collect();
+    let mut controllers = Vec::new();
+    if let Some(bin) = &opts.controller_bin {
+        let name = bin.file_name().map_or_else(
+            || bin.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        controllers.push(controller_row(
+            "pid (built in)",
+            &passes[0].1.runs,
+            &builtin_lockstep,
+        ));
+        controllers.push(controller_row(&name, &external_rt, &external_lockstep));
+        notes.push(format!(
+            "controllers: realtime under SCHED_OTHER, {reps} runs of each, interleaved with the built-in's; the state→cmd row is the run of median p99"
+        ));
+    }
     let [ls_spin, ls_block, iox_block, iox_spin, uds] = reps_rows.map(median_by_rate);
     let lockstep_rates = [
         ls_spin.rate_per_s.unwrap_or(0.0),
@@ -719,6 +812,7 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
         rows,
         ratios,
         notes,
+        controllers,
         host: crate::run::HostNoise {
             steal_percent,
             involuntary_context_switches: rt_switches,
@@ -754,6 +848,35 @@ pub fn table(r: &BenchReport) -> String {
             x.goal,
             if x.met { "(met)" } else { "(NOT met)" }
         ));
+    }
+    if !r.controllers.is_empty() {
+        s.push_str(&format!(
+            "\n{:<30}{:>9}{:>9}{:>9}{:>12}{:>9}{:>14}{:>12}{:>12}\n",
+            "controller [µs]",
+            "p50",
+            "p99",
+            "p99.9",
+            "compute p50",
+            "misses",
+            "ticks",
+            "CPU %",
+            "lockstep/s"
+        ));
+        for c in &r.controllers {
+            let l = &c.state_to_command;
+            s.push_str(&format!(
+                "{:<30}{:>9.1}{:>9.1}{:>9.1}{:>12.1}{:>9}{:>14}{:>12.1}{:>12.0}\n",
+                c.controller,
+                l.p50,
+                l.p99,
+                l.p999,
+                c.compute.p50,
+                c.deadline_misses,
+                c.ticks,
+                c.controller_cpu_percent,
+                c.lockstep_ticks_per_s
+            ));
+        }
     }
     for n in &r.notes {
         s.push_str(&format!("note: {n}\n"));
@@ -800,6 +923,15 @@ mod tests {
                 met: true,
             }],
             notes: vec!["cyclictest is not installed".into()],
+            controllers: vec![ControllerRow {
+                controller: "pid_controller.py".into(),
+                state_to_command: stats(400.0),
+                compute: stats(25.0),
+                deadline_misses: 2,
+                ticks: 3000,
+                controller_cpu_percent: 4.5,
+                lockstep_ticks_per_s: 21_000.0,
+            }],
             host: crate::run::HostNoise {
                 steal_percent: 3.25,
                 involuntary_context_switches: crate::run::ContextSwitches {
@@ -824,6 +956,33 @@ mod tests {
                 "host: steal 3.2 % of CPU time over the bench; realtime loop involuntary context switches: plant 1, controller 2, reference 3, supervisor 4",
             ]
         );
+    }
+
+    #[test]
+    fn the_controller_comparison_is_a_section_of_the_table() {
+        let t = table(&report());
+        let line = t
+            .lines()
+            .find(|l| l.starts_with("pid_controller.py"))
+            .expect("the controller's row");
+        let cells: Vec<&str> = line.split_whitespace().collect();
+        assert_eq!(
+            cells,
+            [
+                "pid_controller.py",
+                "400.0",
+                "1600.0",
+                "3600.0",
+                "25.0",
+                "2",
+                "3000",
+                "4.5",
+                "21000"
+            ]
+        );
+        let mut r = report();
+        r.controllers.clear();
+        assert!(!table(&r).contains("controller [µs]"));
     }
 
     #[test]

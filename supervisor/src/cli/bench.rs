@@ -40,6 +40,10 @@ pub struct Args {
     /// How the realtime controller waits for each state, as `asv run --controller-wait`.
     #[arg(long, value_enum, value_name = "HOW")]
     controller_wait: Option<asv_node::controller::StateWait>,
+    /// Also measure the loop with this controller binary beside the built-in PID (realtime
+    /// under SCHED_OTHER, interleaved, and lockstep), e.g. examples/python/pid_controller.py.
+    #[arg(long, value_name = "PATH")]
+    controller_bin: Option<PathBuf>,
     /// Also write the report as JSON to this file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -69,6 +73,10 @@ pub fn run(args: Args) -> Result<()> {
         .clone()
         .with_duration(duration)
         .map_err(BadInput::from)?;
+    let controller_bin = match &args.controller_bin {
+        Some(p) => Some(asv::swap::controller_bin(p, "--controller-bin")?),
+        None => None,
+    };
     let command_ticks = args.command_ticks.max(MIN_COMMAND_TICKS);
     scenario
         .clone()
@@ -82,6 +90,7 @@ pub fn run(args: Args) -> Result<()> {
         round_trips: args.round_trips.max(MIN_ROUND_TRIPS),
         repetitions: args.repetitions,
         command_ticks,
+        controller_bin,
         tuning: asv::run::Tuning {
             cpu: super::run::cpu_pins(args.cpu.as_deref())?,
             controller_wait: args.controller_wait,

@@ -526,6 +526,7 @@ fn bench_plot_draws_the_rows_with_samples() {
         ],
         ratios: Vec::new(),
         notes: Vec::new(),
+        controllers: Vec::new(),
         host: Default::default(),
     };
     let out = tmp.path().join("plots");
