@@ -487,6 +487,9 @@ def run_controller(make, argv=None):
         print(f"{who}: error: {e}", file=sys.stderr, flush=True)
         return 2
     except (RuntimeError, IpcError, OSError) as e:
+        if _signals.requested:
+            # SIGINT/SIGTERM ended a wait: a requested end, not a failure.
+            return 0
         print(f"{who}: error: {e}", file=sys.stderr, flush=True)
         return 1
 
