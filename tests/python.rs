@@ -118,7 +118,8 @@ fn a_python_controller_swaps_in_and_out_of_a_realtime_run_and_restarts_bumplessl
         "run",
         "config/circular.toml",
         "--duration",
-        "14",
+        // Room for two Python start-ups on a busy machine (each 0.1–2 s) before the end.
+        "20",
         "-q",
         "--out",
         utf8(out.path()),
@@ -165,7 +166,7 @@ fn a_python_controller_swaps_in_and_out_of_a_realtime_run_and_restarts_bumplessl
     let t = timing(out.path());
     assert_eq!(
         (t["ticks"].as_u64(), t["lost_samples"].as_u64()),
-        (Some(1400), Some(0)),
+        (Some(2000), Some(0)),
         "{t}"
     );
     assert_eq!(t["restarts"].as_array().expect("restarts").len(), 1, "{t}");
