@@ -54,6 +54,7 @@ class FakePorts:
         self.heartbeats = 0
         self.stop_at = stop_at
         self.last_k = 0
+        self.spin_until = []
 
     def _next(self):
         if not self.script:
@@ -72,6 +73,7 @@ class FakePorts:
         return [self._next()] if self.script else []
 
     def recv_state(self, spin_until_ns, until_ns):
+        self.spin_until.append(spin_until_ns)
         return self._next()
 
     def drain_references(self):
@@ -118,12 +120,14 @@ class FakePorts:
 class ManualClock:
     def __init__(self):
         self.t = 1_000_000_000
+        self.sleeps = []
 
     def now_ns(self):
         self.t += 1000
         return self.t
 
     def sleep_until_ns(self, t):
+        self.sleeps.append(t)
         self.t = max(self.t, t)
 
 
@@ -135,6 +139,36 @@ def run(script, epoch=1, lockstep=True, stop_at=None, make=law, apply_from=0, **
     ports = FakePorts(script, stop_at, apply_from)
     inst = Instance(make(), ports, ManualClock(), Options(epoch=epoch, lockstep=lockstep, **kw))
     return inst.run(), ports, inst
+
+
+T0 = 1_000_000_000  # the fake's START time
+PERIOD = 10_000_000
+
+
+@pytest.mark.parametrize(
+    "wait,spin_after_t_k",
+    [("block", None), ("poll", PERIOD // 2), ("hybrid", 200_000)],
+)
+def test_each_realtime_wait_sleeps_and_polls_as_it_says(wait, spin_after_t_k):
+    script = [state(k, 1) for k in range(4)] + [state(4, 1, FINAL)]
+    exit, ports, inst = run(script, lockstep=False, wait=wait, wake_early_ns=300_000)
+    assert exit.why == "final"
+    # Tick 0's state is taken while still watching (standby); the waits are ticks 1 to 4.
+    if spin_after_t_k is None:
+        # Blocks on the state's event from the end of the tick before: no sleep, no spin.
+        assert inst.clock.sleeps == []
+        assert ports.spin_until == [0] * 4
+    else:
+        # Wakes 300 µs before each t_k once active, then polls until its margin after t_k.
+        assert inst.clock.sleeps == [T0 + k * PERIOD - 300_000 for k in range(1, 5)]
+        assert ports.spin_until == [T0 + k * PERIOD + spin_after_t_k for k in range(1, 5)]
+
+
+def test_lockstep_spins_briefly_and_no_spin_never():
+    _, ports, _ = run([state(0, 1), state(1, 1, FINAL)])
+    assert all(0 < s for s in ports.spin_until)
+    _, ports, _ = run([state(0, 1), state(1, 1, FINAL)], no_spin=True)
+    assert ports.spin_until == [0]
 
 
 def command_of(epoch, k, name, tau, handover):
