@@ -19,6 +19,9 @@ use std::io::{self, Write};
 const SMALL_CUTOFF: f64 = 1e-4;
 /// From this magnitude on `Debug` writes an exponent.
 const LARGE_CUTOFF: f64 = 1e16;
+/// ryu writes decimals (`0.00001`) from this magnitude on, where `Debug` writes an exponent
+/// up to [`SMALL_CUTOFF`]: only that band needs its digits laid out again.
+const RYU_DECIMAL_FROM: f64 = 1e-5;
 
 /// Writes `v` exactly as `write!(out, "{v:?}")` would.
 pub fn write_f64(out: &mut impl Write, v: f64) -> io::Result<()> {
@@ -26,12 +29,18 @@ pub fn write_f64(out: &mut impl Write, v: f64) -> io::Result<()> {
         return write!(out, "{v:?}");
     }
     let mut buf = ryu::Buffer::new();
-    let (digits, exponent) = Digits::of(buf.format_finite(v).as_bytes());
+    let text = buf.format_finite(v);
+    let abs = v.abs();
+    if !(RYU_DECIMAL_FROM..SMALL_CUTOFF).contains(&abs) {
+        // ryu lays the digits out as `Debug` does everywhere but there: decimals below 1e16
+        // (`0.5`, `123.0`), an exponent from 1e16 on and, outside that band, below 1e-4.
+        return out.write_all(text.as_bytes());
+    }
+    let (digits, exponent) = Digits::of(text.as_bytes());
     let digits = digits.as_slice();
     if v.is_sign_negative() {
         out.write_all(b"-")?;
     }
-    let abs = v.abs();
     if !(SMALL_CUTOFF..LARGE_CUTOFF).contains(&abs) {
         // d₁[.d₂…dₙ]e±x
         out.write_all(&digits[..1])?;
