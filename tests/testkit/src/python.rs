@@ -114,8 +114,8 @@ pub fn python() -> &'static Path {
 
 /// `PATH` with the interpreter's folder first, so that an example's `#!/usr/bin/env python3`
 /// finds it, and `PYTHONPATH` with the repository's package: the environment a Python
-/// controller started by `asv` needs.
-pub fn env() -> [(&'static str, OsString); 2] {
+/// controller started by `asv` needs. No bytecode is written into the checkout.
+pub fn env() -> [(&'static str, OsString); 3] {
     let bin = python()
         .parent()
         .expect("an interpreter sits in a folder")
@@ -130,5 +130,9 @@ pub fn env() -> [(&'static str, OsString); 2] {
         pythonpath.push(":");
         pythonpath.push(old);
     }
-    [("PATH", path), ("PYTHONPATH", pythonpath)]
+    [
+        ("PATH", path),
+        ("PYTHONPATH", pythonpath),
+        ("PYTHONDONTWRITEBYTECODE", "1".into()),
+    ]
 }
