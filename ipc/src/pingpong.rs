@@ -209,27 +209,13 @@ fn iox_measure(
             other => return Err(format!("no hello from the echo peer: {other:?}").into()),
         }
         let spin = spin(args);
-        let mut start = Instant::now();
-        let t0 = crate::monotonic_ns();
-        for seq in 0..total {
-            if seq == args.warmup {
-                start = Instant::now();
-            }
-            pace(args, t0, seq);
-            let t = Instant::now();
+        let elapsed = timed_round_trips(args, total, hist, |seq| {
             tx.send(ping(seq))?;
             let pong = rx
                 .recv_spin_then_block(spin, PEER_TIMEOUT)?
                 .ok_or("echo peer timed out")?;
-            let rtt = t.elapsed();
-            if pong.seq != seq {
-                return Err(format!("pong {} for ping {seq}", pong.seq).into());
-            }
-            if seq >= args.warmup {
-                hist.record(rtt.as_nanos().max(1) as u64)?;
-            }
-        }
-        let elapsed = start.elapsed();
+            Ok(pong.seq)
+        })?;
         tx.send(ping(QUIT))?;
         Ok(elapsed)
     };
@@ -253,6 +239,35 @@ fn iox_echo(args: &Args, prefix: &str) -> Result<(), BoxError> {
         }
         tx.send(p)?;
     }
+}
+
+/// Times `total` round trips of `exchange` (send ping `seq`, return the pong's sequence
+/// number), the same way for every transport: paced with `--interval-us`, the first
+/// `--warmup` ones left out of `hist` and of the time returned.
+fn timed_round_trips(
+    args: &Args,
+    total: u64,
+    hist: &mut Histogram<u64>,
+    mut exchange: impl FnMut(u64) -> Result<u64, BoxError>,
+) -> Result<Duration, BoxError> {
+    let mut start = Instant::now();
+    let t0 = crate::monotonic_ns();
+    for seq in 0..total {
+        if seq == args.warmup {
+            start = Instant::now();
+        }
+        pace(args, t0, seq);
+        let t = Instant::now();
+        let pong = exchange(seq)?;
+        let rtt = t.elapsed();
+        if pong != seq {
+            return Err(format!("pong {pong} for ping {seq}").into());
+        }
+        if seq >= args.warmup {
+            hist.record(rtt.as_nanos().max(1) as u64)?;
+        }
+    }
+    Ok(start.elapsed())
 }
 
 /// With `--interval-us`, sleeps until round trip `seq`'s absolute start `t0 + seq·interval`.
@@ -288,25 +303,11 @@ fn uds_measure(args: &Args, total: u64, hist: &mut Histogram<u64>) -> Result<Dur
             let (mut stream, _) = listener.accept()?;
             stream.set_read_timeout(Some(PEER_TIMEOUT))?;
             let mut buf = [0u8; PAYLOAD_BYTES];
-            let mut start = Instant::now();
-            let t0 = crate::monotonic_ns();
-            for seq in 0..total {
-                if seq == args.warmup {
-                    start = Instant::now();
-                }
-                pace(args, t0, seq);
-                let t = Instant::now();
+            let elapsed = timed_round_trips(args, total, hist, |seq| {
                 stream.write_all(&as_bytes(&ping(seq)))?;
                 stream.read_exact(&mut buf)?;
-                let rtt = t.elapsed();
-                if seq_of(&buf) != seq {
-                    return Err(format!("pong {} for ping {seq}", seq_of(&buf)).into());
-                }
-                if seq >= args.warmup {
-                    hist.record(rtt.as_nanos().max(1) as u64)?;
-                }
-            }
-            let elapsed = start.elapsed();
+                Ok(seq_of(&buf))
+            })?;
             stream.write_all(&as_bytes(&ping(QUIT)))?;
             Ok(elapsed)
         };

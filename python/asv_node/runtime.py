@@ -66,7 +66,6 @@ class Options:
         watchdog_ns=5_000_000_000,
         heartbeat_ns=50_000_000,
         dt=0.01,
-        command_deadline=0.8,
     ):
         self.epoch = epoch
         self.activate_at = activate_at
@@ -77,7 +76,6 @@ class Options:
         self.watchdog_ns = watchdog_ns
         self.heartbeat_ns = heartbeat_ns
         self.dt = dt
-        self.command_deadline = command_deadline
 
 
 def handover_from_wire(h):
@@ -516,7 +514,6 @@ def _run_instance(law, args, scenario, log):
             watchdog_ns=int(max(args.watchdog, 0.1) * 1e9),
             heartbeat_ns=heartbeat_ns(scenario.hang_timeout),
             dt=scenario.dt,
-            command_deadline=scenario.command_deadline,
         )
         Instance(law, ports, Clock(), opts, log).run()
     finally:
