@@ -20,6 +20,7 @@ pub mod study;
 pub mod swap;
 pub mod table;
 pub mod tune;
+pub mod writeback;
 
 // The scenario, the tick and the wire belong to the node runtime, which the processes share.
 /// The node runtime (`asv_node`), under the name the supervisor's modules use for it.

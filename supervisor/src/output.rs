@@ -30,6 +30,7 @@ use crate::record::{
 };
 use crate::run::Timing;
 use crate::run_info::{folder_name, timeline, RunInfo, Stamp, RUN_JSON, SCENARIO_COPY};
+use crate::writeback::Writeback;
 
 /// Input the user must fix (a bad scenario or argument): `asv` exits with code 2.
 pub use asv_node::BadInput;
@@ -439,7 +440,7 @@ fn log_write_error(dir: &Path, cause: io::Error) -> WriteError {
 #[derive(Debug)]
 pub struct RunOutput {
     dir: PathBuf,
-    log: LogWriter<BufWriter<File>>,
+    log: LogWriter<BufWriter<Writeback>>,
     metrics: Accumulator,
     timing: Option<TimingOutput>,
     /// `run.json`, once [`RunOutput::describe`] gave it; its timeline comes from the metrics'
@@ -452,14 +453,14 @@ pub struct RunOutput {
 /// `timing.csv.partial` as it grows, and the histograms of its rows.
 #[derive(Debug)]
 struct TimingOutput {
-    csv: TimingWriter<BufWriter<File>>,
+    csv: TimingWriter<BufWriter<Writeback>>,
     hist: TimingHistograms,
 }
 
 impl TimingOutput {
     fn create(dir: &Path) -> Result<Self, WriteError> {
         let (path, file) = create_partial(dir, TIMING_CSV)?;
-        let csv = TimingWriter::new(BufWriter::with_capacity(1 << 16, file))
+        let csv = TimingWriter::new(BufWriter::with_capacity(1 << 16, Writeback::new(file)))
             .map_err(write_err(&path, "writing"))?;
         Ok(Self {
             csv,
@@ -481,7 +482,7 @@ impl TimingOutput {
         self.csv
             .finish()
             .and_then(|w| w.into_inner().map_err(|e| e.into_error()))
-            .and_then(|f| f.sync_all())
+            .and_then(|w| w.into_file()?.0.sync_all())
             .map_err(write_err(&path, "writing"))?;
         let hdr_dir = dir.join(HISTOGRAMS_DIR);
         DirBuilder::new()
@@ -504,7 +505,7 @@ impl RunOutput {
     /// Starts `log.csv.partial` in `dir`, a folder the caller has prepared.
     pub fn create_in(dir: PathBuf, dt: f64, planned: u64) -> Result<Self> {
         let (path, file) = create_partial(&dir, "log.csv")?;
-        let log = LogWriter::new(BufWriter::with_capacity(1 << 16, file))
+        let log = LogWriter::new(BufWriter::with_capacity(1 << 16, Writeback::new(file)))
             .map_err(write_err(&path, "writing"))?;
         Ok(Self {
             dir,
@@ -598,7 +599,7 @@ impl RunOutput {
             Ok(w) => w.into_inner().map_err(|e| e.into_error()),
             Err(e) => Err(e),
         };
-        let synced = file.and_then(|f| f.sync_all());
+        let synced = file.and_then(|w| w.into_file()?.0.sync_all());
         if let Err(cause) = synced {
             return Err(log_write_error(&dir, cause).into());
         }
