@@ -25,6 +25,7 @@ pub mod process;
 pub mod reference;
 pub mod replay;
 pub mod scenario;
+pub mod spin;
 pub mod tick;
 pub mod wire;
 

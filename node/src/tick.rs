@@ -23,6 +23,12 @@ pub trait Clock {
             std::hint::spin_loop();
         }
     }
+    /// How long the calling thread has been runnable but not running, in total, ns: what
+    /// other tasks' turns on the CPU have cost it (see [`crate::spin::SpinGovernor`]). 0 where
+    /// unknown.
+    fn run_delay_ns(&self) -> u64 {
+        0
+    }
 }
 
 /// `CLOCK_MONOTONIC`, shared by all processes of a run, with absolute-time sleeps (no drift).
@@ -37,14 +43,20 @@ impl Clock for MonotonicClock {
         // An error means SIGINT/SIGTERM arrived; every loop checks for that itself.
         let _ = asv_ipc::sleep_until_ns(t_ns);
     }
+    fn run_delay_ns(&self) -> u64 {
+        crate::spin::thread_run_delay_ns().unwrap_or(0)
+    }
 }
 
 /// A clock that only moves when told to: sleeping jumps to the wake-up time, plus an optional
-/// injected oversleep (to model a late wake-up).
+/// injected oversleep (to model a late wake-up) and run delay per spin (to model a host that
+/// preempts spinners).
 #[derive(Debug, Default)]
 pub struct ManualClock {
     now: Cell<u64>,
     oversleep: Cell<u64>,
+    spin_run_delay: Cell<u64>,
+    run_delay: Cell<u64>,
 }
 
 impl ManualClock {
@@ -52,7 +64,7 @@ impl ManualClock {
     pub fn at(t_ns: u64) -> Self {
         Self {
             now: Cell::new(t_ns),
-            oversleep: Cell::new(0),
+            ..Self::default()
         }
     }
     /// Moves time forward by `dt_ns`.
@@ -63,6 +75,10 @@ impl ManualClock {
     pub fn set_oversleep(&self, ns: u64) {
         self.oversleep.set(ns);
     }
+    /// Makes every spin that waits (a deadline still ahead) cost `ns` of run delay.
+    pub fn set_spin_run_delay(&self, ns: u64) {
+        self.spin_run_delay.set(ns);
+    }
 }
 
 impl Clock for ManualClock {
@@ -70,7 +86,14 @@ impl Clock for ManualClock {
         self.now.get()
     }
     fn spin_until_ns(&self, t_ns: u64) {
+        if t_ns > self.now.get() {
+            self.run_delay
+                .set(self.run_delay.get() + self.spin_run_delay.get());
+        }
         self.now.set(self.now.get().max(t_ns));
+    }
+    fn run_delay_ns(&self) -> u64 {
+        self.run_delay.get()
     }
     fn sleep_until_ns(&self, t_ns: u64) {
         if t_ns > self.now.get() {
@@ -269,8 +292,20 @@ impl<'c, C: Clock> Pacer<'c, C> {
 
     /// Sleeps until tick `k` starts; returns the wake-up time.
     pub fn wait_for_tick(&mut self, k: u64) -> u64 {
+        self.wait_for_tick_as(k, true)
+    }
+
+    /// Like [`Pacer::wait_for_tick`]; `spin == false` sleeps right up to the tick instead of
+    /// waking the margin early (the overshoot is measured all the same).
+    pub fn wait_for_tick_as(&mut self, k: u64, spin: bool) -> u64 {
         let start = self.schedule.tick_start_ns(k);
-        sleep_then_spin(self.clock, &mut self.margin, start);
+        if spin {
+            sleep_then_spin(self.clock, &mut self.margin, start);
+        } else if self.clock.now_ns() < start {
+            self.clock.sleep_until_ns(start);
+            self.margin
+                .record(self.clock.now_ns().saturating_sub(start));
+        }
         self.clock.now_ns()
     }
 }

@@ -32,6 +32,8 @@ struct FakePorts<'c> {
     /// Ticks published beyond the recorder's last mark, at each wait for it.
     lead_at_wait: Vec<u64>,
     recorded: u64,
+    /// How long each wait for a command may spin: `spin_until − now` when it began.
+    spins: Vec<u64>,
 }
 
 impl<'c> FakePorts<'c> {
@@ -51,6 +53,7 @@ impl<'c> FakePorts<'c> {
             silent: 0,
             lead_at_wait: Vec::new(),
             recorded: 0,
+            spins: Vec::new(),
         }
     }
 }
@@ -73,7 +76,9 @@ impl PlantPorts for FakePorts<'_> {
     fn refresh_applied(&mut self) -> Result<()> {
         Ok(())
     }
-    fn recv_command(&mut self, _: u64, until_ns: u64) -> Result<Option<CommandSample>> {
+    fn recv_command(&mut self, spin_until_ns: u64, until_ns: u64) -> Result<Option<CommandSample>> {
+        self.spins
+            .push(spin_until_ns.saturating_sub(self.clock.now_ns()));
         match self.pending.take() {
             Some(c) => Ok(Some(c)),
             None => {
@@ -281,4 +286,39 @@ fn an_activated_epoch_is_named_in_the_states_and_accepted() {
     assert!(p.applied[4..]
         .iter()
         .all(|a| a.epoch == 2 && a.tau == [2.0; 3]));
+}
+
+/// Realtime on a host that preempts spinners (every spin costs 1 ms of run delay): the plant
+/// stops spinning, before the tick and for the command, for 2, 4, 8, … ticks after each
+/// contended one; every tick still runs and applies its command. On a quiet host it spins
+/// every tick.
+#[test]
+fn realtime_stops_spinning_while_the_spins_are_preempted() {
+    let run = |delay_per_spin: u64| {
+        let clock = ManualClock::at(T0);
+        clock.set_spin_run_delay(delay_per_spin);
+        let ports = FakePorts::new(&clock, |s| Some(command(s.k, 1, [0.5; 3])));
+        let mut l = PlantLoop::new(plant(), gate(), ports, &clock, options(100, false));
+        l.run().expect("runs");
+        let spun: Vec<u64> = (0..100u64)
+            .filter(|&k| l.ports().spins[k as usize] > 0)
+            .collect();
+        let applied = l
+            .ports()
+            .applied
+            .iter()
+            .filter(|a| a.status == AppliedSample::STATUS_APPLIED)
+            .count();
+        (spun, applied, l.spins().clone())
+    };
+    let (spun, applied, g) = run(1_000_000);
+    // Tick 0 starts at once (nothing to spin for before it): the first contended tick is 1.
+    assert_eq!(spun, vec![0, 1, 4, 9, 18, 35, 68]);
+    assert_eq!(applied, 100);
+    assert_eq!((g.contended_ticks(), g.held_ticks()), (6, 93));
+
+    let (spun, applied, g) = run(0);
+    assert_eq!(spun.len(), 100);
+    assert_eq!(applied, 100);
+    assert_eq!((g.contended_ticks(), g.held_ticks()), (0, 0));
 }

@@ -7,6 +7,7 @@ use asv_ipc::samples::{AppliedSample, ControlSample, StateSample};
 use asv_plant::Plant;
 
 use super::ports::PlantPorts;
+use crate::spin::SpinGovernor;
 use crate::tick::{Clock, CommandGate, IncomingCommand, Pacer, TickSchedule, Verdict, WakeMargin};
 use crate::wire::{command_from_wire, handover_to_wire};
 
@@ -53,6 +54,8 @@ pub struct PlantLoop<'a, P: PlantPorts, K: Clock> {
     recorded: u64,
     /// Lockstep: how often the loop waited for the recorder.
     recorder_waits: u64,
+    /// Realtime: whether this tick's spins pay on this host now.
+    spins: SpinGovernor,
 }
 
 impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
@@ -72,12 +75,18 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
             opts,
             recorded: 0,
             recorder_waits: 0,
+            spins: SpinGovernor::default(),
         }
     }
 
     /// Lockstep: how often the loop waited for the recorder to catch up.
     pub fn recorder_waits(&self) -> u64 {
         self.recorder_waits
+    }
+
+    /// Realtime: what the spin governor decided.
+    pub fn spins(&self) -> &SpinGovernor {
+        &self.spins
     }
 
     /// Its ports (tests look at what it published).
@@ -102,10 +111,16 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
         let lockstep = self.opts.lockstep;
         let mut skipped_since: Option<u64> = None;
         for k in 0..self.opts.ticks {
+            let spin = self.spins.spin();
+            let delay_before = if lockstep {
+                0
+            } else {
+                self.clock.run_delay_ns()
+            };
             let t_wake = if lockstep {
                 self.clock.now_ns()
             } else {
-                pacer.wait_for_tick(k)
+                pacer.wait_for_tick_as(k, spin)
             };
             if !lockstep || k % LOCKSTEP_CONTROL_CHECK_TICKS == 0 {
                 self.check_control(k)?;
@@ -142,7 +157,7 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
                 let cmd = if lockstep {
                     self.wait_lockstep(&mut state)?
                 } else {
-                    self.wait_realtime(k, &schedule, state.t_publish_ns)?
+                    self.wait_realtime(k, &schedule, state.t_publish_ns, spin)?
                 };
                 let a = self.gate.decide(k, cmd.as_ref());
                 if a.verdict == Verdict::Rejected {
@@ -176,6 +191,10 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
                 handover: handover_to_wire(&a.handover),
             })?;
             self.plant.step(a.tau);
+            if !lockstep {
+                let delay = self.clock.run_delay_ns().saturating_sub(delay_before);
+                self.spins.observe(spin, delay);
+            }
         }
         // The state after the last tick, flagged final: peers finish and exit.
         let ticks = self.opts.ticks;
@@ -201,6 +220,8 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
             recorder_waits = self.recorder_waits,
             wake_margin_us = pacer.margin().margin_ns() / 1_000,
             wake_overshoot_p999_us = pacer.margin().quantile_ns() / 1_000,
+            spin_contended_ticks = self.spins.contended_ticks(),
+            spin_held_ticks = self.spins.held_ticks(),
             "plant done"
         );
         Ok(())
@@ -302,15 +323,18 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
     }
 
     /// Realtime: busy-polls for `cmd_k` for `spin_ns` (it normally arrives within tens of
-    /// µs), then sleeps on the event until the command deadline; `None`: it passed.
+    /// µs) unless `spin` is off, then sleeps on the event until the command deadline;
+    /// `None`: it passed.
     fn wait_realtime(
         &mut self,
         k: u64,
         schedule: &TickSchedule,
         t_state: u64,
+        spin: bool,
     ) -> Result<Option<IncomingCommand>> {
         let deadline = schedule.command_deadline_ns(k);
-        let spin_until = (t_state + self.opts.spin_ns).min(deadline);
+        let spin_ns = if spin { self.opts.spin_ns } else { 0 };
+        let spin_until = (t_state + spin_ns).min(deadline);
         let mut dropped: Option<(u64, u32)> = None;
         while let Some(c) = self.ports.recv_command(spin_until, deadline)? {
             let c = command_from_wire(&c);
