@@ -18,6 +18,7 @@ use asv_ipc::samples::{
 
 use super::ports::ControllerPorts;
 use super::ring::RefRing;
+use crate::spin::SpinGovernor;
 use crate::tick::{sleep_before, Clock, TickSchedule, WakeMargin};
 use crate::wire::{command_to_wire, handover_from_wire};
 
@@ -150,6 +151,9 @@ pub struct Instance<'a, C: Controller, P: ControllerPorts, K: Clock> {
     last_heartbeat_ns: u64,
     /// Realtime: the early wake-up before each tick, learnt from the timer's overshoot.
     margin: WakeMargin,
+    /// Realtime, `poll` and `hybrid`: whether polling pays on this host now (else the tick
+    /// blocks, as `block` does).
+    spins: SpinGovernor,
 }
 
 impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
@@ -174,7 +178,13 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
                 0 => WakeMargin::fixed(0),
                 ns => WakeMargin::adaptive(ns),
             },
+            spins: SpinGovernor::default(),
         }
+    }
+
+    /// Realtime: what the spin governor decided for the polling waits.
+    pub fn spins(&self) -> &SpinGovernor {
+        &self.spins
     }
 
     /// Its ports (tests look at what it sent).
@@ -190,8 +200,18 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
         let mut active = false;
         let mut resyncing = false;
         let mut next_k = 0u64;
+        let polls = !self.opts.lockstep && self.opts.wait != StateWait::Block;
         loop {
-            if active && !self.opts.lockstep && self.opts.wait != StateWait::Block {
+            // Polling that is preempted costs more than it saves (see `crate::spin`): such a
+            // tick blocks instead.
+            let governed = polls && active;
+            let spin = governed && self.spins.spin();
+            let delay_before = if governed {
+                self.clock.run_delay_ns()
+            } else {
+                0
+            };
+            if spin {
                 // Every process knows the schedule: wake just before t_k and poll, instead of
                 // being woken from sleep by the plant's notification.
                 sleep_before(self.clock, &mut self.margin, schedule.tick_start_ns(next_k));
@@ -199,7 +219,7 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
             let state = if self.ports.watching() && !active {
                 self.standby_state()?
             } else {
-                self.wait_state(&schedule, next_k)?
+                self.wait_state(&schedule, next_k, spin || !governed)?
             };
             let t_receive_state = self.clock.now_ns();
             if state.is_final() {
@@ -207,6 +227,8 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
                     epoch,
                     wake_margin_us = self.margin.margin_ns() / 1_000,
                     wake_overshoot_p999_us = self.margin.quantile_ns() / 1_000,
+                    spin_contended_ticks = self.spins.contended_ticks(),
+                    spin_held_ticks = self.spins.held_ticks(),
                     "final state received; controller done"
                 );
                 return Ok(Exit::Final);
@@ -292,6 +314,10 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
             sample.t_publish_ns = self.clock.now_ns();
             self.ports.send_command(sample)?;
             next_k = k + 1;
+            if governed {
+                let delay = self.clock.run_delay_ns().saturating_sub(delay_before);
+                self.spins.observe(spin, delay);
+            }
         }
     }
 
@@ -390,11 +416,11 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
     }
 
     /// Waits for the next state: lockstep spins briefly then blocks; realtime polls as
-    /// [`StateWait`] says, then blocks, with a heartbeat every `heartbeat_ns`. Gives up after
-    /// the watchdog's silence (lockstep).
-    fn wait_state(&mut self, schedule: &TickSchedule, k: u64) -> Result<StateSample> {
+    /// [`StateWait`] says (unless `spin` is off), then blocks, with a heartbeat every
+    /// `heartbeat_ns`. Gives up after the watchdog's silence (lockstep).
+    fn wait_state(&mut self, schedule: &TickSchedule, k: u64, spin: bool) -> Result<StateSample> {
         let start = self.clock.now_ns();
-        let spin_until = if self.opts.no_spin {
+        let spin_until = if self.opts.no_spin || !spin {
             0
         } else if self.opts.lockstep {
             start + LOCKSTEP_SPIN.as_nanos() as u64

@@ -456,13 +456,34 @@ fn a_missing_plant_ends_a_lockstep_instance_with_the_watchdog() {
     );
 }
 
+/// A realtime PID instance that waits as `wait` for `ticks` states and the final one, run to
+/// its end on `clock`.
+fn run_realtime<K: Clock>(
+    wait: StateWait,
+    ticks: u64,
+    clock: &K,
+) -> Instance<'_, PaperController, FakePorts, K> {
+    let mut script: Vec<Step> = (0..ticks).map(|k| Step::only(tick(k).0)).collect();
+    script.push(final_state(ticks));
+    let mut p = ports(script, ticks);
+    p.watching = false;
+    let law = PaperController::new(ControllerKind::Pid, &paper::controller_config());
+    let n = name(&law);
+    let opts = InstanceOptions {
+        wait,
+        ..options(1, false)
+    };
+    let mut instance = Instance::new(law, n, p, clock, opts);
+    assert_eq!(instance.run().expect("runs"), Exit::Final, "{wait:?}");
+    instance
+}
+
 /// Realtime: `block` never wakes early and never polls; `poll` sleeps to the early wake-up and
 /// polls until half a tick; `hybrid` sleeps likewise and polls only briefly past `t_k`.
 #[test]
 fn each_realtime_wait_polls_as_long_as_it_says() {
     const T0: u64 = 1_000_000_000; // the fake's START
     const PERIOD: u64 = 10_000_000;
-    let cfg = paper::controller_config();
     for (wait, spin_after_t_k, sleeps) in [
         (StateWait::Block, None, false),
         (StateWait::Poll, Some(PERIOD / 2), true),
@@ -472,19 +493,8 @@ fn each_realtime_wait_polls_as_long_as_it_says() {
             true,
         ),
     ] {
-        let mut script: Vec<Step> = (0..4).map(|k| Step::only(tick(k).0)).collect();
-        script.push(final_state(4));
-        let mut p = ports(script, 4);
-        p.watching = false;
         let clock = ManualClock::at(0);
-        let law = PaperController::new(ControllerKind::Pid, &cfg);
-        let n = name(&law);
-        let opts = InstanceOptions {
-            wait,
-            ..options(1, false)
-        };
-        let mut instance = Instance::new(law, n, p, &clock, opts);
-        assert_eq!(instance.run().expect("runs"), Exit::Final, "{wait:?}");
+        let instance = run_realtime(wait, 4, &clock);
         let want: Vec<u64> = (0..5)
             .map(|k| spin_after_t_k.map_or(0, |s| T0 + k * PERIOD + s))
             .collect();
@@ -496,5 +506,55 @@ fn each_realtime_wait_polls_as_long_as_it_says() {
             0
         };
         assert_eq!(clock.now_ns(), slept_to, "{wait:?}");
+    }
+}
+
+/// A clock on which the thread is kept off the CPU for 1 ms between any two looks at its
+/// run delay: every tick is contended.
+struct PreemptedClock {
+    inner: ManualClock,
+    delay: std::cell::Cell<u64>,
+}
+
+impl Clock for PreemptedClock {
+    fn now_ns(&self) -> u64 {
+        self.inner.now_ns()
+    }
+    fn sleep_until_ns(&self, t_ns: u64) {
+        self.inner.sleep_until_ns(t_ns)
+    }
+    fn run_delay_ns(&self) -> u64 {
+        self.delay.set(self.delay.get() + 1_000_000);
+        self.delay.get()
+    }
+}
+
+/// Realtime `poll` on a host that preempts it: after each contended tick the controller
+/// blocks instead of polling for 2, 4, 8, … ticks, and still answers every state. `block`
+/// is never governed.
+#[test]
+fn a_polling_wait_blocks_while_its_polls_are_preempted() {
+    const T0: u64 = 1_000_000_000; // the fake's START
+    const PERIOD: u64 = 10_000_000;
+    for (wait, polled) in [
+        (StateWait::Poll, vec![0, 1, 4, 9, 18, 35]),
+        (StateWait::Block, vec![]),
+    ] {
+        let clock = PreemptedClock {
+            inner: ManualClock::at(0),
+            delay: Default::default(),
+        };
+        let instance = run_realtime(wait, 40, &clock);
+        let spins = &instance.ports().spin_until;
+        let got: Vec<u64> = (0..40u64).filter(|&k| spins[k as usize] > 0).collect();
+        assert_eq!(got, polled, "{wait:?}");
+        for &k in &polled {
+            assert_eq!(spins[k as usize], T0 + k * PERIOD + PERIOD / 2, "tick {k}");
+        }
+        let answered: Vec<u64> = instance.ports().sent.iter().map(|c| c.k).collect();
+        assert_eq!(answered, (0..40).collect::<Vec<u64>>(), "{wait:?}");
+        let g = instance.spins();
+        let governed = if wait == StateWait::Poll { 5 } else { 0 };
+        assert_eq!(g.contended_ticks(), governed, "{wait:?}");
     }
 }
