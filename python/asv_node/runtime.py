@@ -20,6 +20,7 @@ from .law import ControlInput, Handover, Predecessor, is_valid_name
 from .ports import IpcPorts, name_of, wire_name
 from .replay import serve as serve_replay
 from .scenario import BadInput, Scenario
+from .spin import SpinGovernor, thread_run_delay_ns
 
 #: Run control is looked at every this many ticks (as in Rust).
 CONTROL_CHECK_TICKS = 16
@@ -108,6 +109,9 @@ class Clock:
         if left > 0:
             time.sleep(left / 1e9)
 
+    def run_delay_ns(self):
+        return thread_run_delay_ns() or 0
+
 
 class _Watch:
     """What an instance keeps of the running loop to take over from."""
@@ -177,6 +181,7 @@ class Instance:
         self.last_heartbeat_ns = 0
         self.log = log or (lambda msg: None)
         self._sample = samples.CommandSample()
+        self.spins = SpinGovernor()
 
     def run(self):
         """Waits for the start, then runs until the run ends for this instance."""
@@ -187,17 +192,27 @@ class Instance:
         resyncing = False
         next_k = 0
         opts = self.opts
+        polls = not opts.lockstep and opts.wait != "block"
         while True:
-            if active and not opts.lockstep and opts.wait != "block" and opts.wake_early_ns > 0:
+            # Polling that is preempted costs more than it saves (asv_node.spin): such a
+            # tick blocks instead.
+            governed = polls and active
+            spin = governed and self.spins.spin()
+            delay_before = self.clock.run_delay_ns() if governed else 0
+            if spin and opts.wake_early_ns > 0:
                 # Wake just before t_k and poll, instead of being woken by the plant.
                 self.clock.sleep_until_ns(t0 + next_k * period_ns - opts.wake_early_ns)
             if self.ports.watching() and not active:
                 state = self._standby_state()
             else:
-                state = self._wait_state(t0, period_ns, next_k)
+                state = self._wait_state(t0, period_ns, next_k, spin or not governed)
             t_receive_state = self.clock.now_ns()
             if state.flags & samples.StateSample.FLAG_FINAL:
-                self.log(f"epoch {epoch}: final state received; controller done")
+                self.log(
+                    f"epoch {epoch}: final state received; controller done"
+                    f" (spin_contended_ticks={self.spins.contended_ticks}"
+                    f" spin_held_ticks={self.spins.held_ticks})"
+                )
                 return Exit("final")
             waiting_for_its_tick = (
                 not active and opts.activate_at is not None and state.k < opts.activate_at
@@ -247,6 +262,8 @@ class Instance:
             t_receive = max(self.clock.now_ns(), t_receive_state)
             self._send(k, tau, cmd.gains, t_receive)
             next_k = k + 1
+            if governed:
+                self.spins.observe(spin, self.clock.run_delay_ns() - delay_before)
 
     def _send(self, k, tau, gains, t_receive):
         s = self._sample
@@ -316,10 +333,10 @@ class Instance:
                     self.watch.update(self.ports, epoch, self.law)
                     return newer[-1] if newer else s
 
-    def _wait_state(self, t0, period_ns, k):
+    def _wait_state(self, t0, period_ns, k, spin=True):
         opts = self.opts
         start = self.clock.now_ns()
-        if opts.no_spin:
+        if opts.no_spin or not spin:
             spin_until = 0
         elif opts.lockstep:
             spin_until = start + LOCKSTEP_SPIN_NS

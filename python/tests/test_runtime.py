@@ -9,6 +9,7 @@ from conftest import CIRCULAR, load_example
 from asv_node import Command, Controller, Handover, Scenario, samples
 from asv_node.ports import name_of, wire_name
 from asv_node.runtime import Instance, Options
+from asv_node.spin import SpinGovernor, parse_run_delay, thread_run_delay_ns
 
 pid_controller = load_example("pid_controller")
 
@@ -118,9 +119,11 @@ class FakePorts:
 
 
 class ManualClock:
-    def __init__(self):
+    def __init__(self, run_delay_per_look=0):
         self.t = 1_000_000_000
         self.sleeps = []
+        self.run_delay = 0
+        self.run_delay_per_look = run_delay_per_look
 
     def now_ns(self):
         self.t += 1000
@@ -130,14 +133,20 @@ class ManualClock:
         self.sleeps.append(t)
         self.t = max(self.t, t)
 
+    def run_delay_ns(self):
+        # A host that keeps the thread off the CPU this long between any two looks.
+        self.run_delay += self.run_delay_per_look
+        return self.run_delay
+
 
 def law():
     return pid_controller.PidLaw(Scenario(CIRCULAR))
 
 
-def run(script, epoch=1, lockstep=True, stop_at=None, make=law, apply_from=0, **kw):
+def run(script, epoch=1, lockstep=True, stop_at=None, make=law, apply_from=0, clock=None, **kw):
     ports = FakePorts(script, stop_at, apply_from)
-    inst = Instance(make(), ports, ManualClock(), Options(epoch=epoch, lockstep=lockstep, **kw))
+    clock = clock or ManualClock()
+    inst = Instance(make(), ports, clock, Options(epoch=epoch, lockstep=lockstep, **kw))
     return inst.run(), ports, inst
 
 
@@ -162,6 +171,40 @@ def test_each_realtime_wait_sleeps_and_polls_as_it_says(wait, spin_after_t_k):
         # Wakes 300 µs before each t_k once active, then polls until its margin after t_k.
         assert inst.clock.sleeps == [T0 + k * PERIOD - 300_000 for k in range(1, 5)]
         assert ports.spin_until == [T0 + k * PERIOD + spin_after_t_k for k in range(1, 5)]
+
+
+@pytest.mark.parametrize("wait", ["poll", "hybrid"])
+def test_a_polling_wait_blocks_while_its_polls_are_preempted(wait):
+    script = [state(k, 1) for k in range(40)] + [state(40, 1, FINAL)]
+    clock = ManualClock(run_delay_per_look=1_000_000)
+    exit, ports, inst = run(script, lockstep=False, wait=wait, clock=clock)
+    assert exit.why == "final"
+    assert [c.k for c in ports.sent] == list(range(40))
+    # ports.spin_until[i] is the wait for state i + 1 (tick 0's comes in standby). Polled:
+    # the first active tick, then one tick after each hold of 2, 4, 8, 16.
+    polled = [i + 1 for i, s in enumerate(ports.spin_until) if s > 0]
+    assert polled == [1, 4, 9, 18, 35]
+    assert inst.spins.contended_ticks == 5
+    assert len(clock.sleeps) == 5
+
+
+def test_the_spin_governor_holds_longer_each_time_up_to_the_bound():
+    g = SpinGovernor()
+    holds = []
+    for _ in range(12):
+        assert g.spin()
+        g.observe(True, 2_000_000)
+        held = 0
+        while not g.spin():
+            g.observe(False, 0)
+            held += 1
+        holds.append(held)
+    assert holds == [2, 4, 8, 16, 32, 64, 128, 256, 512, 1024, 1024, 1024]
+    g.observe(True, 10_000)
+    assert g.spin() and g.level == 9
+    assert parse_run_delay(b"138709 2565534 2\n") == 2_565_534
+    assert parse_run_delay(b"1\n") is None
+    assert thread_run_delay_ns() is not None
 
 
 def test_lockstep_spins_briefly_and_no_spin_never():
