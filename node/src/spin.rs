@@ -16,7 +16,6 @@
 //! halves the next hold. The controller sharing the plant's CPU for its few µs of work stays
 //! far below the threshold.
 
-use std::cell::RefCell;
 use std::fs::File;
 use std::os::unix::fs::FileExt;
 
@@ -75,15 +74,13 @@ impl SpinGovernor {
 
 thread_local! {
     /// This thread's `schedstat`, opened on first use (`None` where the kernel has none).
-    static SCHEDSTAT: RefCell<Option<File>> =
-        RefCell::new(File::open("/proc/thread-self/schedstat").ok());
+    static SCHEDSTAT: Option<File> = File::open("/proc/thread-self/schedstat").ok();
 }
 
 /// The calling thread's run delay so far, ns: the second field of its `schedstat` (one
 /// `pread` of a file opened once per thread; no allocation).
 pub fn thread_run_delay_ns() -> Option<u64> {
     SCHEDSTAT.with(|f| {
-        let f = f.borrow();
         let mut buf = [0u8; 96];
         let n = f.as_ref()?.read_at(&mut buf, 0).ok()?;
         parse_run_delay(&buf[..n])

@@ -258,15 +258,22 @@ def test_a_stop_request_ends_it_at_a_control_check():
     assert [c.k for c in ports.sent] == list(range(16))
 
 
-def test_a_swap_continues_the_rust_pid_from_its_handover_exactly():
-    # The Rust PID commanded ticks 0..=2 (here: the same law, stepped by hand); epoch 2 takes
-    # over at tick 3 and must give exactly the command the old one would have given.
+def rust_pid_commanded(ticks):
+    """The law that epoch 1, the Rust PID, ran (here: the same law, stepped by hand), and the
+    script of its ticks `0..ticks`, each state with that epoch's command."""
     old = law()
     script = []
-    for k in range(3):
+    for k in range(ticks):
         s, r = state(k, 1), reference(k)
         tau = old.command(tuple(r.eta_ref), tuple(s.eta))
         script.append(Step(s, commands=[command_of(1, k, "pid", tau, old.handover())]))
+    return old, script
+
+
+def test_a_swap_continues_the_rust_pid_from_its_handover_exactly():
+    # The Rust PID commanded ticks 0..=2; epoch 2 takes over at tick 3 and must give exactly
+    # the command the old one would have given.
+    old, script = rust_pid_commanded(3)
     script += [Step(state(3, 2)), Step(state(4, 2)), Step(state(5, 2, FINAL))]
     exit, ports, _ = run(script, epoch=2)
     assert exit.why == "final"
@@ -319,12 +326,7 @@ def test_a_newer_epoch_supersedes_a_standby_unless_its_scheduled_tick_is_ahead()
 
 
 def test_a_realtime_standby_shadows_and_the_plant_drops_those_commands():
-    old = law()
-    script = []
-    for k in range(4):
-        s, r = state(k, 1), reference(k)
-        tau = old.command(tuple(r.eta_ref), tuple(s.eta))
-        script.append(Step(s, commands=[command_of(1, k, "pid", tau, old.handover())]))
+    old, script = rust_pid_commanded(4)
     script += [Step(state(4, 2)), Step(state(5, 2, FINAL))]
     exit, ports, _ = run(script, epoch=2, lockstep=False)
     assert exit.why == "final"

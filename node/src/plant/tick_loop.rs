@@ -110,13 +110,14 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
         let mut pacer = Pacer::with_margin(self.clock, schedule, margin);
         let lockstep = self.opts.lockstep;
         let mut skipped_since: Option<u64> = None;
+        // Realtime: the run delay at the end of the previous tick; one read per tick.
+        let mut delay_mark = if lockstep {
+            0
+        } else {
+            self.clock.run_delay_ns()
+        };
         for k in 0..self.opts.ticks {
             let spin = self.spins.spin();
-            let delay_before = if lockstep {
-                0
-            } else {
-                self.clock.run_delay_ns()
-            };
             let t_wake = if lockstep {
                 self.clock.now_ns()
             } else {
@@ -192,8 +193,9 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
             })?;
             self.plant.step(a.tau);
             if !lockstep {
-                let delay = self.clock.run_delay_ns().saturating_sub(delay_before);
-                self.spins.observe(spin, delay);
+                let delay = self.clock.run_delay_ns();
+                self.spins.observe(spin, delay.saturating_sub(delay_mark));
+                delay_mark = delay;
             }
         }
         // The state after the last tick, flagged final: peers finish and exit.
