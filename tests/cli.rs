@@ -189,3 +189,34 @@ fn status_json_follows_a_running_session() {
         .expect("run ends");
     assert_eq!(o.status.code(), Some(130));
 }
+
+/// `asv simulate … | head -0` and `asv run … | head -0`: a closed stdout is no failure. The
+/// command ends as it would have (exit 0, no panic) and the run still writes its folder.
+#[test]
+fn a_closed_stdout_is_a_quiet_exit_and_the_run_still_writes_its_folder() {
+    let out = tempfile::tempdir().expect("temp dir");
+    for sub in ["simulate", "run"] {
+        let dir = out.path().join(sub);
+        let (reader, writer) = std::io::pipe().expect("a pipe");
+        drop(reader); // what `head -0` does at once
+        let mut cmd = support::asv_command();
+        cmd.args([sub, "config/circular.toml", "--duration", "1"]);
+        if sub == "run" {
+            cmd.arg("--lockstep");
+        }
+        let o = cmd
+            .arg("--out")
+            .arg(&dir)
+            .current_dir(support::repo())
+            .stdin(std::process::Stdio::null())
+            .stdout(writer)
+            .output()
+            .expect("asv starts");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(0), "asv {sub}: {err}");
+        assert!(!err.contains("panicked"), "asv {sub}: {err}");
+        let log = std::fs::read_to_string(dir.join("log.csv")).expect("log.csv written");
+        assert_eq!(log.lines().count(), 101, "asv {sub}: a header and 100 ticks");
+        assert!(dir.join("metrics.json").is_file(), "asv {sub}");
+    }
+}

@@ -97,7 +97,7 @@ pub fn run(args: Args) -> Result<()> {
         },
     };
     let report = asv::bench::bench(&opts, |stage| eprintln!("asv bench: {stage}…"))?;
-    print!("{}", asv::bench::table(&report));
+    out!("{}", asv::bench::table(&report));
     if let Some(path) = &args.json {
         output::write_json(path, &report)?;
     }
@@ -114,7 +114,7 @@ pub fn run(args: Args) -> Result<()> {
         }
     };
     let files = asv::report::bench_plot(&report, &plot_dir)?;
-    println!(
+    outln!(
         "wrote {}",
         files
             .iter()

@@ -40,7 +40,7 @@ pub fn run(args: Args) -> Result<()> {
         ..RunInfo::new("compare", stamp, &out)
     };
     output::describe_dir(&out, &info, Some(scenario.text()))?;
-    print!("{}", asv::compare::compare_table(&c));
-    println!("wrote {}", out.display());
+    out!("{}", asv::compare::compare_table(&c));
+    outln!("wrote {}", out.display());
     Ok(())
 }

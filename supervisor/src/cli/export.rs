@@ -52,6 +52,6 @@ pub fn run(args: Args) -> Result<()> {
         ExportError::Bad(b) => anyhow::Error::from(b),
         ExportError::Write(w) => w.into(),
     })?;
-    println!("wrote {} ({rows} ticks)", target.display());
+    outln!("wrote {} ({rows} ticks)", target.display());
     Ok(())
 }

@@ -1,6 +1,23 @@
 //! The `asv` command line: the top-level command, what the subcommands share (scenario
 //! arguments, the controller kind, plots, exit codes) and one module per subcommand.
 
+/// `print!` to stdout that takes a closed pipe (`asv run … | head -0`) quietly: the command
+/// goes on, and a run still writes its folder. (`print!` panics there: Rust ignores SIGPIPE.)
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
+/// [`out!`] with a newline.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
 mod bench;
 mod compare;
 mod completions;
@@ -116,15 +133,21 @@ pub fn exit_code(result: Result<()>) -> ExitCode {
         return ExitCode::SUCCESS;
     };
     if let Some(bad) = e.downcast_ref::<BadInput>() {
-        eprintln!("error: {bad}");
+        errln(&format!("error: {bad}"));
         ExitCode::from(EXIT_BAD_INPUT)
     } else if e.downcast_ref::<Interrupted>().is_some() {
-        eprintln!("error: {e:#}");
+        errln(&format!("error: {e:#}"));
         ExitCode::from(EXIT_INTERRUPTED)
     } else {
-        eprintln!("error: {e:#}");
+        errln(&format!("error: {e:#}"));
         ExitCode::from(1)
     }
+}
+
+/// One line to stderr, taking a closed pipe quietly (`eprintln!` panics there).
+fn errln(line: &str) {
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
 }
 
 /// Logs to stderr, warnings and up unless `RUST_LOG` says otherwise.
@@ -292,7 +315,7 @@ fn draw_plots(
     match asv::report::report_with(dirs, out, opts) {
         Ok(files) => {
             if !quiet {
-                println!("wrote {} plot files to {}", files.len(), out.display());
+                outln!("wrote {} plot files to {}", files.len(), out.display());
             }
             Ok(())
         }

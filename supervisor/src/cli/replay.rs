@@ -177,10 +177,10 @@ pub fn run(args: Args) -> Result<()> {
     )?;
     output::commit(&dir, REPLAY_CSV)?;
     match args.quiet {
-        true => println!("{}", dir.display()),
+        true => outln!("{}", dir.display()),
         false => {
-            print!("{}", table(&args.dir, &s));
-            println!("wrote {}", dir.display());
+            out!("{}", table(&args.dir, &s));
+            outln!("wrote {}", dir.display());
         }
     }
     if let Some(t) = args.tolerance {

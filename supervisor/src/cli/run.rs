@@ -160,13 +160,13 @@ fn supervise(
     }
     let m = output.finish(&s.name, complete, Some(&report.timing))?;
     match quiet {
-        true => println!("{}", dir.display()),
+        true => outln!("{}", dir.display()),
         false => {
             if let Some(m) = &m {
-                print!("{}", metrics::table(m));
+                out!("{}", metrics::table(m));
             }
-            print!("{}", timing_table(&report.timing));
-            println!("wrote {} (run {})", dir.display(), report.prefix);
+            out!("{}", timing_table(&report.timing));
+            outln!("wrote {} (run {})", dir.display(), report.prefix);
         }
     }
     if plots {

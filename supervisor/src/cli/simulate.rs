@@ -53,12 +53,12 @@ pub fn run(args: Args) -> Result<()> {
     let m = output.finish(&scenario.name, true, None)?;
     match quiet {
         // Quiet still names the folder, alone on its line, for scripts.
-        true => println!("{}", dir.display()),
+        true => outln!("{}", dir.display()),
         false => {
             if let Some(m) = &m {
-                print!("{}", metrics::table(m));
+                out!("{}", metrics::table(m));
             }
-            println!("wrote {}", dir.display());
+            outln!("wrote {}", dir.display());
         }
     }
     if plots {

@@ -73,11 +73,11 @@ pub fn run(args: Args) -> Result<()> {
     asv::report::study_plot(&rows, &summary, &dir)?;
     output::write_file(&dir, "study.csv", csv.as_bytes())?;
     if args.quiet {
-        println!("{}", dir.display());
+        outln!("{}", dir.display());
         return Ok(());
     }
-    print!("{}", table(&summary));
-    println!(
+    out!("{}", table(&summary));
+    outln!(
         "{} runs in {wall:.1} s on {} threads; wrote {}",
         rows.len(),
         rayon::current_num_threads(),

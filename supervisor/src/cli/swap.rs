@@ -39,6 +39,6 @@ pub fn run(args: Args) -> Result<()> {
         args.scenario.as_deref(),
         SWAP_TIMEOUT,
     )?;
-    println!("{}: {}", session.run, done.message);
+    outln!("{}: {}", session.run, done.message);
     Ok(())
 }

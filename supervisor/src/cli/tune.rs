@@ -168,11 +168,11 @@ pub fn run(args: Args) -> Result<()> {
         }
     };
     if args.quiet {
-        println!("{}", written.display());
+        outln!("{}", written.display());
         return Ok(());
     }
-    print!("{}", table(&result));
-    println!(
+    out!("{}", table(&result));
+    outln!(
         "{} evaluations in {wall:.1} s ({:.0}/s on {} threads); wrote {}",
         result.evaluations,
         json.evaluations_per_s,
