@@ -1,5 +1,9 @@
 //! The supervisor's child processes: started, watched, reaped (with their peak memory) and
 //! stopped — SIGTERM first, SIGKILL as the last resort — even when the supervisor fails.
+//!
+//! Each child leads its own process group, which is what is signalled and what is ended
+//! when the child is reaped, so nothing a child started outlives it. A child dies with the
+//! supervisor (`PR_SET_PDEATHSIG`), and its group with it ([`crate::reaper`]).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -78,16 +82,25 @@ pub struct Child {
 }
 
 impl Child {
-    /// Reaps the child if it has exited (non-blocking); returns how it ended.
+    /// Reaps the child if it has exited (non-blocking); returns how it ended. Before the
+    /// reap, while its pid still names its process group, whatever the child left in the
+    /// group (a script's `sleep 300 &`) is killed: a child's own children never outlive it.
     pub fn poll(&mut self) -> Option<Exit> {
         if self.exit.is_some() {
             return self.exit;
         }
+        if !exited_unreaped(self.pid) {
+            return None;
+        }
+        // SAFETY: kill has no memory preconditions; the group is our child's (its leader is
+        // an unreaped zombie, so the id cannot have been reused).
+        unsafe { libc::kill(-self.pid, libc::SIGKILL) };
+        crate::reaper::forget(self.pid);
         let mut status = 0;
         // SAFETY: rusage is plain data; wait4 writes it only on success.
         let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
-        // SAFETY: valid pointers; WNOHANG never blocks.
-        let r = unsafe { libc::wait4(self.pid, &mut status, libc::WNOHANG, &mut usage) };
+        // SAFETY: valid pointers; the child has exited, so this returns at once.
+        let r = unsafe { libc::wait4(self.pid, &mut status, 0, &mut usage) };
         if r == self.pid {
             self.max_rss_kib = self.max_rss_kib.max(usage.ru_maxrss as u64);
             self.involuntary_switches = self.involuntary_switches.max(usage.ru_nivcsw as u64);
@@ -125,14 +138,21 @@ impl Child {
         }
     }
 
-    /// Sends `signal` if it is still running.
+    /// Sends `signal` to its whole process group if it is still running.
     pub fn signal(&mut self, signal: i32) {
         if self.running() {
-            // SAFETY: kill has no memory preconditions; the pid is our unreaped child.
+            // SAFETY: kill has no memory preconditions; the pid is our unreaped child's, the
+            // leader of its own group.
             unsafe {
-                libc::kill(self.pid, signal);
+                libc::kill(-self.pid, signal);
             }
         }
+    }
+
+    /// SIGKILLs its group and reaps it (the kernel takes a moment, bounded here).
+    pub fn kill(&mut self) {
+        self.signal(libc::SIGKILL);
+        wait_exit(self, Duration::from_secs(2));
     }
 
     /// Waits up to `grace` for it to exit by itself, then SIGTERM, then SIGKILL.
@@ -145,6 +165,23 @@ impl Child {
             }
         }
     }
+}
+
+/// Whether `pid` (our child) has exited, without reaping it (`WNOWAIT`).
+fn exited_unreaped(pid: i32) -> bool {
+    // SAFETY: siginfo_t is plain data; waitid writes it only on success.
+    let mut info: libc::siginfo_t = unsafe { std::mem::zeroed() };
+    // SAFETY: valid pointer; WNOHANG never blocks, WNOWAIT leaves the child waitable.
+    let r = unsafe {
+        libc::waitid(
+            libc::P_PID,
+            pid as libc::id_t,
+            &mut info,
+            libc::WEXITED | libc::WNOHANG | libc::WNOWAIT,
+        )
+    };
+    // SAFETY: si_pid is set (to 0 if nothing has exited) whenever waitid succeeds.
+    r == 0 && unsafe { info.si_pid() } == pid
 }
 
 fn wait_exit(c: &mut Child, within: Duration) -> bool {
@@ -236,19 +273,42 @@ pub fn spawn_binary(path: &Path, role: Role, epoch: u32, args: &[String]) -> Res
 }
 
 fn spawn_program(program: &Program, role: Role, epoch: u32, args: &[String]) -> Result<Child> {
+    use std::os::unix::process::CommandExt;
     let path = program.path.clone();
-    let child = program
-        .command()
+    let mut command = program.command();
+    command
         .args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::inherit())
+        // Its own group: a terminal's Ctrl-C or hang-up reaches the supervisor alone, which
+        // stops the run in order, and the group can be ended whole.
+        .process_group(0);
+    let parent = std::process::id() as i32;
+    // SAFETY: between fork and exec only async-signal-safe calls (prctl, getppid, _exit).
+    unsafe {
+        command.pre_exec(move || {
+            // Ends with the supervisor's thread that started it (the supervision loop's):
+            // SIGTERM, so our processes leave their files clean; the reaper SIGKILLs the
+            // group shortly after.
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            if libc::getppid() != parent {
+                libc::_exit(1); // the supervisor died before the prctl
+            }
+            Ok(())
+        });
+    }
+    let child = command
         .spawn()
         .with_context(|| format!("starting {}", path.display()))?;
+    let pid = child.id() as i32;
+    crate::reaper::watch(pid);
     Ok(Child {
         role,
         epoch,
-        pid: child.id() as i32,
+        pid,
         exit: None,
         max_rss_kib: 0,
         involuntary_switches: 0,

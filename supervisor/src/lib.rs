@@ -8,6 +8,7 @@ pub mod export;
 pub mod host;
 pub mod metrics;
 pub mod output;
+pub mod reaper;
 pub mod record;
 pub mod registry;
 pub mod replay;

@@ -136,6 +136,13 @@ struct Supervisor<'a> {
     common: Vec<String>,
     epochs: Vec<Epoch>,
     pending: Option<Pending>,
+    /// Swap candidates given up on: killed, never restarted, never counted as failures.
+    refused: Vec<u32>,
+    /// Controller epochs that exited with code 0, judged at the next poll (after the states
+    /// in flight, which may say the run is over or the epoch superseded, are read).
+    clean_exits: Vec<u32>,
+    /// The plant's final state has been received: the run is over for the controllers.
+    final_seen: bool,
     restarts: Vec<RestartRecord>,
     policy: Restarts,
     ready: Vec<ReadySample>,
@@ -174,6 +181,9 @@ impl<'a> Supervisor<'a> {
             common: processes::common_args(opts, prefix),
             epochs: Vec::new(),
             pending: None,
+            refused: Vec::new(),
+            clean_exits: Vec::new(),
+            final_seen: false,
             restarts: Vec::new(),
             policy: Restarts::new(rt.max_restarts, Duration::from_secs_f64(rt.restart_window)),
             ready: Vec::new(),
@@ -296,7 +306,9 @@ impl<'a> Supervisor<'a> {
 
     /// Hands every sample received to the recorder, noting who showed life.
     fn receive(&mut self, inputs: &Inputs, rec: &mut Recorder, health: &mut Health) -> Result<()> {
+        let final_seen = &mut self.final_seen;
         inputs.state.drain(&mut |v| {
+            *final_seen |= v.is_final();
             health.state(&v);
             rec.state(v)
         })?;

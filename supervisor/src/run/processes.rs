@@ -486,13 +486,19 @@ impl Supervisor<'_> {
         tick: u64,
         active_epoch: u32,
     ) -> Result<Option<String>> {
-        let mut dead_controllers = Vec::new();
+        // Exits with code 0 seen at the last poll: the states read since then tell a
+        // superseded instance or the run's end from one that quit while it was needed.
+        let mut dead_controllers: Vec<(u32, Exit)> = std::mem::take(&mut self.clean_exits)
+            .into_iter()
+            .filter(|&e| !self.final_seen && self.needed(e, tick, active_epoch))
+            .map(|e| (e, Exit::Code(0)))
+            .collect();
         let mut dead_reference = None;
         for c in &mut self.guard.children {
             let was_running = c.exit.is_none();
             let Some(exit) = c.poll() else { continue };
-            if !was_running {
-                continue; // reaped before
+            if !was_running || self.refused.contains(&c.epoch) && c.role == Role::Controller {
+                continue; // reaped before, or a refused swap's candidate, killed on purpose
             }
             if self.t0.is_none() && exit == Exit::Code(asv_node::args::EXIT_BAD_INPUT.into()) {
                 // Refused its arguments or its scenario before the start: restarting it
@@ -515,13 +521,8 @@ impl Supervisor<'_> {
                         dead_reference = Some(exit);
                     }
                 }
-                Role::Controller => {
-                    // Exit code 0: superseded by a newer epoch, or the run is over. A live but
-                    // useless controller is caught by the failsafe count instead.
-                    if exit != Exit::Code(0) {
-                        dead_controllers.push((c.epoch, exit));
-                    }
-                }
+                Role::Controller if exit == Exit::Code(0) => self.clean_exits.push(c.epoch),
+                Role::Controller => dead_controllers.push((c.epoch, exit)),
             }
         }
         if let Some(exit) = dead_reference {
@@ -531,30 +532,52 @@ impl Supervisor<'_> {
         }
         // Only the active instance, the newest one and a standby before its tick matter; an
         // older one that failed has been replaced already.
+        let dead_controller = dead_controllers
+            .into_iter()
+            .rev()
+            .find(|&(e, _)| self.needed(e, tick, active_epoch));
+        match dead_controller {
+            Some((epoch, exit)) => self.replace_dead_controller(epoch, exit, tick, active_epoch),
+            None => Ok(None),
+        }
+    }
+
+    /// Whether controller `epoch` is still needed: the active instance or a newer one, the
+    /// newest, or a standby before its tick.
+    fn needed(&self, epoch: u32, tick: u64, active_epoch: u32) -> bool {
         let newest = self.epochs.iter().map(|e| e.epoch).max().unwrap_or(1);
-        let dead_controller = dead_controllers.into_iter().rev().find(|&(e, _)| {
-            e >= active_epoch || e == newest || self.standby_tick(e).is_some_and(|t| t > tick)
-        });
-        if let Some((epoch, exit)) = dead_controller {
-            if self.pending.as_ref().is_some_and(|p| p.epoch == epoch) {
-                let p = self.pending.take();
-                if let Some(id) = p.and_then(|p| p.request) {
-                    self.reply(
-                        id,
-                        1,
-                        epoch,
-                        0,
-                        &format!("the new controller ended with {exit}"),
-                    )?;
-                    return Ok(None);
-                }
+        epoch >= active_epoch
+            || epoch == newest
+            || self.standby_tick(epoch).is_some_and(|t| t > tick)
+    }
+
+    /// A needed controller ended: a swap candidate's request is refused, a standby is
+    /// replaced for its tick, the active one is restarted.
+    fn replace_dead_controller(
+        &mut self,
+        epoch: u32,
+        exit: Exit,
+        tick: u64,
+        active_epoch: u32,
+    ) -> Result<Option<String>> {
+        if self.pending.as_ref().is_some_and(|p| p.epoch == epoch) {
+            let p = self.pending.take();
+            if let Some(id) = p.and_then(|p| p.request) {
+                self.refused.push(epoch);
+                let why = format!("the new controller ended with {exit}");
+                self.reply(id, 1, epoch, 0, &why)?;
+                return Ok(None);
             }
-            if let Some(at) = self.standby_tick(epoch).filter(|t| *t > tick) {
-                return self.replace_standby(epoch, at, tick, &format!("ended with {exit}"));
-            }
-            if epoch >= active_epoch {
-                return self.replace_controller(epoch, tick, &format!("ended with {exit}"), false);
-            }
+        }
+        if let Some(at) = self.standby_tick(epoch).filter(|t| *t > tick) {
+            return self.replace_standby(epoch, at, tick, &format!("ended with {exit}"));
+        }
+        if epoch >= active_epoch {
+            let why = match exit {
+                Exit::Code(0) => "exited with code 0 before the run's end".to_string(),
+                _ => format!("ended with {exit}"),
+            };
+            return self.replace_controller(epoch, tick, &why, false);
         }
         Ok(None)
     }

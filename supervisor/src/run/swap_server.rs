@@ -96,13 +96,18 @@ impl Supervisor<'_> {
                 );
                 self.reply(id, 1, p.epoch, 0, &msg)?;
             }
+            // Refused: its whole group is killed and reaped now, so the slot is free at once,
+            // and it is neither restarted nor counted against the active controller.
+            if p.request.is_some() {
+                self.refused.push(p.epoch);
+            }
             if let Some(c) = self
                 .guard
                 .children
                 .iter_mut()
                 .find(|c| c.role == Role::Controller && c.epoch == p.epoch)
             {
-                c.signal(libc::SIGKILL);
+                c.kill();
             }
             self.pending = None;
         }

@@ -1,0 +1,259 @@
+//! The life and death of a run's processes: a refused swap is never restarted and frees the
+//! swap slot at once; nothing a controller starts outlives it, however the run ends; a
+//! controller that quits with code 0 while it is in command is restarted at once. Every
+//! run here uses its own prefix, and a guard kills whatever a failing test left running.
+
+mod support;
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use support::{alive, asv, asv_run, kill, run_files, timing, wait_for_loop, KillOnDrop};
+
+/// How long a process may take to disappear once it should (a loaded host).
+const GONE_WITHIN: Duration = Duration::from_secs(10);
+
+/// A private folder with an executable shell script `name` of `body` (after `#!/bin/sh`).
+fn script(dir: &Path, name: &str, body: &str) -> PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let path = dir.join(name);
+    std::fs::write(&path, format!("#!/bin/sh\n{body}\n")).expect("script written");
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o700)).expect("chmod");
+    path
+}
+
+/// The pid a script wrote to `file`, once it has (bounded).
+fn pid_in(file: &Path) -> u32 {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        if let Some(pid) = std::fs::read_to_string(file)
+            .ok()
+            .and_then(|t| t.trim().parse().ok())
+        {
+            return pid;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{} never written",
+            file.display()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Waits until `pid` is gone; fails after [`GONE_WITHIN`].
+fn assert_gone(pid: u32, what: &str) {
+    let deadline = Instant::now() + GONE_WITHIN;
+    while alive(pid) {
+        assert!(Instant::now() < deadline, "{what} (pid {pid}) outlived it");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Kills `pids` when dropped (the test's own stray processes, should it fail).
+struct Strays(Vec<u32>);
+
+impl Drop for Strays {
+    fn drop(&mut self) {
+        for p in &self.0 {
+            kill(*p, libc::SIGKILL);
+        }
+    }
+}
+
+/// A controller binary that never says ready: it ignores SIGTERM and leaves a child
+/// (`sleep`, which inherits the ignored SIGTERM) whose pid it writes to `pid_file`.
+fn never_ready(dir: &Path, pid_file: &Path) -> PathBuf {
+    script(
+        dir,
+        "never-ready.sh",
+        &format!(
+            "trap '' TERM\nsleep 1000 &\necho $! > '{}'\nwhile :; do sleep 1; done",
+            pid_file.display()
+        ),
+    )
+}
+
+fn run_args<'a>(out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec!["config/circular.toml"];
+    a.extend_from_slice(extra);
+    a.extend(["--out", out.to_str().expect("utf-8 path")]);
+    a
+}
+
+/// Starts `asv run ARGS` and waits until `asv status` lists it: (guard, supervisor, prefix).
+fn start(args: &[&str]) -> (KillOnDrop, u32, String) {
+    let child = asv_run(args).spawn().expect("asv run starts");
+    let sup = child.id();
+    let mut guard = KillOnDrop(Some(child), Vec::new());
+    let (kids, prefix) = wait_for_loop(sup, 3);
+    guard.1 = kids.iter().map(|(p, _)| *p).collect();
+    support::wait_until_listed(&prefix, Duration::from_secs(30));
+    (guard, sup, prefix)
+}
+
+/// A swap to a binary that never becomes ready is refused after its time-out; the
+/// candidate's whole group is killed (also its child that ignores SIGTERM); it is never
+/// restarted nor counted; the next swap is served at once; the run completes cleanly.
+#[test]
+fn a_refused_swap_is_never_restarted_and_frees_the_swap_slot_at_once() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let pid_file = dir.path().join("sleep.pid");
+    let bad = never_ready(dir.path(), &pid_file);
+    let out = dir.path().join("run");
+    let (mut guard, _sup, prefix) = start(&run_args(&out, &["--duration", "25"]));
+    let t = Instant::now();
+    let o = asv(&[
+        "swap",
+        "--run",
+        &prefix,
+        "--bin",
+        bad.to_str().expect("utf-8"),
+    ]);
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "refused: {said}");
+    assert!(said.contains("did not become ready"), "{said}");
+    let sleep = pid_in(&pid_file);
+    let _strays = Strays(vec![sleep]);
+    assert_gone(sleep, "the refused candidate's child");
+    // The slot is free: the next swap is served, not answered "in progress".
+    let o = asv(&["swap", "fuzzy-pid", "--run", &prefix]);
+    assert!(
+        o.status.success(),
+        "the next swap: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(t.elapsed() < Duration::from_secs(24), "the run is still on");
+    let o = guard
+        .0
+        .take()
+        .expect("the supervisor")
+        .wait_with_output()
+        .expect("run ends");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(!err.contains("restarting"), "{err}");
+    let t = timing(&out);
+    assert_eq!(t["restarts"].as_array().map(Vec::len), Some(0), "{t}");
+    let log = support::read_log(&out.join("log.csv"));
+    assert_eq!(log.rows.len(), 2500, "every tick");
+    assert!(run_files(&prefix).is_empty(), "{:?}", run_files(&prefix));
+}
+
+/// `--controller-bin` that forks (`sleep 300 &`) and then becomes the real controller: its
+/// child is gone when the run ends, in lockstep and after a SIGKILL of the supervisor.
+#[test]
+fn a_controllers_own_children_never_outlive_the_run() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let controller = support::process_binaries().join("asv-controller");
+    for (i, lockstep) in [true, false].into_iter().enumerate() {
+        let pid_file = dir.path().join(format!("sleep-{i}.pid"));
+        let bin = script(
+            dir.path(),
+            &format!("forking-{i}.sh"),
+            &format!(
+                "sleep 300 &\necho $! > '{}'\nexec '{}' \"$@\"",
+                pid_file.display(),
+                controller.display()
+            ),
+        );
+        let out = dir.path().join(format!("run-{i}"));
+        let mut extra = vec![
+            "--controller-bin",
+            bin.to_str().expect("utf-8"),
+            "--controller",
+            "pid",
+        ];
+        if lockstep {
+            extra.extend(["--lockstep", "--duration", "2"]);
+            let o = asv_run(&run_args(&out, &extra)).output().expect("asv run");
+            let sleep = pid_in(&pid_file);
+            let _strays = Strays(vec![sleep]);
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            assert_gone(sleep, "the controller's child after the run");
+        } else {
+            extra.extend(["--duration", "30"]);
+            let (mut guard, sup, prefix) = start(&run_args(&out, &extra));
+            let sleep = pid_in(&pid_file);
+            let _strays = Strays(vec![sleep]);
+            kill(sup, libc::SIGKILL);
+            let _ = guard.0.take().expect("the supervisor").wait();
+            assert_gone(
+                sleep,
+                "the controller's child after a SIGKILL of the supervisor",
+            );
+            for pid in guard.1.clone() {
+                assert_gone(pid, "a loop process");
+            }
+            drop(prefix);
+        }
+    }
+}
+
+/// A swap's candidate waiting to become ready when the supervisor is SIGKILLed: it and its
+/// child (which ignores SIGTERM) are gone too.
+#[test]
+fn a_waiting_swap_candidate_and_its_child_die_with_the_supervisor() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let pid_file = dir.path().join("sleep.pid");
+    let bad = never_ready(dir.path(), &pid_file);
+    let out = dir.path().join("run");
+    let (mut guard, sup, prefix) = start(&run_args(&out, &["--duration", "30"]));
+    let bin = bad.to_str().expect("utf-8").to_string();
+    let swap = std::thread::spawn(move || asv(&["swap", "--run", &prefix, "--bin", &bin]));
+    let sleep = pid_in(&pid_file);
+    let _strays = Strays(vec![sleep]);
+    let candidate = support::children_of(sup)
+        .into_iter()
+        .find(|(_, c)| c.contains("never-ready.sh"))
+        .map(|(p, _)| p)
+        .expect("the candidate runs");
+    kill(sup, libc::SIGKILL);
+    let _ = guard.0.take().expect("the supervisor").wait();
+    assert_gone(candidate, "the swap's candidate");
+    assert_gone(sleep, "the candidate's child");
+    let o = swap.join().expect("asv swap returns");
+    assert!(!o.status.success(), "no swap without a supervisor");
+}
+
+/// A controller that exits with code 0 in the middle of the run (neither superseded nor at
+/// the end) is a failure seen at once: restarted by the restart policy, with a handful of
+/// missed deadlines, not the hang time-out's hundred.
+#[test]
+fn a_controller_that_exits_0_mid_run_is_restarted_at_once() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let controller = support::process_binaries().join("asv-controller");
+    let marker = dir.path().join("first-launch-done");
+    // The first launch commands for 2 s and exits 0; its replacement runs to the end.
+    let bin = script(
+        dir.path(),
+        "quits.sh",
+        &format!(
+            "if [ -e '{m}' ]; then exec '{c}' \"$@\"; fi\n: > '{m}'\n'{c}' \"$@\" &\nsleep 2\nexit 0",
+            m = marker.display(),
+            c = controller.display()
+        ),
+    );
+    let out = dir.path().join("run");
+    let extra = [
+        "--controller-bin",
+        bin.to_str().expect("utf-8"),
+        "--controller",
+        "pid",
+        "--duration",
+        "6",
+    ];
+    let o = asv_run(&run_args(&out, &extra)).output().expect("asv run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    let t = timing(&out);
+    let restarts = t["restarts"].as_array().expect("restarts");
+    assert_eq!(restarts.len(), 1, "{t}");
+    let reason = restarts[0]["reason"].as_str().unwrap_or_default();
+    assert!(reason.contains("code 0"), "{reason}");
+    let misses = t["deadline_misses"].as_u64().expect("deadline_misses");
+    // The hang time-out (realtime.hang_timeout = 1 s) would have cost 100 ticks and more.
+    assert!(misses < 50, "{misses} misses: {t}");
+    let log = support::read_log(&out.join("log.csv"));
+    assert_eq!(log.rows.len(), 600, "every tick");
+}
