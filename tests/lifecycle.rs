@@ -8,7 +8,7 @@ mod support;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use support::{alive, asv, asv_run, kill, run_files, timing, wait_for_loop, KillOnDrop};
+use support::{alive, asv, asv_run, kill, run_files, timing, Running};
 
 /// How long a process may take to disappear once it should (a loaded host).
 const GONE_WITHIN: Duration = Duration::from_secs(10);
@@ -81,17 +81,6 @@ fn run_args<'a>(out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
     a
 }
 
-/// Starts `asv run ARGS` and waits until `asv status` lists it: (guard, supervisor, prefix).
-fn start(args: &[&str]) -> (KillOnDrop, u32, String) {
-    let child = asv_run(args).spawn().expect("asv run starts");
-    let sup = child.id();
-    let mut guard = KillOnDrop(Some(child), Vec::new());
-    let (kids, prefix) = wait_for_loop(sup, 3);
-    guard.1 = kids.iter().map(|(p, _)| *p).collect();
-    support::wait_until_listed(&prefix, Duration::from_secs(30));
-    (guard, sup, prefix)
-}
-
 /// A swap to a binary that never becomes ready is refused after its time-out; the
 /// candidate's whole group is killed (also its child that ignores SIGTERM); it is never
 /// restarted nor counted; the next swap is served at once; the run completes cleanly.
@@ -101,7 +90,8 @@ fn a_refused_swap_is_never_restarted_and_frees_the_swap_slot_at_once() {
     let pid_file = dir.path().join("sleep.pid");
     let bad = never_ready(dir.path(), &pid_file);
     let out = dir.path().join("run");
-    let (mut guard, _sup, prefix) = start(&run_args(&out, &["--duration", "25"]));
+    let run = Running::start(&run_args(&out, &["--duration", "25"]));
+    let prefix = run.prefix.clone();
     let t = Instant::now();
     let o = asv(&[
         "swap",
@@ -124,12 +114,7 @@ fn a_refused_swap_is_never_restarted_and_frees_the_swap_slot_at_once() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(t.elapsed() < Duration::from_secs(24), "the run is still on");
-    let o = guard
-        .0
-        .take()
-        .expect("the supervisor")
-        .wait_with_output()
-        .expect("run ends");
+    let o = run.finish();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(0), "{err}");
     assert!(!err.contains("restarting"), "{err}");
@@ -173,19 +158,16 @@ fn a_controllers_own_children_never_outlive_the_run() {
             assert_gone(sleep, "the controller's child after the run");
         } else {
             extra.extend(["--duration", "30"]);
-            let (mut guard, sup, prefix) = start(&run_args(&out, &extra));
+            let mut run = Running::start(&run_args(&out, &extra));
             let sleep = pid_in(&pid_file);
             let _strays = Strays(vec![sleep]);
-            kill(sup, libc::SIGKILL);
-            let _ = guard.0.take().expect("the supervisor").wait();
-            assert_gone(
-                sleep,
-                "the controller's child after a SIGKILL of the supervisor",
-            );
-            for pid in guard.1.clone() {
-                assert_gone(pid, "a loop process");
+            kill(run.sup, libc::SIGKILL);
+            let _ = run.guard.0.take().expect("the supervisor").wait();
+            let after = "the controller's child after a SIGKILL of the supervisor";
+            assert_gone(sleep, after);
+            for (pid, cmd) in &run.kids {
+                assert_gone(*pid, cmd);
             }
-            drop(prefix);
         }
     }
 }
@@ -198,7 +180,8 @@ fn a_waiting_swap_candidate_and_its_child_die_with_the_supervisor() {
     let pid_file = dir.path().join("sleep.pid");
     let bad = never_ready(dir.path(), &pid_file);
     let out = dir.path().join("run");
-    let (mut guard, sup, prefix) = start(&run_args(&out, &["--duration", "30"]));
+    let mut run = Running::start(&run_args(&out, &["--duration", "30"]));
+    let (sup, prefix) = (run.sup, run.prefix.clone());
     let bin = bad.to_str().expect("utf-8").to_string();
     let swap = std::thread::spawn(move || asv(&["swap", "--run", &prefix, "--bin", &bin]));
     let sleep = pid_in(&pid_file);
@@ -209,7 +192,7 @@ fn a_waiting_swap_candidate_and_its_child_die_with_the_supervisor() {
         .map(|(p, _)| p)
         .expect("the candidate runs");
     kill(sup, libc::SIGKILL);
-    let _ = guard.0.take().expect("the supervisor").wait();
+    let _ = run.guard.0.take().expect("the supervisor").wait();
     assert_gone(candidate, "the swap's candidate");
     assert_gone(sleep, "the candidate's child");
     let o = swap.join().expect("asv swap returns");
@@ -224,12 +207,13 @@ fn a_controller_that_exits_0_mid_run_is_restarted_at_once() {
     let dir = tempfile::tempdir().expect("temp dir");
     let controller = support::process_binaries().join("asv-controller");
     let marker = dir.path().join("first-launch-done");
-    // The first launch commands for 2 s and exits 0; its replacement runs to the end.
+    // The first launch commands for 2 s, then its controller dies and it exits 0; its
+    // replacement runs to the end.
     let bin = script(
         dir.path(),
         "quits.sh",
         &format!(
-            "if [ -e '{m}' ]; then exec '{c}' \"$@\"; fi\n: > '{m}'\n'{c}' \"$@\" &\nsleep 2\nexit 0",
+            "if [ -e '{m}' ]; then exec '{c}' \"$@\"; fi\n: > '{m}'\n'{c}' \"$@\" &\nsleep 2\nkill -9 $!\nexit 0",
             m = marker.display(),
             c = controller.display()
         ),
@@ -251,9 +235,56 @@ fn a_controller_that_exits_0_mid_run_is_restarted_at_once() {
     assert_eq!(restarts.len(), 1, "{t}");
     let reason = restarts[0]["reason"].as_str().unwrap_or_default();
     assert!(reason.contains("code 0"), "{reason}");
-    let misses = t["deadline_misses"].as_u64().expect("deadline_misses");
-    // The hang time-out (realtime.hang_timeout = 1 s) would have cost 100 ticks and more.
-    assert!(misses < 50, "{misses} misses: {t}");
+    // Seen within a few polls of the quitting instance's last command, not after the hang
+    // time-out (realtime.hang_timeout = 1 s: 100 ticks).
+    let ticks = support::read_timing(&out.join("timing.csv"));
+    assert_eq!(ticks.len(), 600, "every tick");
+    let last_command = ticks
+        .iter()
+        .filter(|k| k.verdict == asv_node::tick::Verdict::Applied && k.epoch == 1)
+        .map(|k| k.tick)
+        .max()
+        .expect("the first instance commanded");
+    let restart = restarts[0]["tick"].as_u64().expect("restart tick");
+    assert!(
+        restart < last_command + 50,
+        "restart at tick {restart}, the quitting instance's last command at {last_command}"
+    );
+}
+
+/// SIGHUP (a closed terminal, a dropped SSH session) stops a realtime run as Ctrl-C does:
+/// exit 129, the partial log under its final names beside timing.json and metrics.json, no
+/// `.partial` file, nothing left in shared memory.
+#[test]
+fn sighup_stops_a_run_as_ctrl_c_does_and_keeps_its_log() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("run");
+    let run = Running::start(&run_args(&out, &["--duration", "30"]));
+    let prefix = run.prefix.clone();
+    std::thread::sleep(Duration::from_millis(1500));
+    kill(run.sup, libc::SIGHUP);
+    let o = run.finish();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(129), "{err}");
+    assert!(err.contains("SIGHUP"), "{err}");
+    let names: Vec<String> = std::fs::read_dir(&out)
+        .expect("the run folder")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(!names.iter().any(|n| n.ends_with(".partial")), "{names:?}");
     let log = support::read_log(&out.join("log.csv"));
-    assert_eq!(log.rows.len(), 600, "every tick");
+    assert!(log.rows.len() > 50, "{} rows", log.rows.len());
+    let ticks = support::read_timing(&out.join("timing.csv"));
+    assert_eq!(
+        ticks.len(),
+        log.rows.len(),
+        "timing.csv has the log's ticks"
+    );
+    assert_eq!(timing(&out)["complete"], false);
+    let metrics: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("metrics.json")).expect("metrics.json"),
+    )
+    .expect("metrics.json is JSON");
+    assert!(metrics.is_object(), "{metrics}");
+    assert!(run_files(&prefix).is_empty(), "{:?}", run_files(&prefix));
 }

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use support::{
     alive, asv_run, child_pid, kill, largest_jump, read_log, rmse, run_files, run_to_end, timing,
-    wait_for_controller, wait_for_loop, KillOnDrop,
+    wait_for_controller, KillOnDrop, Running,
 };
 
 fn out_arg(dir: &Path) -> &str {
@@ -23,42 +23,6 @@ fn assert_same_file(a: &Path, b: &Path) {
     let x = std::fs::read(a).unwrap_or_else(|e| panic!("{}: {e}", a.display()));
     let y = std::fs::read(b).unwrap_or_else(|e| panic!("{}: {e}", b.display()));
     assert!(x == y, "{} and {} differ", a.display(), b.display());
-}
-
-/// A running `asv run` with its processes known and listed by `asv status`: killed with its
-/// children if the test fails half-way.
-struct Running {
-    guard: KillOnDrop,
-    sup: u32,
-    prefix: String,
-    kids: Vec<(u32, String)>,
-}
-
-impl Running {
-    fn start(args: &[&str]) -> Self {
-        let child = asv_run(args).spawn().expect("asv run starts");
-        let sup = child.id();
-        let mut guard = KillOnDrop(Some(child), Vec::new());
-        let (kids, prefix) = wait_for_loop(sup, 3);
-        guard.1 = kids.iter().map(|(p, _)| *p).collect();
-        support::wait_until_listed(&prefix, Duration::from_secs(30));
-        Self {
-            guard,
-            sup,
-            prefix,
-            kids,
-        }
-    }
-
-    /// Waits for the end of the run.
-    fn finish(mut self) -> std::process::Output {
-        self.guard
-            .0
-            .take()
-            .expect("child")
-            .wait_with_output()
-            .expect("run ends")
-    }
 }
 
 #[test]

@@ -69,7 +69,7 @@ pub use prefix::{
 pub use receiver::{wait_any, Poller, Receiver, ReceiverOptions, Waitable, MAX_WAIT_ANY};
 pub use sender::Sender;
 pub use session::{cleanup_dead_nodes, list_nodes, NodeInfo, NodeStatus, Session, VERSION_KEY};
-pub use signals::{termination_requested, SIGNAL_LATENCY};
+pub use signals::{hangup_received, termination_requested, SIGNAL_LATENCY};
 pub use spec::{Payload, ServiceSpec, Topic, RECORDER_BUFFER, RECORDER_LEAD};
 pub use time::{instant_to_monotonic_ns, monotonic_ns, next_mid_tick_ns, sleep_until_ns};
 

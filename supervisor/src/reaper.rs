@@ -7,7 +7,8 @@
 //! supervisor. So the supervisor forks this reaper once, before its first child, and tells it
 //! through a pipe which process groups are live. The reaper holds only the pipe's read end;
 //! when the supervisor dies, however it dies, the pipe reaches end-of-file and the reaper
-//! sends SIGTERM to every group still listed, then SIGKILL after [`TERM_GRACE`], and exits.
+//! sends SIGTERM to every group still listed, then SIGKILL to what is left after
+//! [`TERM_GRACE`], and exits.
 //! A supervisor that leaves normally has already ended its groups, so the reaper exits at
 //! once.
 //!
@@ -21,8 +22,11 @@ use std::sync::OnceLock;
 use std::time::Duration;
 
 /// How long the groups get between SIGTERM and SIGKILL once the supervisor is gone: our own
-/// processes leave their iceoryx2 files clean in that time.
-const TERM_GRACE: Duration = Duration::from_millis(300);
+/// processes leave their iceoryx2 files clean in that time (an orphaned plant waits 300 ms
+/// for its peers, then removes the run's files).
+const TERM_GRACE: Duration = Duration::from_secs(3);
+/// How often the reaper looks whether the groups have ended during the grace.
+const TERM_POLL: Duration = Duration::from_millis(20);
 /// Groups the reaper can hold at once; a run has a plant, a reference and a few controllers.
 const CAPACITY: usize = 1024;
 /// The reaper's name in `ps`.
@@ -148,22 +152,24 @@ fn update(groups: &mut [i32; CAPACITY], live: usize, v: i32) -> usize {
     }
 }
 
-/// SIGTERM to every group, a grace, then SIGKILL.
+/// SIGTERM to every group; SIGKILL to those still there after [`TERM_GRACE`].
 ///
 /// # Safety
 /// Async-signal-safe calls only.
 unsafe fn end_groups(groups: &[i32]) {
-    if groups.is_empty() {
-        return;
-    }
     for g in groups {
         libc::kill(-g, libc::SIGTERM);
     }
-    let grace = libc::timespec {
-        tv_sec: TERM_GRACE.as_secs() as libc::time_t,
-        tv_nsec: TERM_GRACE.subsec_nanos() as libc::c_long,
+    let poll = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: TERM_POLL.as_nanos() as libc::c_long,
     };
-    libc::nanosleep(&grace, std::ptr::null_mut());
+    let mut waited = Duration::ZERO;
+    // A group is there while kill(-g, 0) finds a member (zombies included).
+    while waited < TERM_GRACE && groups.iter().any(|g| libc::kill(-g, 0) == 0) {
+        libc::nanosleep(&poll, std::ptr::null_mut());
+        waited += TERM_POLL;
+    }
     for g in groups {
         libc::kill(-g, libc::SIGKILL);
     }

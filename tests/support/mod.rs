@@ -6,7 +6,7 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-pub use asv_testkit::log::{read_log, Log, Row};
+pub use asv_testkit::log::{read_log, read_timing, Log, Row};
 pub use asv_testkit::process::{
     alive, child_pid, children_of, kill, repo, repo_file, run_files, spawn_loop, timing,
     wait_for_loop, KillOnDrop,
@@ -127,4 +127,40 @@ pub fn record_in(dir: &Path, args: &str) -> std::path::PathBuf {
         String::from_utf8_lossy(&o.stderr)
     );
     out
+}
+
+/// A running `asv run` with its processes known and listed by `asv status`: killed with its
+/// children if the test fails half-way.
+pub struct Running {
+    pub guard: KillOnDrop,
+    pub sup: u32,
+    pub prefix: String,
+    pub kids: Vec<(u32, String)>,
+}
+
+impl Running {
+    pub fn start(args: &[&str]) -> Self {
+        let child = asv_run(args).spawn().expect("asv run starts");
+        let sup = child.id();
+        let mut guard = KillOnDrop(Some(child), Vec::new());
+        let (kids, prefix) = wait_for_loop(sup, 3);
+        guard.1 = kids.iter().map(|(p, _)| *p).collect();
+        wait_until_listed(&prefix, std::time::Duration::from_secs(30));
+        Self {
+            guard,
+            sup,
+            prefix,
+            kids,
+        }
+    }
+
+    /// Waits for the end of the run.
+    pub fn finish(mut self) -> std::process::Output {
+        self.guard
+            .0
+            .take()
+            .expect("child")
+            .wait_with_output()
+            .expect("run ends")
+    }
 }

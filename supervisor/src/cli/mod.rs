@@ -57,7 +57,8 @@ Exit status:
   0    success
   1    the run failed (a process died beyond its restarts, a file could not be written, ...)
   2    bad input: a scenario, an argument or a folder to fix (error: file: key: reason)
-  130  interrupted by SIGINT or SIGTERM";
+  129  hung up (SIGHUP: the terminal closed): stopped as by Ctrl-C, the partial log kept
+  130  interrupted by SIGINT or SIGTERM (Ctrl-C): the partial log kept";
 
 /// Real-time ASV trajectory tracking: the paper's vessel, PID and Fuzzy-PID controllers.
 #[derive(Debug, Parser)]
@@ -122,6 +123,8 @@ impl Cli {
 /// signals cannot be told apart (iceoryx2 keeps only "termination requested"), so SIGTERM
 /// gives 130 too.
 const EXIT_INTERRUPTED: u8 = 130;
+/// Exit code after SIGHUP (128 + 1), which stops a run as SIGINT does.
+const EXIT_HANGUP: u8 = 129;
 
 /// Exit code for input the user must fix; clap's usage errors exit with it too.
 const EXIT_BAD_INPUT: u8 = 2;
@@ -137,7 +140,10 @@ pub fn exit_code(result: Result<()>) -> ExitCode {
         ExitCode::from(EXIT_BAD_INPUT)
     } else if e.downcast_ref::<Interrupted>().is_some() {
         errln(&format!("error: {e:#}"));
-        ExitCode::from(EXIT_INTERRUPTED)
+        match asv_ipc::hangup_received() {
+            true => ExitCode::from(EXIT_HANGUP),
+            false => ExitCode::from(EXIT_INTERRUPTED),
+        }
     } else {
         errln(&format!("error: {e:#}"));
         ExitCode::from(1)

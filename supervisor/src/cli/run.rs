@@ -59,8 +59,19 @@ pub(super) fn cpu_pins(text: Option<&str>) -> Result<CpuPins> {
 }
 
 /// What a run stopped by a signal before its first tick says (it leaves no folder).
-const INTERRUPTED_BEFORE_TICK_0: &str =
-    "interrupted (SIGINT/SIGTERM) before tick 0; nothing written";
+fn interrupted_before_tick_0() -> anyhow::Error {
+    let why = asv::run::interrupted();
+    Interrupted(format!("{why} before tick 0; nothing written")).into()
+}
+
+/// After a signal, whatever else failed on the way out is part of the interruption's
+/// message: a signal is exit 129/130 every time, never 1.
+fn after_signal(e: anyhow::Error, interrupted: bool) -> anyhow::Error {
+    match interrupted && e.downcast_ref::<Interrupted>().is_none() {
+        true => Interrupted(format!("{}; then: {e:#}", asv::run::interrupted())).into(),
+        false => e,
+    }
+}
 
 /// Starts and supervises the processes, then writes the run folder (partial if the run
 /// failed or was interrupted).
@@ -135,18 +146,28 @@ fn supervise(
         Ok(())
     });
     let interrupted = asv_ipc::termination_requested();
-    let report = match result {
-        Ok(r) => r,
-        Err(e) if interrupted && output.is_none() => {
-            tracing::debug!("run ended by the signal: {e:#}");
-            return Err(Interrupted(INTERRUPTED_BEFORE_TICK_0.into()).into());
+    let report = match (result, output.take()) {
+        (Ok(r), o) => {
+            output = o;
+            r
         }
-        Err(e) => return Err(e),
+        (Err(e), None) if interrupted => {
+            tracing::debug!("run ended by the signal: {e:#}");
+            return Err(interrupted_before_tick_0());
+        }
+        (Err(e), Some(o)) if interrupted => {
+            // Keep what was recorded: the partial log under its final names.
+            let dir = o.dir().to_path_buf();
+            let _ = o.finish(&s.name, false, None);
+            let e = after_signal(e, true);
+            return Err(e.context(format!("partial log in {}", dir.display())));
+        }
+        (Err(e), _) => return Err(e),
     };
     let Some(mut output) = output else {
         let why = report.failure.as_deref().unwrap_or("the run has no ticks");
         return Err(match interrupted {
-            true => Interrupted(INTERRUPTED_BEFORE_TICK_0.into()).into(),
+            true => interrupted_before_tick_0(),
             false => anyhow::anyhow!("{why}; no tick ran, nothing written"),
         });
     };
@@ -158,7 +179,9 @@ fn supervise(
             info.scheduling = s.clone();
         }
     }
-    let m = output.finish(&s.name, complete, Some(&report.timing))?;
+    let m = output
+        .finish(&s.name, complete, Some(&report.timing))
+        .map_err(|e| after_signal(e, interrupted))?;
     match quiet {
         true => outln!("{}", dir.display()),
         false => {
@@ -170,7 +193,7 @@ fn supervise(
         }
     }
     if plots {
-        draw_run_plots(&dir, quiet)?;
+        draw_run_plots(&dir, quiet).map_err(|e| after_signal(e, interrupted))?;
     }
     match report.failure {
         None => Ok(()),

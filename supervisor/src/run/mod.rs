@@ -126,6 +126,14 @@ pub fn run_into(
     report
 }
 
+/// Why a run stopped on a signal (its failure, and the partial log's reason).
+pub fn interrupted() -> &'static str {
+    match asv_ipc::hangup_received() {
+        true => "interrupted (SIGHUP: the terminal hung up)",
+        false => "interrupted (SIGINT/SIGTERM)",
+    }
+}
+
 /// The supervisor of one run.
 struct Supervisor<'a> {
     opts: &'a RunOptions,
@@ -224,39 +232,54 @@ impl<'a> Supervisor<'a> {
             REALTIME_POLL
         };
         let mut mark = 0;
+        // A signal ends the run with its partial log, whatever fails after it (an iceoryx2
+        // call that the signal interrupted): the run is "interrupted", never "failed".
+        macro_rules! or_stop {
+            ($step:expr) => {
+                match $step {
+                    Ok(v) => v,
+                    Err(e) if termination_requested() => {
+                        tracing::debug!("after the signal: {e:#}");
+                        break Some(interrupted().to_string());
+                    }
+                    Err(e) => return Err(e.into()),
+                }
+            };
+        }
         let failure = loop {
-            self.receive(&inputs, &mut rec, &mut health)?;
+            or_stop!(self.receive(&inputs, &mut rec, &mut health));
             if opts.lockstep && rec.applied_done() > mark {
                 // Everything up to here is out of the buffers: the plant may run on.
                 mark = rec.applied_done();
-                self.tx_recorder
-                    .send(RecorderProgress { applied_done: mark })?;
+                or_stop!(self
+                    .tx_recorder
+                    .send(RecorderProgress { applied_done: mark }));
             }
             health.catch_up(&rec);
-            rec.flush(&self.record_context(t0), sink)?;
+            or_stop!(rec.flush(&self.record_context(t0), sink));
             if rec.complete() {
                 break None;
             }
             if termination_requested() {
-                break Some("interrupted (SIGINT/SIGTERM)".to_string());
+                break Some(interrupted().to_string());
             }
             let tick = rec.applied_done();
             // Late joiners (swap, restart) get START from the control history.
-            self.tx_control.update_connections()?;
+            or_stop!(self.tx_control.update_connections());
             // Heartbeats too: read before the active controller is judged below.
-            self.collect_ready()?;
-            self.advance_pending(&rec, health.active_epoch())?;
-            self.serve_swap_requests(tick)?;
-            if let Some(f) = self.check_children(tick, health.active_epoch())? {
+            or_stop!(self.collect_ready());
+            or_stop!(self.advance_pending(&rec, health.active_epoch()));
+            or_stop!(self.serve_swap_requests(tick));
+            if let Some(f) = or_stop!(self.check_children(tick, health.active_epoch())) {
                 std::thread::sleep(IN_FLIGHT_GRACE);
-                inputs.drain_into(&mut rec)?;
+                or_stop!(inputs.drain_into(&mut rec));
                 break (!rec.complete()).then_some(f);
             }
             // A live controller that no longer commands: hung, or emitting garbage.
             if self.pending.is_none() {
                 if let Some(reason) = health.failing(&self.alive, monotonic_ns()) {
                     let epoch = health.active_epoch();
-                    if let Some(f) = self.replace_controller(epoch, tick, &reason, true)? {
+                    if let Some(f) = or_stop!(self.replace_controller(epoch, tick, &reason, true)) {
                         break Some(f);
                     }
                     health.replaced();

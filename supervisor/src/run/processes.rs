@@ -490,7 +490,7 @@ impl Supervisor<'_> {
         // superseded instance or the run's end from one that quit while it was needed.
         let mut dead_controllers: Vec<(u32, Exit)> = std::mem::take(&mut self.clean_exits)
             .into_iter()
-            .filter(|&e| !self.final_seen && self.needed(e, tick, active_epoch))
+            .filter(|&e| !self.final_seen && self.quit_while_needed(e, tick, active_epoch))
             .map(|e| (e, Exit::Code(0)))
             .collect();
         let mut dead_reference = None;
@@ -548,6 +548,16 @@ impl Supervisor<'_> {
         let newest = self.epochs.iter().map(|e| e.epoch).max().unwrap_or(1);
         epoch >= active_epoch
             || epoch == newest
+            || self.standby_tick(epoch).is_some_and(|t| t > tick)
+    }
+
+    /// Whether controller `epoch`, which exited with code 0, did so while it was needed: it
+    /// commands (the state names it), it is the swap or restart under way, or a standby
+    /// before its tick. Not the newest as such: a restarted instance superseded at a
+    /// scheduled swap is newer than the standby that supersedes it.
+    fn quit_while_needed(&self, epoch: u32, tick: u64, active_epoch: u32) -> bool {
+        epoch == active_epoch
+            || self.pending.as_ref().is_some_and(|p| p.epoch == epoch)
             || self.standby_tick(epoch).is_some_and(|t| t > tick)
     }
 
