@@ -5,36 +5,14 @@
 mod support;
 
 use std::path::Path;
-use std::process::{Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Output;
+use std::time::Duration;
 
 use asv::scenario::{Scenario, MAX_FILE_BYTES, MAX_SCHEDULED_SWAPS, MAX_TICKS_PER_RUN};
 use support::{asv, read_log, repo, repo_file};
 
-/// A regression that blocks or reads forever must fail the test, not hang it: `asv` with a
-/// time-out, killed when it passes.
 fn asv_within(args: &[&str], limit: Duration) -> Output {
-    let mut child = support::asv_command()
-        .args(args)
-        .current_dir(repo())
-        .env_remove("RUST_LOG")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the asv binary starts");
-    let give_up = Instant::now() + limit;
-    loop {
-        if child.try_wait().expect("wait for asv").is_some() {
-            return child.wait_with_output().expect("asv output");
-        }
-        if Instant::now() > give_up {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("asv {args:?} did not finish within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    support::asv_within(args, &repo(), limit)
 }
 
 /// Asserts exit 2 and exactly `error: <message>` on stderr, nothing on stdout.

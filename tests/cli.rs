@@ -216,7 +216,11 @@ fn a_closed_stdout_is_a_quiet_exit_and_the_run_still_writes_its_folder() {
         assert_eq!(o.status.code(), Some(0), "asv {sub}: {err}");
         assert!(!err.contains("panicked"), "asv {sub}: {err}");
         let log = std::fs::read_to_string(dir.join("log.csv")).expect("log.csv written");
-        assert_eq!(log.lines().count(), 101, "asv {sub}: a header and 100 ticks");
+        assert_eq!(
+            log.lines().count(),
+            101,
+            "asv {sub}: a header and 100 ticks"
+        );
         assert!(dir.join("metrics.json").is_file(), "asv {sub}");
     }
 }

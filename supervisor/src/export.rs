@@ -6,6 +6,7 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter};
 use std::path::Path;
 
+use crate::input::{open_regular, Links};
 use crate::output::{create_partial, BadInput, WriteError};
 use crate::record::mcap_log::McapLog;
 use crate::record::{count_rows, read_rows, TimingReader, LOG_HEADER};
@@ -28,7 +29,7 @@ pub fn export_mcap(dir: &Path, out_dir: &Path, name: &str) -> Result<u64, Export
     let bad = |path: &Path, e: &dyn std::fmt::Display| BadInput(format!("{}: {e}", path.display()));
     let planned = count_rows(&log_path).map_err(|e| bad(&log_path, &e))?;
     let timing_path = dir.join(crate::output::TIMING_CSV);
-    let mut timing = match File::open(&timing_path) {
+    let mut timing = match open_regular(&timing_path, Links::Refuse) {
         Ok(f) => Some(TimingReader::new(BufReader::with_capacity(1 << 16, f))),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
         Err(e) => return Err(bad(&timing_path, &e).into()),
@@ -60,7 +61,7 @@ fn write_rows(
     let log_path = dir.join("log.csv");
     let timing_path = dir.join(crate::output::TIMING_CSV);
     let bad = |path: &Path, e: &dyn std::fmt::Display| BadInput(format!("{}: {e}", path.display()));
-    let log = File::open(&log_path).map_err(|e| bad(&log_path, &e))?;
+    let log = open_regular(&log_path, Links::Refuse).map_err(|e| bad(&log_path, &e))?;
     let write = |e: &dyn std::fmt::Display| WriteError {
         path: partial.to_path_buf(),
         what: "writing",

@@ -6,6 +6,7 @@ pub mod children;
 pub mod compare;
 pub mod export;
 pub mod host;
+pub mod input;
 pub mod metrics;
 pub mod output;
 pub mod record;

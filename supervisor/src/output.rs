@@ -297,26 +297,10 @@ pub fn finish_mcap_as(
     commit(dir, name)
 }
 
-/// Reads a small text file: a regular file (opened without waiting, so a FIFO is refused,
-/// not waited on) of at most `max` bytes; the error is the reason alone.
+/// Reads a small text file the user names: a regular file (opened without waiting, so a FIFO
+/// is refused, not waited on) of at most `max` bytes; the error is the reason alone.
 pub fn read_limited(path: &Path, max: u64) -> Result<String, String> {
-    use std::io::Read;
-    let file = OpenOptions::new()
-        .read(true)
-        .custom_flags(libc::O_NONBLOCK | libc::O_CLOEXEC)
-        .open(path)
-        .map_err(|e| e.to_string())?;
-    if !file.metadata().map_err(|e| e.to_string())?.is_file() {
-        return Err("not a regular file".into());
-    }
-    let mut text = String::new();
-    file.take(max + 1)
-        .read_to_string(&mut text)
-        .map_err(|e| e.to_string())?;
-    if text.len() as u64 > max {
-        return Err(format!("larger than {max} bytes"));
-    }
-    Ok(text)
+    crate::input::read_text(path, max, crate::input::Links::Follow)
 }
 
 /// Writes `dir/run.json` and, when there is a scenario, `dir/scenario.toml` (its text as

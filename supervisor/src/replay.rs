@@ -27,6 +27,9 @@ pub enum ReplayError {
     /// The recorded run names a controller this replay cannot rebuild (bad input).
     #[error("{0}")]
     Unsupported(String),
+    /// A line of the log is not what a run writes (bad input).
+    #[error("{0}")]
+    BadLog(String),
     /// Reading the log, talking to the binary or writing the output failed.
     #[error("{0}")]
     Io(String),
@@ -250,9 +253,9 @@ impl Recorded<'_> {
 
 /// Replays `rows` (the log, in tick order) under `law`, handing every replayed tick to `sink`
 /// as it completes; memory stays constant however long the log.
-pub fn replay_into<E: std::fmt::Display>(
+pub fn replay_into(
     scenario: &Scenario,
-    rows: impl Iterator<Item = Result<TickRecord, E>>,
+    rows: impl Iterator<Item = Result<TickRecord, ReplayError>>,
     law: Law,
     sink: &mut dyn FnMut(&ReplayRow) -> Result<(), ReplayError>,
 ) -> Result<(), ReplayError> {
@@ -284,7 +287,7 @@ pub fn replay_into<E: std::fmt::Display>(
     };
     let mut last_tau = [0.0; 3];
     for (expected_k, row) in (0u64..).zip(rows) {
-        let r = row.map_err(|e| ReplayError::Io(e.to_string()))?;
+        let r = row?;
         if r.k != expected_k {
             return Err(ReplayError::Mismatch(format!(
                 "log.csv: tick {} where tick {expected_k} was due: a replay needs every tick",
@@ -464,10 +467,15 @@ mod tests {
 
     fn replay(s: &Scenario, log: &[TickRecord], law: Law) -> Vec<ReplayRow> {
         let mut out = Vec::new();
-        replay_into(s, log.iter().map(|r| Ok::<_, String>(*r)), law, &mut |r| {
-            out.push(*r);
-            Ok(())
-        })
+        replay_into(
+            s,
+            log.iter().map(|r| Ok::<_, ReplayError>(*r)),
+            law,
+            &mut |r| {
+                out.push(*r);
+                Ok(())
+            },
+        )
         .expect("replays");
         out
     }
@@ -523,7 +531,7 @@ mod tests {
         log[3].eta_ref[0] += 1e-12;
         let e = replay_into(
             &s,
-            log.iter().map(|r| Ok::<_, String>(*r)),
+            log.iter().map(|r| Ok::<_, ReplayError>(*r)),
             Law::Kind(ControllerKind::Pid),
             &mut |_| Ok(()),
         )
@@ -535,7 +543,7 @@ mod tests {
         log.remove(3);
         let e = replay_into(
             &s,
-            log.iter().map(|r| Ok::<_, String>(*r)),
+            log.iter().map(|r| Ok::<_, ReplayError>(*r)),
             Law::Kind(ControllerKind::Pid),
             &mut |_| Ok(()),
         )

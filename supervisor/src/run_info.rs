@@ -226,7 +226,8 @@ impl RunInfo {
     pub fn read(dir: &Path) -> Result<Self, String> {
         let path = dir.join(RUN_JSON);
         let err = |why: String| format!("{}: {why}", path.display());
-        let text = crate::output::read_limited(&path, MAX_RUN_JSON_BYTES).map_err(err)?;
+        let text = crate::input::read_text(&path, MAX_RUN_JSON_BYTES, crate::input::Links::Refuse)
+            .map_err(err)?;
         serde_json::from_str(&text).map_err(|e| err(e.to_string()))
     }
 }

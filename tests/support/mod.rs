@@ -128,3 +128,37 @@ pub fn record_in(dir: &Path, args: &str) -> std::path::PathBuf {
     );
     out
 }
+
+/// A regression that blocks or reads forever must fail the test, not hang it: `asv ARGS` in
+/// `cwd` with a time-out, killed when it passes.
+pub fn asv_within(args: &[&str], cwd: &Path, limit: std::time::Duration) -> Output {
+    let mut child = asv_command()
+        .args(args)
+        .current_dir(cwd)
+        .env_remove("RUST_LOG")
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("the asv binary starts");
+    let give_up = std::time::Instant::now() + limit;
+    loop {
+        if child.try_wait().expect("wait for asv").is_some() {
+            return child.wait_with_output().expect("asv output");
+        }
+        if std::time::Instant::now() > give_up {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("asv {args:?} did not finish within {limit:?}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// Makes a FIFO at `path` that nobody will write to: opening it the ordinary way blocks.
+pub fn mkfifo(path: &Path) {
+    use std::os::unix::ffi::OsStrExt;
+    let c = std::ffi::CString::new(path.as_os_str().as_bytes()).expect("no NUL in the path");
+    // SAFETY: `c` is a valid NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0, "mkfifo");
+}

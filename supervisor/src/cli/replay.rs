@@ -1,13 +1,13 @@
 //! `asv replay`: a recorded run's states fed open loop to a controller, its commands written
 //! beside the recorded ones.
 
-use std::fs::File;
 use std::io::{BufReader, BufWriter};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use asv::input::{open_regular, Links};
 use asv::output::{self, BadInput, OutPlan, REPLAY_CSV, REPLAY_JSON};
-use asv::record::{read_rows, RowWriter};
+use asv::record::{read_rows, LogReadError, RowWriter};
 use asv::replay::{replay_into, ExternalLaw, Law, ReplayError, ReplayFormat, Summarizer};
 use asv::run_info::{RunInfo, ScenarioRef, SCENARIO_COPY};
 use asv::scenario::Scenario;
@@ -67,15 +67,16 @@ pub fn run(args: Args) -> Result<()> {
     let source = std::fs::canonicalize(&args.dir)
         .map_err(|e| BadInput(format!("{}: {e}", args.dir.display())))?;
     let log_path = source.join("log.csv");
-    let log_file = match File::open(&log_path) {
-        Ok(f) if log_path.is_file() => f,
-        _ => {
+    let log_file = match open_regular(&log_path, Links::Refuse) {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             return Err(BadInput(format!(
                 "{}: not a finished run folder (no log.csv)",
                 args.dir.display()
             ))
             .into())
         }
+        Err(e) => return Err(BadInput(format!("{}: {e}", log_path.display())).into()),
     };
     let scenario_path = args
         .scenario
@@ -150,7 +151,12 @@ pub fn run(args: Args) -> Result<()> {
     let log_name = log_path.display().to_string();
     let result = replay_into(
         &scenario,
-        rows.map(|r| r.map_err(|e| format!("{log_name}: {e}"))),
+        rows.map(|r| {
+            r.map_err(|e| match e {
+                LogReadError::Line { .. } => ReplayError::BadLog(format!("{log_name}: {e}")),
+                LogReadError::Io(_) => ReplayError::Io(format!("{log_name}: {e}")),
+            })
+        }),
         law,
         &mut |row| {
             summary.push(row);
@@ -198,10 +204,13 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// A mismatch of the folder and the scenario, or an unreplayable controller, is bad input.
+/// A mismatch of the folder and the scenario, a log that is not a run's, or an unreplayable
+/// controller, is bad input.
 fn bad_or_fail(e: ReplayError) -> anyhow::Error {
     match e {
-        ReplayError::Mismatch(m) | ReplayError::Unsupported(m) => BadInput(m).into(),
+        ReplayError::Mismatch(m) | ReplayError::Unsupported(m) | ReplayError::BadLog(m) => {
+            BadInput(m).into()
+        }
         ReplayError::Io(m) => anyhow::anyhow!(m),
     }
 }

@@ -326,8 +326,17 @@ mod tests {
             .expect_err("a wrong header is refused");
         assert_eq!(
             err.to_string(),
-            "line 1: not a log.csv header: 2 columns, expected 27"
+            "line 1: not a log.csv header: 2 columns, expected 27 (no `x` column)"
         );
+        let long = format!(
+            "{LOG_HEADER}\n{}\n",
+            "1".repeat(super::reader::MAX_LOG_LINE + 1)
+        );
+        let err = read_rows(long.as_bytes())
+            .next()
+            .expect("a row")
+            .expect_err("too long");
+        assert_eq!(err.to_string(), "line 2: longer than 4096 bytes");
         let err = read_rows("".as_bytes())
             .next()
             .expect("an error")

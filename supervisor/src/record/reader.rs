@@ -2,7 +2,7 @@
 //! number exactly as written (shortest round-trip floats parse back bit for bit), every fault
 //! named by line and column.
 
-use std::io::{self, BufRead};
+use std::io::{self, BufRead, Read};
 
 use super::column::{Column, LOG_HEADER};
 use super::{ControllerLabel, TickRecord};
@@ -126,17 +126,58 @@ fn check_header(header: &str) -> Result<(), String> {
             ));
         }
     }
+    let n = header.split(',').count();
+    let missing = Column::ALL
+        .get(n)
+        .map(|c| format!(" (no `{}` column)", c.name()))
+        .unwrap_or_default();
     Err(format!(
-        "not a log.csv header: {} columns, expected {}",
-        header.split(',').count(),
+        "not a log.csv header: {n} columns, expected {}{missing}",
         Column::COUNT
     ))
+}
+
+/// The longest line of `log.csv`: a row is under 1 KiB (26 numbers of at most 24 characters,
+/// a tick and a label of at most 53); a longer line is not a row, and is not held whole.
+pub const MAX_LOG_LINE: usize = 4096;
+
+/// Reads the next line of `input` into `buf`, without its newline: at most `max` bytes (a
+/// longer one is a fault of that line, read no further); `line` counts the lines read.
+/// `Ok(None)` at the end of the input.
+pub(crate) fn read_line<'b>(
+    input: &mut impl BufRead,
+    buf: &'b mut Vec<u8>,
+    max: usize,
+    line: &mut u64,
+) -> Result<Option<&'b str>, LogReadError> {
+    buf.clear();
+    let n = input
+        .take(max as u64 + 1)
+        .read_until(b'\n', buf)
+        .map_err(LogReadError::Io)?;
+    if n == 0 {
+        return Ok(None);
+    }
+    *line += 1;
+    let fault = |reason: String| LogReadError::Line {
+        line: *line,
+        reason,
+    };
+    if buf.last() == Some(&b'\n') {
+        buf.pop();
+    } else if n > max {
+        return Err(fault(format!("longer than {max} bytes")));
+    }
+    std::str::from_utf8(buf)
+        .map(Some)
+        .map_err(|_| fault("not UTF-8 text".into()))
 }
 
 /// The rows of a log, checked against the header first; stops at the first error.
 #[derive(Debug)]
 pub struct LogReader<R> {
-    lines: io::Lines<R>,
+    input: R,
+    buf: Vec<u8>,
     /// Lines read so far, i.e. the number of the last one.
     line: u64,
     done: bool,
@@ -146,7 +187,8 @@ impl<R: BufRead> LogReader<R> {
     /// Reads `input`; the header is checked on the first call of `next`.
     pub fn new(input: R) -> Self {
         Self {
-            lines: input.lines(),
+            input,
+            buf: Vec::with_capacity(MAX_LOG_LINE + 1),
             line: 0,
             done: false,
         }
@@ -158,9 +200,8 @@ impl<R: BufRead> LogReader<R> {
     }
 
     fn next_line(&mut self) -> Option<Result<String, LogReadError>> {
-        let l = self.lines.next()?;
-        self.line += 1;
-        Some(l.map_err(LogReadError::Io))
+        let l = read_line(&mut self.input, &mut self.buf, MAX_LOG_LINE, &mut self.line);
+        l.map(|l| l.map(str::to_string)).transpose()
     }
 
     fn fail(&mut self, reason: String) -> Option<Result<LogRow, LogReadError>> {
@@ -206,9 +247,10 @@ impl<R: BufRead> Iterator for LogReader<R> {
     }
 }
 
-/// Whole rows (lines after the header) of a CSV file, counted without holding it.
+/// Whole rows (lines after the header) of a run folder's CSV file, counted without holding it.
 pub fn count_rows(path: &std::path::Path) -> io::Result<u64> {
-    let mut r = io::BufReader::new(std::fs::File::open(path)?);
+    let file = crate::input::open_regular(path, crate::input::Links::Refuse)?;
+    let mut r = io::BufReader::new(file);
     let mut lines = 0u64;
     loop {
         let buf = r.fill_buf()?;

@@ -3,7 +3,7 @@
 //! verdict and the epoch applied. The writer streams (bounded memory), the reader checks every
 //! line and names the faulty one; the report and the tests read it back with [`TimingReader`].
 
-use std::io::{self, BufRead, Read, Write};
+use std::io::{self, BufRead, Write};
 
 use asv_ipc::samples::AppliedSample;
 pub use asv_node::tick::Verdict;
@@ -135,28 +135,7 @@ impl<R: BufRead> TimingReader<R> {
 
     /// The next line without its newline; `Ok(None)` at the end of the file.
     fn next_line(&mut self) -> Result<Option<&str>, LogReadError> {
-        self.buf.clear();
-        let n = self
-            .input
-            .by_ref()
-            .take(MAX_LINE as u64 + 1)
-            .read_until(b'\n', &mut self.buf)
-            .map_err(LogReadError::Io)?;
-        if n == 0 {
-            return Ok(None);
-        }
-        self.line += 1;
-        if self.buf.last() == Some(&b'\n') {
-            self.buf.pop();
-        } else if n > MAX_LINE {
-            return Err(self.fault(format!("longer than {MAX_LINE} bytes")));
-        }
-        std::str::from_utf8(&self.buf)
-            .map(Some)
-            .map_err(|_| LogReadError::Line {
-                line: self.line,
-                reason: "not UTF-8 text".into(),
-            })
+        super::reader::read_line(&mut self.input, &mut self.buf, MAX_LINE, &mut self.line)
     }
 
     fn fault(&self, reason: String) -> LogReadError {

@@ -3,7 +3,7 @@
 
 use std::collections::HashSet;
 use std::fs;
-use std::io;
+use std::io::{self, Read};
 use std::path::{Path, PathBuf};
 
 use plotters::style::RGBColor;
@@ -16,7 +16,7 @@ use crate::metrics::{self, Metrics};
 use crate::output::TIMING_CSV;
 use crate::record::{Column, LogReadError, LogReader};
 use crate::run::Timing;
-use crate::run_info::{RunInfo, RUN_JSON, SCENARIO_COPY};
+use crate::run_info::{RunInfo, MAX_RUN_JSON_BYTES, RUN_JSON, SCENARIO_COPY};
 use crate::scenario::Scenario;
 
 /// One run folder, read.
@@ -193,9 +193,10 @@ pub(super) fn label_runs(runs: &mut [Run], dirs: &[PathBuf]) {
     }
 }
 
-/// Opens `path`, or `None` when it does not exist (an optional file of a run folder).
+/// Opens `path`, or `None` when it does not exist (an optional file of a run folder); a
+/// FIFO, folder or link is refused ([`crate::input::open_regular`]).
 pub(super) fn open_optional(path: &Path) -> Result<Option<fs::File>, ReportError> {
-    match fs::File::open(path) {
+    match open_run_file(path) {
         Ok(f) => Ok(Some(f)),
         Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(None),
         Err(source) => Err(ReportError::Read {
@@ -205,14 +206,26 @@ pub(super) fn open_optional(path: &Path) -> Result<Option<fs::File>, ReportError
     }
 }
 
-/// Reads `path` as `T`, or `None` when it does not exist.
+fn open_run_file(path: &Path) -> io::Result<fs::File> {
+    crate::input::open_regular(path, crate::input::Links::Refuse)
+}
+
+/// Reads `path` (at most [`MAX_RUN_JSON_BYTES`]) as `T`, or `None` when it does not exist.
 pub(super) fn read_optional_json<T: DeserializeOwned>(
     path: &Path,
 ) -> Result<Option<T>, ReportError> {
     let Some(file) = open_optional(path)? else {
         return Ok(None);
     };
-    let text = io::read_to_string(file).map_err(|source| ReportError::Read {
+    let mut text = String::new();
+    let read = io::Read::take(file, MAX_RUN_JSON_BYTES + 1).read_to_string(&mut text);
+    read.and_then(|n| match n as u64 > MAX_RUN_JSON_BYTES {
+        true => Err(io::Error::other(format!(
+            "larger than {MAX_RUN_JSON_BYTES} bytes"
+        ))),
+        false => Ok(()),
+    })
+    .map_err(|source| ReportError::Read {
         path: path.to_path_buf(),
         source,
     })?;
@@ -253,7 +266,7 @@ type Timeline = Vec<(u64, String)>;
 /// Reads `log.csv`: its numeric columns (column-major) and the controller timeline, each
 /// instance (`pid#1`) with its first tick.
 fn read_log(path: &Path) -> Result<(Vec<Vec<f64>>, Timeline), ReportError> {
-    let file = fs::File::open(path).map_err(|source| ReportError::Read {
+    let file = open_run_file(path).map_err(|source| ReportError::Read {
         path: path.to_path_buf(),
         source,
     })?;
