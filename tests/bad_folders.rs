@@ -1,6 +1,6 @@
 //! A run folder the offline commands read (`asv replay`, `asv export`, `asv report`) is input:
 //! a file in it that is not a regular file, or a log that is not what a run writes, is refused
-//! with exit 2 naming the file, never waited on.
+//! with exit 2 naming the file, never waited on; so is an `--out` that names a file.
 
 mod support;
 
@@ -160,4 +160,41 @@ fn a_replay_of_a_log_that_is_not_a_runs_is_refused_naming_the_line() {
 
 fn run_args(args: &[&str]) -> Output {
     asv_within(args, &repo(), LIMIT)
+}
+
+#[test]
+fn report_and_compare_refuse_an_out_that_is_a_file() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let run = a_run(tmp.path());
+    let file = tmp.path().join("file");
+    fs::write(&file, "mine\n").expect("a file");
+    let under = file.join("sub");
+    let says = [
+        (&file, format!("--out: {}: is a file", file.display())),
+        (
+            &under,
+            format!(
+                "--out: {}: not a folder (a parent is a file)",
+                under.display()
+            ),
+        ),
+    ];
+    for (out, message) in &says {
+        let report = run_args(&["report", utf8(&run), "--out", utf8(out)]);
+        assert_bad_input(&report, &[message]);
+        let compare = [
+            "compare",
+            "config/circular.toml",
+            "--duration",
+            "1",
+            "--out",
+            utf8(out),
+        ];
+        assert_bad_input(&run_args(&compare), &[message]);
+    }
+    assert_eq!(
+        fs::read_to_string(&file).expect("the file"),
+        "mine\n",
+        "left alone"
+    );
 }

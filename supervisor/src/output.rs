@@ -166,8 +166,10 @@ impl OutPlan {
     }
 }
 
-/// Checks `--out`: `None` if it does not exist yet, else the entries `--force` will delete.
-fn check_out(dir: &Path, force: bool) -> Result<Option<Vec<std::ffi::OsString>>> {
+/// Checks an `--out` folder: `false` if it does not exist yet (the nearest existing ancestor
+/// being a folder), `true` if it is a folder; a file, a symbolic link or a path under a file
+/// is refused (exit 2). `asv report` and `asv compare`, which reuse a folder, check only this.
+pub fn out_folder_exists(dir: &Path) -> Result<bool, BadInput> {
     let bad = |why: &str| BadInput(format!("--out: {}: {why}", dir.display()));
     let meta = match fs::symlink_metadata(dir) {
         Ok(m) => m,
@@ -175,24 +177,33 @@ fn check_out(dir: &Path, force: bool) -> Result<Option<Vec<std::ffi::OsString>>>
             // A missing folder: its nearest existing ancestor must be a folder.
             if let Some(a) = dir.ancestors().skip(1).find(|a| a.exists()) {
                 if !a.as_os_str().is_empty() && !a.is_dir() {
-                    return Err(bad(&format!("not a folder ({} is a file)", a.display())).into());
+                    return Err(bad(&format!("not a folder ({} is a file)", a.display())));
                 }
             }
-            return Ok(None);
+            return Ok(false);
         }
         Err(e) if e.raw_os_error() == Some(libc::ENOTDIR) => {
-            return Err(bad("not a folder (a parent is a file)").into())
+            return Err(bad("not a folder (a parent is a file)"))
         }
-        Err(e) => return Err(bad(&format!("cannot inspect: {e}")).into()),
+        Err(e) => return Err(bad(&format!("cannot inspect: {e}"))),
     };
     if meta.file_type().is_symlink() {
-        return Err(
-            bad("is a symbolic link; refusing to follow it (name the folder itself)").into(),
-        );
+        return Err(bad(
+            "is a symbolic link; refusing to follow it (name the folder itself)",
+        ));
     }
     if !meta.is_dir() {
-        return Err(bad("is a file").into());
+        return Err(bad("is a file"));
     }
+    Ok(true)
+}
+
+/// Checks `--out`: `None` if it does not exist yet, else the entries `--force` will delete.
+fn check_out(dir: &Path, force: bool) -> Result<Option<Vec<std::ffi::OsString>>> {
+    if !out_folder_exists(dir)? {
+        return Ok(None);
+    }
+    let bad = |why: &str| BadInput(format!("--out: {}: {why}", dir.display()));
     let mut entries = Vec::new();
     for e in fs::read_dir(dir).map_err(|e| bad(&format!("cannot list: {e}")))? {
         let e = e.map_err(|e| bad(&format!("cannot list: {e}")))?;

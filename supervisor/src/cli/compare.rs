@@ -30,7 +30,11 @@ pub fn run(args: Args) -> Result<()> {
     let scenario = with_overrides(loaded.without_swaps(), args.duration, &[])?;
     let stamp = Stamp::now();
     let out = match args.out {
-        Some(o) => o,
+        Some(o) => {
+            // Reused if it is a folder (its run files replaced), but never a file.
+            output::out_folder_exists(&o)?;
+            o
+        }
         None => output::prepare_named_dir(stamp, &["compare", &scenario.name])?,
     };
     let c = asv::compare::compare(&scenario, &out)?;

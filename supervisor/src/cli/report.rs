@@ -48,7 +48,11 @@ fn figure_size(text: &str) -> Result<(u32, u32), String> {
 pub fn run(args: Args) -> Result<()> {
     let stamp = Stamp::now();
     let (out, new_folder) = match args.out {
-        Some(o) => (o, false),
+        Some(o) => {
+            // Reused if it is a folder (the figures replaced), but never a file.
+            output::out_folder_exists(&o)?;
+            (o, false)
+        }
         None if args.dirs.len() == 1 => (args.dirs[0].join("plots"), false),
         None => (output::prepare_named_dir(stamp, &["report"])?, true),
     };
