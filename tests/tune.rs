@@ -138,6 +138,14 @@ fn bad_budgets_and_kinds_are_refused_with_exit_2() {
             vec!["--budget", "100001"],
             "--budget: must be 12 to 100000 evaluations, got 100001",
         ),
+        (
+            vec!["--budget", "-5"],
+            "--budget: must be 12 to 100000 evaluations, got -5",
+        ),
+        (
+            vec!["--seed", "-1"],
+            "--seed: must be 0 to 18446744073709551615, got -1",
+        ),
         (vec!["--duration", "-1"], "duration"),
     ] {
         let mut all = vec!["tune", "config/circular.toml", "--controller", "pid"];

@@ -52,7 +52,7 @@ const DECADES: f64 = 2.0;
 pub enum TuneError {
     /// The budget is outside [`BUDGET_LIMITS`] (bad input).
     #[error("--budget: must be {lo} to {hi} evaluations, got {0}", lo = BUDGET_LIMITS.0, hi = BUDGET_LIMITS.1)]
-    Budget(usize),
+    Budget(i64),
     /// The scenarios cannot be tuned together (bad input).
     #[error("{0}")]
     Scenarios(String),
@@ -203,13 +203,13 @@ pub fn cost_of(outcomes: &[Outcome], references: &[Outcome]) -> f64 {
     }
 }
 
-/// Refuses a budget outside [`BUDGET_LIMITS`].
-pub fn check_budget(budget: usize) -> Result<(), TuneError> {
+/// Refuses a budget outside [`BUDGET_LIMITS`] (a negative one too, as the user gave it).
+pub fn check_budget(budget: i64) -> Result<usize, TuneError> {
     let (lo, hi) = BUDGET_LIMITS;
-    match (lo..=hi).contains(&budget) {
-        true => Ok(()),
-        false => Err(TuneError::Budget(budget)),
-    }
+    usize::try_from(budget)
+        .ok()
+        .filter(|b| (lo..=hi).contains(b))
+        .ok_or(TuneError::Budget(budget))
 }
 
 /// The problem argmin minimises: coordinates in, cost out; counts evaluations for progress.
@@ -349,7 +349,7 @@ pub fn tune(
     opts: &TuneOptions,
     progress: &(dyn Fn(usize, f64) + Sync),
 ) -> Result<TuneResult, TuneError> {
-    check_budget(opts.budget)?;
+    check_budget(i64::try_from(opts.budget).unwrap_or(i64::MAX))?;
     let Some(first) = scenarios.first() else {
         return Err(TuneError::Scenarios("no scenario to tune on".into()));
     };

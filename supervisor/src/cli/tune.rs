@@ -25,11 +25,12 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     also: Vec<PathBuf>,
     /// Cost evaluations at most (each simulates every trajectory once; 12 to 100000).
-    #[arg(long, default_value_t = 200)]
-    budget: usize,
-    /// Seed of the swarm: the same seed gives the same file.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
+    // Signed, so that `--budget -5` reaches the range check rather than a parse error.
+    #[arg(long, default_value_t = 200, allow_negative_numbers = true)]
+    budget: i64,
+    /// Seed of the swarm (0 to 2^64 − 1): the same seed gives the same file.
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
+    seed: i128,
     /// Length of every trajectory in seconds (default: each scenario's).
     #[arg(long, allow_negative_numbers = true)]
     duration: Option<f64>,
@@ -62,6 +63,14 @@ struct TuneJson<'a> {
 
 pub fn run(args: Args) -> Result<()> {
     let stamp = Stamp::now();
+    let budget = asv::tune::check_budget(args.budget).map_err(|e| BadInput(e.to_string()))?;
+    let seed = u64::try_from(args.seed).map_err(|_| {
+        BadInput(format!(
+            "--seed: must be 0 to {}, got {}",
+            u64::MAX,
+            args.seed
+        ))
+    })?;
     let mut scenarios = vec![load_scenario(&args.scenario, args.duration, &[])?];
     for p in &args.also {
         scenarios.push(load_scenario(p, args.duration, &[])?);
@@ -77,12 +86,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     let opts = TuneOptions {
         kind: args.controller,
-        budget: args.budget,
-        seed: args.seed,
+        budget,
+        seed,
     };
-    if let Err(e) = asv::tune::check_budget(opts.budget) {
-        return Err(BadInput(e.to_string()).into());
-    }
     let bar = (!args.quiet && std::io::IsTerminal::is_terminal(&std::io::stderr())).then(|| {
         let pb = indicatif::ProgressBar::new(opts.budget as u64);
         pb.set_style(
