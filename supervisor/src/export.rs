@@ -8,7 +8,7 @@ use std::path::Path;
 
 use crate::input::{open_regular, Links};
 use crate::output::{create_partial, BadInput, WriteError};
-use crate::record::mcap_log::McapLog;
+use crate::record::mcap_log::{McapError, McapLog};
 use crate::record::{count_rows, read_rows, TimingReader, LOG_HEADER};
 
 /// Why an export failed.
@@ -62,13 +62,13 @@ fn write_rows(
     let timing_path = dir.join(crate::output::TIMING_CSV);
     let bad = |path: &Path, e: &dyn std::fmt::Display| BadInput(format!("{}: {e}", path.display()));
     let log = open_regular(&log_path, Links::Refuse).map_err(|e| bad(&log_path, &e))?;
-    let write = |e: &dyn std::fmt::Display| WriteError {
+    // The writer's I/O error itself (a full disk says so), naming the file being written.
+    let write = |e: McapError| WriteError {
         path: partial.to_path_buf(),
         what: "writing",
-        cause: std::io::Error::other(e.to_string()),
+        cause: e.into_io(),
     };
-    let mut out =
-        McapLog::new(BufWriter::with_capacity(1 << 16, file), planned).map_err(|e| write(&e))?;
+    let mut out = McapLog::new(BufWriter::with_capacity(1 << 16, file), planned).map_err(write)?;
     let mut rows = 0;
     for row in read_rows(BufReader::with_capacity(1 << 16, log)) {
         let mut r = row.map_err(|e| bad(&log_path, &e))?;
@@ -87,7 +87,7 @@ fn write_rows(
             };
             r = r.with_timing(tick);
         }
-        out.push(&r).map_err(|e| write(&e))?;
+        out.push(&r).map_err(write)?;
         rows += 1;
     }
     if rows == 0 {
@@ -98,4 +98,52 @@ fn write_rows(
         .into());
     }
     Ok((rows, out))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{simulate, SimOptions};
+    use asv_controller::ControllerKind;
+
+    /// A run folder of `seconds` of the shipped circle, in `dir`.
+    fn run_folder(dir: &Path, seconds: f64) {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/circular.toml");
+        let s = crate::scenario::Scenario::load(&path)
+            .expect("the shipped scenario")
+            .with_duration(seconds)
+            .expect("a shorter run");
+        let records = simulate(&s, &SimOptions::single(ControllerKind::Pid));
+        crate::output::write_log_file(dir, &records).expect("log.csv");
+    }
+
+    /// `/dev/full` fails every write with ENOSPC: the error names the file and says so,
+    /// whether it comes while rows stream (a long run) or when the file is finished.
+    #[test]
+    fn a_full_disk_says_no_space_left_naming_the_file() {
+        let tmp = tempfile::tempdir().expect("temp dir");
+        for (name, seconds) in [("long", 30.0), ("short", 0.05)] {
+            let dir = tmp.path().join(name);
+            std::fs::create_dir(&dir).expect("mkdir");
+            run_folder(&dir, seconds);
+            let full = std::fs::OpenOptions::new()
+                .write(true)
+                .open("/dev/full")
+                .expect("/dev/full");
+            let partial = dir.join("run.mcap.partial");
+            let planned = count_rows(&dir.join("log.csv")).expect("rows");
+            let e = match write_rows(&dir, planned, full, None, &partial) {
+                Ok((_, out)) => crate::output::finish_mcap_as(&dir, "run.mcap", out)
+                    .map(|()| panic!("{name}: nothing can be written to /dev/full"))
+                    .unwrap_err()
+                    .to_string(),
+                Err(e) => e.to_string(),
+            };
+            assert!(
+                e.starts_with(&format!("{}: writing: ", partial.display()))
+                    && e.contains("No space left on device"),
+                "{name}: {e}"
+            );
+        }
+    }
 }

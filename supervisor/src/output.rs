@@ -24,7 +24,7 @@ use serde::Serialize;
 
 use crate::metrics::{Accumulator, Metrics};
 use crate::record::histograms::{to_hdr, HDR_SUFFIX, HISTOGRAMS_DIR};
-use crate::record::mcap_log::{McapLog, RUN_MCAP};
+use crate::record::mcap_log::{McapError, McapLog, RUN_MCAP};
 use crate::record::{
     read_rows, write_log, LogWriter, TickRecord, TickTiming, TimingHistograms, TimingWriter,
 };
@@ -301,7 +301,7 @@ pub fn finish_mcap_as(
 ) -> Result<(), WriteError> {
     let path = partial_path(dir, name);
     log.finish()
-        .map_err(io::Error::other)
+        .map_err(McapError::into_io)
         .and_then(|w| w.into_inner().map_err(|e| e.into_error()))
         .and_then(|f| f.sync_all())
         .map_err(write_err(&path, "writing"))?;
@@ -517,7 +517,7 @@ impl RunOutput {
     pub fn with_mcap(&mut self, planned: u64) -> Result<(), WriteError> {
         let (path, file) = create_partial(&self.dir, RUN_MCAP)?;
         let log = McapLog::new(BufWriter::with_capacity(1 << 16, file), planned)
-            .map_err(|e| write_err(&path, "writing")(io::Error::other(e)))?;
+            .map_err(|e| write_err(&path, "writing")(e.into_io()))?;
         self.mcap = Some(log);
         Ok(())
     }
@@ -550,7 +550,7 @@ impl RunOutput {
         self.metrics.push(r);
         if let Some(m) = &mut self.mcap {
             m.push(r).map_err(|e| {
-                write_err(&partial_path(&self.dir, RUN_MCAP), "writing")(io::Error::other(e))
+                write_err(&partial_path(&self.dir, RUN_MCAP), "writing")(e.into_io())
             })?;
         }
         if let Some(t) = &r.timing {

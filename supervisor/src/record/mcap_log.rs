@@ -46,20 +46,40 @@ pub const TOPICS: [&str; 9] = [
     "/tf",
 ];
 
-/// Why `run.mcap` could not be written.
+/// Why `run.mcap` could not be written: the writer's own I/O error kept whole (so that a
+/// full disk says `No space left on device`, not the MCAP crate's generic words).
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct McapError(String);
+pub enum McapError {
+    /// Writing the output failed.
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    /// Anything else the MCAP or JSON encoders refused.
+    #[error("{0}")]
+    Encode(String),
+}
+
+impl McapError {
+    /// As an I/O error: the writer's own, or one that carries the message.
+    pub fn into_io(self) -> std::io::Error {
+        match self {
+            Self::Io(e) => e,
+            Self::Encode(m) => std::io::Error::other(m),
+        }
+    }
+}
 
 impl From<mcap::McapError> for McapError {
     fn from(e: mcap::McapError) -> Self {
-        Self(e.to_string())
+        match e {
+            mcap::McapError::Io(e) => Self::Io(e),
+            e => Self::Encode(e.to_string()),
+        }
     }
 }
 
 impl From<serde_json::Error> for McapError {
     fn from(e: serde_json::Error) -> Self {
-        Self(e.to_string())
+        Self::Encode(e.to_string())
     }
 }
 
