@@ -162,3 +162,34 @@ fn bad_specs_are_refused_naming_file_and_key() {
         );
     }
 }
+
+/// The runs are counted from the spec's sizes before any job is built: a spec of 120,000
+/// runs (1000 seeds × 60 random cases × 2 laws) is refused at once, in constant memory.
+#[test]
+fn a_spec_over_the_run_limit_is_refused_at_once() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let c = repo_file("config");
+    let mut text = format!(
+        "name = \"huge\"\nseeds = 1000\nscenarios = [\"{}/circular.toml\"]\n",
+        c.display()
+    );
+    for i in 0..60 {
+        text.push_str(&format!(
+            "[[case]]\nname = \"wind{i}\"\ndisturbance = {{ kind = \"gauss-markov\", time_constant = [5.0, 5.0, 5.0], sigma = [1.0, 1.0, 0.1], seed = 0 }}\n"
+        ));
+    }
+    fs::write(tmp.path().join("huge.toml"), &text).expect("the spec");
+    let started = std::time::Instant::now();
+    let o = asv_in(tmp.path(), &["study", "huge.toml", "-q"]);
+    let took = started.elapsed();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(
+        stderr(&o),
+        format!(
+            "error: huge.toml: runs: 120000 runs exceed the limit of {}\n",
+            asv::study::MAX_RUNS
+        )
+    );
+    assert!(took < std::time::Duration::from_secs(5), "took {took:?}");
+    assert!(!tmp.path().join("runs").exists(), "nothing written");
+}

@@ -55,6 +55,14 @@ struct CaseFile {
     disturbance: toml::Table,
 }
 
+impl CaseFile {
+    /// Whether its disturbance is drawn from a seed (it runs once per seed).
+    fn is_random(&self) -> bool {
+        let kind = self.disturbance.get("kind").and_then(toml::Value::as_str);
+        RANDOM_KINDS.contains(&kind.unwrap_or("none"))
+    }
+}
+
 /// The spec file.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -254,6 +262,17 @@ pub fn parse(path: &Path, text: &str) -> Result<Study, StudyError> {
         }
         names.push(&c.name);
     }
+    let runs = count_runs(&f, kinds.len());
+    match runs {
+        Some(n) if n <= MAX_RUNS as u64 => {}
+        _ => {
+            let n = runs.map_or("more than 2^64".into(), |n| n.to_string());
+            return Err(err(
+                "runs",
+                format!("{n} runs exceed the limit of {MAX_RUNS}"),
+            ));
+        }
+    }
     let base = path.parent().unwrap_or(Path::new("."));
     let mut jobs = Vec::new();
     for (i, e) in f.scenarios.iter().enumerate() {
@@ -288,13 +307,7 @@ pub fn parse(path: &Path, text: &str) -> Result<Study, StudyError> {
         };
         let label = label.cloned().unwrap_or_else(|| s.name.clone());
         for (ci, case) in f.case.iter().enumerate() {
-            let kind = case
-                .disturbance
-                .get("kind")
-                .and_then(toml::Value::as_str)
-                .unwrap_or("none");
-            let random = RANDOM_KINDS.contains(&kind);
-            let seeds: Vec<Option<u64>> = match random {
+            let seeds: Vec<Option<u64>> = match case.is_random() {
                 true => (0..f.seeds).map(|k| Some(f.seed.wrapping_add(k))).collect(),
                 false => vec![None],
             };
@@ -314,16 +327,30 @@ pub fn parse(path: &Path, text: &str) -> Result<Study, StudyError> {
             }
         }
     }
-    if jobs.len() > MAX_RUNS {
-        return Err(err(
-            "(top level)",
-            format!("{} runs; a study may have at most {MAX_RUNS}", jobs.len()),
-        ));
-    }
+    debug_assert_eq!(runs, Some(jobs.len() as u64), "the count is the matrix's");
     Ok(Study {
         name: f.name,
         description: f.description,
         jobs,
+    })
+}
+
+/// The runs of the matrix, from the spec's sizes alone (before any scenario is loaded or any
+/// job built, so that a huge spec is refused at once): per scenario entry its laws × per case
+/// its seeds. `None` if the count overflows.
+fn count_runs(f: &SpecFile, kinds: usize) -> Option<u64> {
+    let per_law = f.case.iter().try_fold(0u64, |sum, c| {
+        sum.checked_add(if c.is_random() { f.seeds } else { 1 })
+    })?;
+    f.scenarios.iter().try_fold(0u64, |sum, e| {
+        let laws = match e {
+            Entry::Bound {
+                controller: Some(_),
+                ..
+            } => 1,
+            _ => kinds as u64,
+        };
+        sum.checked_add(laws.checked_mul(per_law)?)
     })
 }
 
@@ -365,7 +392,20 @@ fn with_disturbance(
 
 /// Runs every job, in parallel on all cores; rows in the jobs' order.
 pub fn run(study: &Study) -> Vec<StudyRow> {
-    study.jobs.par_iter().map(run_one).collect()
+    run_with_progress(study, &|| {})
+}
+
+/// [`run`], calling `done` after each run (for a progress bar; from any of the threads).
+pub fn run_with_progress(study: &Study, done: &(dyn Fn() + Sync)) -> Vec<StudyRow> {
+    study
+        .jobs
+        .par_iter()
+        .map(|job| {
+            let row = run_one(job);
+            done();
+            row
+        })
+        .collect()
 }
 
 fn run_one(job: &Job) -> StudyRow {

@@ -43,7 +43,19 @@ pub fn run(args: Args) -> Result<()> {
     let study = asv::study::parse(&args.spec, &text).map_err(|e| BadInput(e.to_string()))?;
     let plan = output::OutPlan::check(args.out.clone(), args.force, &["study", &study.name])?;
     let started = Instant::now();
-    let rows = asv::study::run(&study);
+    let bar = super::tune::progress_bar(
+        args.quiet,
+        study.jobs.len() as u64,
+        "study [{bar:30}] {pos}/{len} runs, {per_sec}, {eta} left",
+    );
+    let rows = asv::study::run_with_progress(&study, &|| {
+        if let Some(pb) = &bar {
+            pb.inc(1);
+        }
+    });
+    if let Some(pb) = bar {
+        pb.finish_and_clear();
+    }
     let wall = started.elapsed().as_secs_f64();
     let summary = asv::study::summarize(&rows);
     let dir = plan.create()?;

@@ -89,17 +89,11 @@ pub fn run(args: Args) -> Result<()> {
         budget,
         seed,
     };
-    let bar = (!args.quiet && std::io::IsTerminal::is_terminal(&std::io::stderr())).then(|| {
-        let pb = indicatif::ProgressBar::new(opts.budget as u64);
-        pb.set_style(
-            indicatif::ProgressStyle::with_template(
-                "tune {msg} [{bar:30}] {pos}/{len} evaluations, {per_sec}",
-            )
-            .expect("a valid template")
-            .progress_chars("=> "),
-        );
-        pb
-    });
+    let bar = progress_bar(
+        args.quiet,
+        opts.budget as u64,
+        "tune {msg} [{bar:30}] {pos}/{len} evaluations, {per_sec}",
+    );
     let started = Instant::now();
     let result = tune(&scenarios, &opts, &|n, best| {
         if let Some(pb) = &bar {
@@ -240,4 +234,21 @@ fn table(r: &TuneResult) -> String {
         r.best_cost,
         t.render()
     )
+}
+
+/// A progress bar of `len` steps on stderr, only when it is a terminal and not `--quiet`.
+pub(super) fn progress_bar(
+    quiet: bool,
+    len: u64,
+    template: &str,
+) -> Option<indicatif::ProgressBar> {
+    (!quiet && std::io::IsTerminal::is_terminal(&std::io::stderr())).then(|| {
+        let pb = indicatif::ProgressBar::new(len);
+        pb.set_style(
+            indicatif::ProgressStyle::with_template(template)
+                .expect("a valid template")
+                .progress_chars("=> "),
+        );
+        pb
+    })
 }
