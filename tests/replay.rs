@@ -258,3 +258,121 @@ fn folders_that_cannot_be_replayed_are_refused_with_exit_2() {
     );
     assert!(o.status.success(), "{}", stderr(&o));
 }
+
+/// A misbehaving controller binary: a shell script in `dir` that first leaves a `sleep 300`
+/// behind (its pid in `NAME.pid`, to see that nothing outlives the replay), says a line on
+/// stderr, then runs `body`.
+fn misbehaving(dir: &Path, name: &str, body: &str) -> PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let path = dir.join(name);
+    let text = format!(
+        "#!/bin/sh\nsleep 300 &\necho $! > \"$0.pid\"\necho \"{name}: warming up\" >&2\n{body}\n"
+    );
+    fs::write(&path, text).expect("the script");
+    fs::set_permissions(&path, fs::Permissions::from_mode(0o700)).expect("chmod");
+    path
+}
+
+/// Whether process `pid` is gone (or a zombie nobody has reaped yet, which runs no more).
+fn gone(pid: u32) -> bool {
+    match fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Err(_) => true,
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .is_some_and(|(_, rest)| rest.trim_start().starts_with(['Z', 'X'])),
+    }
+}
+
+/// Replays a short run through `body`'s script: exit 1 within `within`, the `error:` line
+/// names the binary and says `says`, carries the script's stderr, and its `sleep` is gone.
+fn assert_replay_fails(name: &str, body: &str, says: &str, within: std::time::Duration) {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let run = support::record_in(tmp.path(), "simulate config/circular.toml --duration 1");
+    let bin = misbehaving(tmp.path(), name, body);
+    let out = tmp.path().join("out");
+    let args = [
+        "replay",
+        utf8(&run),
+        "-q",
+        "--out",
+        utf8(&out),
+        "--controller-bin",
+        utf8(&bin),
+    ];
+    let started = std::time::Instant::now();
+    let o = support::asv_within(&args, tmp.path(), std::time::Duration::from_secs(30));
+    let took = started.elapsed();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    let line = e.lines().next().unwrap_or_default();
+    assert!(
+        line.starts_with(&format!("error: --controller-bin {}: ", bin.display())),
+        "{e}"
+    );
+    assert!(line.contains(says), "`{says}` not in: {e}");
+    assert!(
+        e.contains(&format!("\n  | {name}: warming up")),
+        "its stderr: {e}"
+    );
+    assert!(took < within, "{name}: took {took:?}");
+    let pid: u32 = fs::read_to_string(tmp.path().join(format!("{name}.pid")))
+        .expect("the script wrote its sleep's pid")
+        .trim()
+        .parse()
+        .expect("a pid");
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(2);
+    while !gone(pid) && std::time::Instant::now() < until {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(gone(pid), "{name}: its sleep {pid} outlived the replay");
+}
+
+#[test]
+fn a_binary_that_never_says_hello_is_killed_after_the_hello_deadline() {
+    assert_replay_fails("mute", "exec sleep 300", &no_hello(), secs(15));
+}
+
+#[test]
+fn a_binary_that_echoes_its_input_is_killed_after_the_hello_deadline() {
+    assert_replay_fails("echo", "exec cat", &no_hello(), secs(15));
+}
+
+#[test]
+fn a_binary_that_goes_silent_after_its_hello_misses_the_reply_deadline() {
+    let body = "printf 'ASVRPL01\\006silent'\nexec sleep 300";
+    let says = format!(
+        "tick 0: did not reply within {} s",
+        asv::replay::REPLY_WITHIN.as_secs()
+    );
+    assert_replay_fails("silent", body, &says, secs(12));
+}
+
+#[test]
+fn a_binary_that_floods_its_output_is_stopped_at_the_first_unasked_byte() {
+    let body = "printf 'ASVRPL01\\005flood'\nexec yes";
+    // Caught before the next frame once the flood has begun (tick 0 or 1, as it fills the
+    // pipe): its bytes are never held beyond one reply.
+    let says = "wrote output it was not asked for";
+    assert_replay_fails("flood", body, says, secs(10));
+}
+
+#[test]
+fn a_binary_that_answers_but_ignores_the_end_of_its_input_misses_the_exit_deadline() {
+    let real = process_binaries().join("asv-fl-controller");
+    let body = format!("\"{}\" \"$@\"\nexec sleep 300", utf8(&real));
+    let says = format!(
+        "did not exit within {} s after the end of its input",
+        asv::replay::EXIT_WITHIN.as_secs()
+    );
+    assert_replay_fails("deaf", &body, &says, secs(15));
+}
+
+/// What a binary that says no hello in time is told.
+fn no_hello() -> String {
+    let limit = asv::replay::HELLO_WITHIN.as_secs();
+    format!("did not say hello within {limit} s")
+}
+
+fn secs(s: u64) -> std::time::Duration {
+    std::time::Duration::from_secs(s)
+}

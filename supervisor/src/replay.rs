@@ -14,6 +14,9 @@
 
 use asv_controller::{Command, ControlInput, Controller, ControllerKind, Predecessor};
 
+mod external;
+pub use external::{ExternalLaw, EXIT_WITHIN, HELLO_WITHIN, REPLY_WITHIN};
+
 use crate::record::{write_f64, write_u64, ControllerLabel, RowFormat, TickRecord};
 use crate::run_info::TimelineEntry;
 use crate::scenario::Scenario;
@@ -328,128 +331,6 @@ pub fn replay_into(
         })?;
     }
     Ok(())
-}
-
-/// A controller binary in replay mode, as a [`Controller`]: each step is a frame to its stdin
-/// and a reply from its stdout.
-pub struct ExternalLaw {
-    child: std::process::Child,
-    stdin: Option<std::process::ChildStdin>,
-    stdout: std::io::BufReader<std::process::ChildStdout>,
-    name: String,
-    /// The first failure; later steps answer NaN, and [`ExternalLaw::finish`] reports it.
-    failure: Option<String>,
-}
-
-impl ExternalLaw {
-    /// Starts `bin` with the replay arguments and reads its hello.
-    pub fn start(bin: &std::path::Path, scenario: &std::path::Path) -> Result<Self, ReplayError> {
-        use std::io::Read;
-        use std::process::{Command, Stdio};
-        let fail = |what: &str, e: &dyn std::fmt::Display| {
-            ReplayError::Io(format!("{}: {what}: {e}", bin.display()))
-        };
-        let mut child = Command::new(bin)
-            .args(["--replay", "--lockstep", "--prefix", "replay", "--scenario"])
-            .arg(scenario)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .map_err(|e| fail("starting", &e))?;
-        let stdin = child.stdin.take();
-        let mut stdout = std::io::BufReader::new(child.stdout.take().expect("stdout is piped"));
-        let mut hello = [0u8; 9];
-        let read_hello = stdout.read_exact(&mut hello).and_then(|()| {
-            if hello[..8] != asv_node::replay::HELLO_MAGIC || !(1..=32).contains(&hello[8]) {
-                return Err(std::io::Error::other(
-                    "it does not speak the replay protocol (is it built on asv-node?)",
-                ));
-            }
-            let mut name = vec![0u8; usize::from(hello[8])];
-            stdout.read_exact(&mut name)?;
-            String::from_utf8(name).map_err(std::io::Error::other)
-        });
-        match read_hello {
-            Ok(name) => Ok(Self {
-                child,
-                stdin,
-                stdout,
-                name,
-                failure: None,
-            }),
-            Err(e) => {
-                let _ = child.kill();
-                let status = child.wait().map(|s| format!(" ({s})")).unwrap_or_default();
-                Err(ReplayError::Unsupported(format!(
-                    "--controller-bin {}: no replay hello: {e}{status}",
-                    bin.display()
-                )))
-            }
-        }
-    }
-
-    fn exchange(&mut self, input: &ControlInput) -> std::io::Result<([f64; 3], [f64; 9])> {
-        use std::io::{Read, Write};
-        let stdin = self
-            .stdin
-            .as_mut()
-            .ok_or_else(|| std::io::Error::other("its input is closed"))?;
-        stdin.write_all(&asv_node::replay::encode_input(input))?;
-        stdin.flush()?;
-        let mut reply = [0u8; asv_node::replay::REPLY_BYTES];
-        self.stdout.read_exact(&mut reply)?;
-        Ok(asv_node::replay::decode_reply(&reply))
-    }
-
-    /// Closes its input and waits for it to exit; an error if it failed at any point.
-    pub fn finish(mut self) -> Result<(), ReplayError> {
-        drop(self.stdin.take());
-        let status = self
-            .child
-            .wait()
-            .map_err(|e| ReplayError::Io(format!("waiting for the controller: {e}")))?;
-        match (self.failure.take(), status.success()) {
-            (Some(f), _) => Err(ReplayError::Io(f)),
-            (None, true) => Ok(()),
-            (None, false) => Err(ReplayError::Io(format!(
-                "the controller ended with {status}"
-            ))),
-        }
-    }
-}
-
-impl Drop for ExternalLaw {
-    fn drop(&mut self) {
-        if self.child.try_wait().ok().flatten().is_none() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
-}
-
-impl Controller for ExternalLaw {
-    fn name(&self) -> &str {
-        &self.name
-    }
-
-    fn step(&mut self, input: &ControlInput) -> Command {
-        if self.failure.is_none() {
-            match self.exchange(input) {
-                Ok((tau, gains)) => return asv_node::replay::command_of(tau, gains),
-                Err(e) => self.failure = Some(format!("tick {}: the controller: {e}", input.k)),
-            }
-        }
-        asv_node::replay::command_of([f64::NAN; 3], [f64::NAN; 9])
-    }
-
-    fn handover(&self) -> asv_controller::Handover {
-        asv_controller::Handover::default()
-    }
-
-    fn restore(&mut self, _: &asv_controller::Handover) {}
-
-    fn resume(&mut self, _: &ControlInput, _: &[f64; 3]) {}
 }
 
 #[cfg(test)]
