@@ -62,12 +62,15 @@ pub fn open_regular(path: &Path, links: Links) -> io::Result<File> {
 /// reason alone.
 pub fn read_text(path: &Path, max: u64, links: Links) -> Result<String, String> {
     let file = open_regular(path, links).map_err(|e| e.to_string())?;
+    read_bounded(file, max).map_err(|e| e.to_string())
+}
+
+/// The whole of `file` as text, if it has at most `max` bytes (never more is read).
+pub fn read_bounded(file: File, max: u64) -> io::Result<String> {
     let mut text = String::new();
-    file.take(max + 1)
-        .read_to_string(&mut text)
-        .map_err(|e| e.to_string())?;
+    file.take(max + 1).read_to_string(&mut text)?;
     if text.len() as u64 > max {
-        return Err(format!("larger than {max} bytes"));
+        return Err(io::Error::other(format!("larger than {max} bytes")));
     }
     Ok(text)
 }

@@ -3,7 +3,7 @@
 
 use std::collections::HashSet;
 use std::fs;
-use std::io::{self, Read};
+use std::io;
 use std::path::{Path, PathBuf};
 
 use plotters::style::RGBColor;
@@ -217,17 +217,11 @@ pub(super) fn read_optional_json<T: DeserializeOwned>(
     let Some(file) = open_optional(path)? else {
         return Ok(None);
     };
-    let mut text = String::new();
-    let read = io::Read::take(file, MAX_RUN_JSON_BYTES + 1).read_to_string(&mut text);
-    read.and_then(|n| match n as u64 > MAX_RUN_JSON_BYTES {
-        true => Err(io::Error::other(format!(
-            "larger than {MAX_RUN_JSON_BYTES} bytes"
-        ))),
-        false => Ok(()),
-    })
-    .map_err(|source| ReportError::Read {
-        path: path.to_path_buf(),
-        source,
+    let text = crate::input::read_bounded(file, MAX_RUN_JSON_BYTES).map_err(|source| {
+        ReportError::Read {
+            path: path.to_path_buf(),
+            source,
+        }
     })?;
     serde_json::from_str(&text)
         .map(Some)
