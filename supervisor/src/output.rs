@@ -24,7 +24,7 @@ use serde::Serialize;
 
 use crate::metrics::{Accumulator, Metrics};
 use crate::record::histograms::{to_hdr, HDR_SUFFIX, HISTOGRAMS_DIR};
-use crate::record::mcap_log::{McapLog, RUN_MCAP};
+use crate::record::mcap_log::{McapError, McapLog, RUN_MCAP};
 use crate::record::{
     read_rows, write_log, LogWriter, TickRecord, TickTiming, TimingHistograms, TimingWriter,
 };
@@ -166,8 +166,10 @@ impl OutPlan {
     }
 }
 
-/// Checks `--out`: `None` if it does not exist yet, else the entries `--force` will delete.
-fn check_out(dir: &Path, force: bool) -> Result<Option<Vec<std::ffi::OsString>>> {
+/// Checks an `--out` folder: `false` if it does not exist yet (the nearest existing ancestor
+/// being a folder), `true` if it is a folder; a file, a symbolic link or a path under a file
+/// is refused (exit 2). `asv report` and `asv compare`, which reuse a folder, check only this.
+pub fn out_folder_exists(dir: &Path) -> Result<bool, BadInput> {
     let bad = |why: &str| BadInput(format!("--out: {}: {why}", dir.display()));
     let meta = match fs::symlink_metadata(dir) {
         Ok(m) => m,
@@ -175,24 +177,33 @@ fn check_out(dir: &Path, force: bool) -> Result<Option<Vec<std::ffi::OsString>>>
             // A missing folder: its nearest existing ancestor must be a folder.
             if let Some(a) = dir.ancestors().skip(1).find(|a| a.exists()) {
                 if !a.as_os_str().is_empty() && !a.is_dir() {
-                    return Err(bad(&format!("not a folder ({} is a file)", a.display())).into());
+                    return Err(bad(&format!("not a folder ({} is a file)", a.display())));
                 }
             }
-            return Ok(None);
+            return Ok(false);
         }
         Err(e) if e.raw_os_error() == Some(libc::ENOTDIR) => {
-            return Err(bad("not a folder (a parent is a file)").into())
+            return Err(bad("not a folder (a parent is a file)"))
         }
-        Err(e) => return Err(bad(&format!("cannot inspect: {e}")).into()),
+        Err(e) => return Err(bad(&format!("cannot inspect: {e}"))),
     };
     if meta.file_type().is_symlink() {
-        return Err(
-            bad("is a symbolic link; refusing to follow it (name the folder itself)").into(),
-        );
+        return Err(bad(
+            "is a symbolic link; refusing to follow it (name the folder itself)",
+        ));
     }
     if !meta.is_dir() {
-        return Err(bad("is a file").into());
+        return Err(bad("is a file"));
     }
+    Ok(true)
+}
+
+/// Checks `--out`: `None` if it does not exist yet, else the entries `--force` will delete.
+fn check_out(dir: &Path, force: bool) -> Result<Option<Vec<std::ffi::OsString>>> {
+    if !out_folder_exists(dir)? {
+        return Ok(None);
+    }
+    let bad = |why: &str| BadInput(format!("--out: {}: {why}", dir.display()));
     let mut entries = Vec::new();
     for e in fs::read_dir(dir).map_err(|e| bad(&format!("cannot list: {e}")))? {
         let e = e.map_err(|e| bad(&format!("cannot list: {e}")))?;
@@ -290,33 +301,17 @@ pub fn finish_mcap_as(
 ) -> Result<(), WriteError> {
     let path = partial_path(dir, name);
     log.finish()
-        .map_err(io::Error::other)
+        .map_err(McapError::into_io)
         .and_then(|w| w.into_inner().map_err(|e| e.into_error()))
         .and_then(|f| f.sync_all())
         .map_err(write_err(&path, "writing"))?;
     commit(dir, name)
 }
 
-/// Reads a small text file: a regular file (opened without waiting, so a FIFO is refused,
-/// not waited on) of at most `max` bytes; the error is the reason alone.
+/// Reads a small text file the user names: a regular file (opened without waiting, so a FIFO
+/// is refused, not waited on) of at most `max` bytes; the error is the reason alone.
 pub fn read_limited(path: &Path, max: u64) -> Result<String, String> {
-    use std::io::Read;
-    let file = OpenOptions::new()
-        .read(true)
-        .custom_flags(libc::O_NONBLOCK | libc::O_CLOEXEC)
-        .open(path)
-        .map_err(|e| e.to_string())?;
-    if !file.metadata().map_err(|e| e.to_string())?.is_file() {
-        return Err("not a regular file".into());
-    }
-    let mut text = String::new();
-    file.take(max + 1)
-        .read_to_string(&mut text)
-        .map_err(|e| e.to_string())?;
-    if text.len() as u64 > max {
-        return Err(format!("larger than {max} bytes"));
-    }
-    Ok(text)
+    crate::input::read_text(path, max, crate::input::Links::Follow)
 }
 
 /// Writes `dir/run.json` and, when there is a scenario, `dir/scenario.toml` (its text as
@@ -522,7 +517,7 @@ impl RunOutput {
     pub fn with_mcap(&mut self, planned: u64) -> Result<(), WriteError> {
         let (path, file) = create_partial(&self.dir, RUN_MCAP)?;
         let log = McapLog::new(BufWriter::with_capacity(1 << 16, file), planned)
-            .map_err(|e| write_err(&path, "writing")(io::Error::other(e)))?;
+            .map_err(|e| write_err(&path, "writing")(e.into_io()))?;
         self.mcap = Some(log);
         Ok(())
     }
@@ -555,7 +550,7 @@ impl RunOutput {
         self.metrics.push(r);
         if let Some(m) = &mut self.mcap {
             m.push(r).map_err(|e| {
-                write_err(&partial_path(&self.dir, RUN_MCAP), "writing")(io::Error::other(e))
+                write_err(&partial_path(&self.dir, RUN_MCAP), "writing")(e.into_io())
             })?;
         }
         if let Some(t) = &r.timing {

@@ -14,6 +14,9 @@
 
 use asv_controller::{Command, ControlInput, Controller, ControllerKind, Predecessor};
 
+mod external;
+pub use external::{ExternalLaw, EXIT_WITHIN, HELLO_WITHIN, REPLY_WITHIN};
+
 use crate::record::{write_f64, write_u64, ControllerLabel, RowFormat, TickRecord};
 use crate::run_info::TimelineEntry;
 use crate::scenario::Scenario;
@@ -27,6 +30,9 @@ pub enum ReplayError {
     /// The recorded run names a controller this replay cannot rebuild (bad input).
     #[error("{0}")]
     Unsupported(String),
+    /// A line of the log is not what a run writes (bad input).
+    #[error("{0}")]
+    BadLog(String),
     /// Reading the log, talking to the binary or writing the output failed.
     #[error("{0}")]
     Io(String),
@@ -250,9 +256,9 @@ impl Recorded<'_> {
 
 /// Replays `rows` (the log, in tick order) under `law`, handing every replayed tick to `sink`
 /// as it completes; memory stays constant however long the log.
-pub fn replay_into<E: std::fmt::Display>(
+pub fn replay_into(
     scenario: &Scenario,
-    rows: impl Iterator<Item = Result<TickRecord, E>>,
+    rows: impl Iterator<Item = Result<TickRecord, ReplayError>>,
     law: Law,
     sink: &mut dyn FnMut(&ReplayRow) -> Result<(), ReplayError>,
 ) -> Result<(), ReplayError> {
@@ -284,7 +290,7 @@ pub fn replay_into<E: std::fmt::Display>(
     };
     let mut last_tau = [0.0; 3];
     for (expected_k, row) in (0u64..).zip(rows) {
-        let r = row.map_err(|e| ReplayError::Io(e.to_string()))?;
+        let r = row?;
         if r.k != expected_k {
             return Err(ReplayError::Mismatch(format!(
                 "log.csv: tick {} where tick {expected_k} was due: a replay needs every tick",
@@ -327,128 +333,6 @@ pub fn replay_into<E: std::fmt::Display>(
     Ok(())
 }
 
-/// A controller binary in replay mode, as a [`Controller`]: each step is a frame to its stdin
-/// and a reply from its stdout.
-pub struct ExternalLaw {
-    child: std::process::Child,
-    stdin: Option<std::process::ChildStdin>,
-    stdout: std::io::BufReader<std::process::ChildStdout>,
-    name: String,
-    /// The first failure; later steps answer NaN, and [`ExternalLaw::finish`] reports it.
-    failure: Option<String>,
-}
-
-impl ExternalLaw {
-    /// Starts `bin` with the replay arguments and reads its hello.
-    pub fn start(bin: &std::path::Path, scenario: &std::path::Path) -> Result<Self, ReplayError> {
-        use std::io::Read;
-        use std::process::{Command, Stdio};
-        let fail = |what: &str, e: &dyn std::fmt::Display| {
-            ReplayError::Io(format!("{}: {what}: {e}", bin.display()))
-        };
-        let mut child = Command::new(bin)
-            .args(["--replay", "--lockstep", "--prefix", "replay", "--scenario"])
-            .arg(scenario)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .map_err(|e| fail("starting", &e))?;
-        let stdin = child.stdin.take();
-        let mut stdout = std::io::BufReader::new(child.stdout.take().expect("stdout is piped"));
-        let mut hello = [0u8; 9];
-        let read_hello = stdout.read_exact(&mut hello).and_then(|()| {
-            if hello[..8] != asv_node::replay::HELLO_MAGIC || !(1..=32).contains(&hello[8]) {
-                return Err(std::io::Error::other(
-                    "it does not speak the replay protocol (is it built on asv-node?)",
-                ));
-            }
-            let mut name = vec![0u8; usize::from(hello[8])];
-            stdout.read_exact(&mut name)?;
-            String::from_utf8(name).map_err(std::io::Error::other)
-        });
-        match read_hello {
-            Ok(name) => Ok(Self {
-                child,
-                stdin,
-                stdout,
-                name,
-                failure: None,
-            }),
-            Err(e) => {
-                let _ = child.kill();
-                let status = child.wait().map(|s| format!(" ({s})")).unwrap_or_default();
-                Err(ReplayError::Unsupported(format!(
-                    "--controller-bin {}: no replay hello: {e}{status}",
-                    bin.display()
-                )))
-            }
-        }
-    }
-
-    fn exchange(&mut self, input: &ControlInput) -> std::io::Result<([f64; 3], [f64; 9])> {
-        use std::io::{Read, Write};
-        let stdin = self
-            .stdin
-            .as_mut()
-            .ok_or_else(|| std::io::Error::other("its input is closed"))?;
-        stdin.write_all(&asv_node::replay::encode_input(input))?;
-        stdin.flush()?;
-        let mut reply = [0u8; asv_node::replay::REPLY_BYTES];
-        self.stdout.read_exact(&mut reply)?;
-        Ok(asv_node::replay::decode_reply(&reply))
-    }
-
-    /// Closes its input and waits for it to exit; an error if it failed at any point.
-    pub fn finish(mut self) -> Result<(), ReplayError> {
-        drop(self.stdin.take());
-        let status = self
-            .child
-            .wait()
-            .map_err(|e| ReplayError::Io(format!("waiting for the controller: {e}")))?;
-        match (self.failure.take(), status.success()) {
-            (Some(f), _) => Err(ReplayError::Io(f)),
-            (None, true) => Ok(()),
-            (None, false) => Err(ReplayError::Io(format!(
-                "the controller ended with {status}"
-            ))),
-        }
-    }
-}
-
-impl Drop for ExternalLaw {
-    fn drop(&mut self) {
-        if self.child.try_wait().ok().flatten().is_none() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
-}
-
-impl Controller for ExternalLaw {
-    fn name(&self) -> &str {
-        &self.name
-    }
-
-    fn step(&mut self, input: &ControlInput) -> Command {
-        if self.failure.is_none() {
-            match self.exchange(input) {
-                Ok((tau, gains)) => return asv_node::replay::command_of(tau, gains),
-                Err(e) => self.failure = Some(format!("tick {}: the controller: {e}", input.k)),
-            }
-        }
-        asv_node::replay::command_of([f64::NAN; 3], [f64::NAN; 9])
-    }
-
-    fn handover(&self) -> asv_controller::Handover {
-        asv_controller::Handover::default()
-    }
-
-    fn restore(&mut self, _: &asv_controller::Handover) {}
-
-    fn resume(&mut self, _: &ControlInput, _: &[f64; 3]) {}
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -464,10 +348,15 @@ mod tests {
 
     fn replay(s: &Scenario, log: &[TickRecord], law: Law) -> Vec<ReplayRow> {
         let mut out = Vec::new();
-        replay_into(s, log.iter().map(|r| Ok::<_, String>(*r)), law, &mut |r| {
-            out.push(*r);
-            Ok(())
-        })
+        replay_into(
+            s,
+            log.iter().map(|r| Ok::<_, ReplayError>(*r)),
+            law,
+            &mut |r| {
+                out.push(*r);
+                Ok(())
+            },
+        )
         .expect("replays");
         out
     }
@@ -523,7 +412,7 @@ mod tests {
         log[3].eta_ref[0] += 1e-12;
         let e = replay_into(
             &s,
-            log.iter().map(|r| Ok::<_, String>(*r)),
+            log.iter().map(|r| Ok::<_, ReplayError>(*r)),
             Law::Kind(ControllerKind::Pid),
             &mut |_| Ok(()),
         )
@@ -535,7 +424,7 @@ mod tests {
         log.remove(3);
         let e = replay_into(
             &s,
-            log.iter().map(|r| Ok::<_, String>(*r)),
+            log.iter().map(|r| Ok::<_, ReplayError>(*r)),
             Law::Kind(ControllerKind::Pid),
             &mut |_| Ok(()),
         )
