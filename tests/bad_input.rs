@@ -519,3 +519,39 @@ fn a_process_refusing_its_input_before_the_start_ends_the_run_with_exit_2() {
     );
     assert!(!out.exists(), "nothing written");
 }
+
+/// A controller script without a `#!` line runs from a shell but not through exec
+/// (ENOEXEC): `asv run --controller-bin` and `asv swap --bin` refuse it up front, as bad
+/// input naming the file, instead of failing the run.
+#[test]
+fn a_controller_script_without_a_shebang_is_bad_input() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().expect("temp dir");
+    let script = dir.path().join("no-shebang.sh");
+    std::fs::write(&script, "exec sleep 1\n").expect("script");
+    std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o700)).expect("chmod");
+    let s = utf8(&script);
+    let why = "not a program: neither an ELF binary nor a script starting with a #! line \
+               (add e.g. #!/bin/sh or #!/usr/bin/env python3)";
+    let o = asv_within(
+        &["run", "config/circular.toml", "--controller-bin", s, "-q"],
+        Duration::from_secs(30),
+    );
+    assert_refused(&o, &format!("--controller-bin {s}: {why}"));
+    let o = asv(&["swap", "--bin", s]);
+    assert_refused(&o, &format!("--bin {s}: {why}"));
+}
+
+/// `asv swap --run <unknown> --bin <missing>`: the missing binary is the caller's own
+/// mistake, whatever the run: it is named first.
+#[test]
+fn asv_swap_checks_its_binary_before_it_looks_for_the_run() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let missing = dir.path().join("no-such-controller");
+    let m = utf8(&missing);
+    let o = asv(&["swap", "--run", "asv_0123456789abcdef_", "--bin", m]);
+    assert_refused(
+        &o,
+        &format!("--bin {m}: No such file or directory (os error 2)"),
+    );
+}

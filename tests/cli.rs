@@ -224,3 +224,30 @@ fn a_closed_stdout_is_a_quiet_exit_and_the_run_still_writes_its_folder() {
         assert!(dir.join("metrics.json").is_file(), "asv {sub}");
     }
 }
+
+/// A registry entry whose run id is not one (a path) is never used: `asv status` names the
+/// entry and the id, and removes it.
+#[test]
+fn a_registry_entry_whose_run_id_is_a_path_is_named_and_removed() {
+    use std::os::unix::fs::PermissionsExt;
+    let rt = tempfile::tempdir().expect("temp dir");
+    std::fs::set_permissions(rt.path(), std::fs::Permissions::from_mode(0o700)).expect("chmod");
+    let dir = rt.path().join("asv");
+    std::fs::create_dir(&dir).expect("registry folder");
+    std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)).expect("chmod");
+    let entry = dir.join("evil.json");
+    let text = r#"{"run":"/etc/passwd","pid":1,"start_time":1,"exe":"/bin/true","scenario":"x","controller":"pid#1","started":1}"#;
+    std::fs::write(&entry, text).expect("entry");
+    let o = support::asv_command()
+        .arg("status")
+        .env("XDG_RUNTIME_DIR", rt.path())
+        .output()
+        .expect("asv status");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains(&entry.display().to_string()) && err.contains("\"/etc/passwd\""),
+        "{err}"
+    );
+    assert!(!entry.exists(), "removed");
+}

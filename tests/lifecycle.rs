@@ -288,3 +288,111 @@ fn sighup_stops_a_run_as_ctrl_c_does_and_keeps_its_log() {
     assert!(metrics.is_object(), "{metrics}");
     assert!(run_files(&prefix).is_empty(), "{:?}", run_files(&prefix));
 }
+
+/// SIGKILLs a run's supervisor and its loop processes at once, so nobody cleans up; waits
+/// until they are gone.
+fn kill_whole(run: &mut Running) {
+    for (pid, _) in &run.kids {
+        kill(*pid, libc::SIGKILL);
+    }
+    kill(run.sup, libc::SIGKILL);
+    let _ = run.guard.0.take().expect("the supervisor").wait();
+    for (pid, cmd) in &run.kids {
+        assert_gone(*pid, cmd);
+    }
+}
+
+/// A run killed whole (supervisor and children at once) leaves its shared memory; the next
+/// `asv status` removes it, and `asv clean` does the same, naming the run, while the files
+/// of a live run beside them are never touched.
+#[test]
+fn the_shared_memory_of_a_run_killed_whole_is_removed_by_status_and_clean() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let mut a = Running::start(&run_args(&dir.path().join("a"), &["--duration", "60"]));
+    let mut b = Running::start(&run_args(&dir.path().join("b"), &["--duration", "60"]));
+    let live = Running::start(&run_args(&dir.path().join("live"), &["--duration", "60"]));
+    kill_whole(&mut a);
+    assert!(!run_files(&a.prefix).is_empty(), "the kill left the files");
+    // Dead runs are taken for dead once their files are a little older than this.
+    std::thread::sleep(Duration::from_millis(2500));
+    let o = asv(&["status"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        run_files(&a.prefix),
+        Vec::<String>::new(),
+        "removed by status"
+    );
+    assert!(
+        !run_files(&live.prefix).is_empty(),
+        "a live run is untouched"
+    );
+    kill_whole(&mut b);
+    std::thread::sleep(Duration::from_millis(2500));
+    let o = asv(&["clean"]);
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(said.contains(&format!("removed {}", b.prefix)), "{said}");
+    assert_eq!(
+        run_files(&b.prefix),
+        Vec::<String>::new(),
+        "removed by clean"
+    );
+    assert!(
+        !run_files(&live.prefix).is_empty(),
+        "a live run is untouched"
+    );
+    assert!(
+        support::alive(live.sup),
+        "the live run goes on after the sweeps"
+    );
+    kill(live.sup, libc::SIGINT);
+    let live_prefix = live.prefix.clone();
+    let o = live.finish();
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(run_files(&live_prefix).is_empty());
+}
+
+/// `asv swap` stopped by Ctrl-C while it waits for the run's answer exits 130, as shells
+/// expect, and the run goes on.
+#[test]
+fn asv_swap_interrupted_while_it_waits_exits_130() {
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().expect("temp dir");
+    let pid_file = dir.path().join("sleep.pid");
+    let bad = never_ready(dir.path(), &pid_file);
+    let run = Running::start(&run_args(&dir.path().join("run"), &["--duration", "20"]));
+    let swap = support::asv_command()
+        .args(["swap", "--run", &run.prefix, "--bin"])
+        .arg(&bad)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("asv swap starts");
+    let _strays = Strays(vec![swap.id()]);
+    pid_in(&pid_file); // the candidate runs: the swap is waiting for its answer
+    let signalled = Instant::now();
+    kill(swap.id(), libc::SIGINT);
+    let o = swap.wait_with_output().expect("asv swap ends");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("interrupted"), "{err}");
+    assert!(
+        signalled.elapsed() < Duration::from_secs(5),
+        "stopped at once"
+    );
+    assert!(alive(run.sup), "the run goes on");
+    kill(run.sup, libc::SIGINT);
+    let o = run.finish();
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}

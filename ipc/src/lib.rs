@@ -58,6 +58,7 @@ mod sender;
 mod session;
 mod signals;
 pub mod spec;
+mod stale;
 mod time;
 
 pub use error::{IpcError, Result};
@@ -71,6 +72,7 @@ pub use sender::Sender;
 pub use session::{cleanup_dead_nodes, list_nodes, NodeInfo, NodeStatus, Session, VERSION_KEY};
 pub use signals::{hangup_received, termination_requested, SIGNAL_LATENCY};
 pub use spec::{Payload, ServiceSpec, Topic, RECORDER_BUFFER, RECORDER_LEAD};
+pub use stale::{remove_stale_runs, StaleRun};
 pub use time::{instant_to_monotonic_ns, monotonic_ns, next_mid_tick_ns, sleep_until_ns};
 
 /// Version of the sample layouts in [`samples`]. Every service is created with it as an

@@ -18,6 +18,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::scenario::Scenario;
 
+/// The tag of the run ids `asv run` makes (`asv_<16 hex>_`, see [`asv_ipc::unique_prefix`]).
+pub const RUN_TAG: &str = "asv";
+
 /// Longest entry read; a real one is ~300 bytes, anything bigger is not ours.
 const MAX_ENTRY_BYTES: u64 = 4096;
 
@@ -290,6 +293,15 @@ pub fn list_in(dir: &Path) -> Result<Vec<SessionInfo>, RegistryError> {
             continue;
         }
         match read_entry(&path) {
+            Ok(Some(info)) if asv_ipc::parse_unique_prefix(RUN_TAG, &info.run).is_none() => {
+                // Not written by asv run (a path, say): named, never used, removed.
+                tracing::warn!(
+                    "session registry: {}: run id {:?} is not a run id; entry removed",
+                    path.display(),
+                    info.run
+                );
+                let _ = std::fs::remove_file(&path);
+            }
             Ok(Some(info)) if info.is_live() && format!("{}.json", info.run) == name => {
                 out.push(info)
             }
@@ -308,6 +320,34 @@ pub fn list_in(dir: &Path) -> Result<Vec<SessionInfo>, RegistryError> {
 /// The live sessions of this user (see [`list_in`]).
 pub fn list() -> Result<Vec<SessionInfo>, RegistryError> {
     list_in(&dir()?)
+}
+
+/// How long a run's files must have been left unchanged before a run with no live process is
+/// taken for dead: a run that is starting up has its first files a moment before its first
+/// iceoryx2 node (whose liveness is what counts afterwards).
+pub const STALE_AFTER: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Removes the shared memory of this user's runs whose processes are all dead (killed at
+/// once, so nobody cleaned up): iceoryx2 lists none of their nodes alive, no live registry
+/// entry names them, and their files are older than [`STALE_AFTER`]. A live run's files and
+/// another user's are never touched. Returns the runs removed; failures are warnings, since
+/// the caller (`asv run`, `asv status`) has work of its own to do.
+pub fn sweep_dead_runs() -> Vec<asv_ipc::StaleRun> {
+    let live: Vec<String> = match list() {
+        Ok(sessions) => sessions.into_iter().map(|s| s.run).collect(),
+        Err(e) => {
+            tracing::warn!("not looking for dead runs' files: {e}");
+            return Vec::new();
+        }
+    };
+    let is_live = |p: &str| live.iter().any(|r| r == p);
+    match asv_ipc::remove_stale_runs(RUN_TAG, STALE_AFTER, &is_live) {
+        Ok(removed) => removed,
+        Err(e) => {
+            tracing::warn!("could not remove dead runs' files: {e}");
+            Vec::new()
+        }
+    }
 }
 
 #[cfg(test)]

@@ -15,8 +15,7 @@ use asv_ipc::{monotonic_ns, Session};
 use crate::output::BadInput;
 use crate::registry::{self, SessionInfo};
 
-/// The tag of the run ids `asv run` makes (`asv_<16 hex>_`, see [`asv_ipc::unique_prefix`]).
-pub const RUN_TAG: &str = "asv";
+pub use crate::registry::RUN_TAG;
 
 /// Checks a `--run` value: exactly a run id `asv run` makes (the trailing `_` optional);
 /// returns it normalised.
@@ -69,7 +68,30 @@ pub fn not_executable(path: &Path) -> Option<String> {
     if meta.permissions().mode() & 0o111 == 0 || !may_run {
         return Some("not executable".into());
     }
-    None
+    not_a_program(path)
+}
+
+/// Why the kernel would refuse to execute `path` (ENOEXEC), if it would: it must start with
+/// ELF's magic number or a `#!` interpreter line. A script without `#!` runs in a shell
+/// from a terminal, but `exec` refuses it.
+fn not_a_program(path: &Path) -> Option<String> {
+    use std::io::Read;
+    use std::os::unix::fs::OpenOptionsExt;
+    let mut head = [0u8; 4];
+    let read = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path)
+        .and_then(|f| f.take(4).read(&mut head));
+    match read {
+        Err(e) => Some(e.to_string()),
+        Ok(_) if head == *b"\x7fELF" || head.starts_with(b"#!") => None,
+        Ok(_) => Some(
+            "not a program: neither an ELF binary nor a script starting with a #! line \
+             (add e.g. #!/bin/sh or #!/usr/bin/env python3)"
+                .into(),
+        ),
+    }
 }
 
 /// `path` as a controller binary to start: absolute (the supervisor starts it from anywhere)
@@ -206,15 +228,14 @@ fn put(dst: &mut [u8; SWAP_TEXT_LEN], text: &str, what: &str) -> Result<u32> {
     Ok(b.len() as u32)
 }
 
-/// Requests the swap from `session` and waits up to `timeout` for the reply (or until its
-/// supervisor is gone).
-pub fn request_swap(
-    session: &SessionInfo,
+/// The request for a swap to `kind`, `bin` and/or `scenario`, checked as the caller's own
+/// input first (exit 2), before any session is looked for: a missing binary is the caller's
+/// mistake whatever run it names.
+pub fn swap_request(
     kind: Option<ControllerKind>,
     bin: Option<&Path>,
     scenario: Option<&Path>,
-    timeout: Duration,
-) -> Result<Swapped> {
+) -> Result<SwapRequest> {
     let mut req = SwapRequest {
         id: monotonic_ns() ^ u64::from(std::process::id()),
         kind: kind.map_or(NO_KIND, kind_to_wire),
@@ -233,13 +254,26 @@ pub fn request_swap(
             .map_err(|e| BadInput(format!("--scenario {}: {e}", s.display())))?;
         req.scenario_len = put(&mut req.scenario, &abs.display().to_string(), "--scenario")?;
     }
+    Ok(req)
+}
+
+/// Sends `req` ([`swap_request`]) to `session` and waits up to `timeout` for the reply (or
+/// until its supervisor is gone, or a signal: then [`Interrupted`](crate::output::Interrupted)).
+pub fn request_swap(session: &SessionInfo, req: SwapRequest, timeout: Duration) -> Result<Swapped> {
     let result = exchange(session, req, timeout);
     // Had the run ended meanwhile, joining it re-created files no one else will remove.
     let run_left = asv_ipc::list_nodes(&session.run).is_ok_and(|n| !n.iter().any(|n| n.alive()));
     if run_left {
         let _ = asv_ipc::remove_prefix_files(&session.run);
     }
-    result
+    match result {
+        Err(e) if asv_ipc::termination_requested() => Err(crate::output::Interrupted(format!(
+            "interrupted while waiting for run {}'s answer (the swap may still happen; see asv status): {e:#}",
+            session.run
+        ))
+        .into()),
+        r => r,
+    }
 }
 
 /// Sends `req` over the run's swap services and waits for its reply.
@@ -252,6 +286,9 @@ fn exchange(session: &SessionInfo, req: SwapRequest, timeout: Duration) -> Resul
     requests.send(req)?;
     let give_up = monotonic_ns() + timeout.as_nanos() as u64;
     loop {
+        if asv_ipc::termination_requested() {
+            return Err(anyhow!("signal received"));
+        }
         match replies.recv_until_ns(give_up.min(monotonic_ns() + 50_000_000))? {
             Some(r) if r.id == req.id => {
                 let n = (r.message_len as usize).min(r.message.len());

@@ -19,6 +19,7 @@ macro_rules! outln {
 }
 
 mod bench;
+mod clean;
 mod compare;
 mod completions;
 mod export;
@@ -82,6 +83,8 @@ enum Command {
     Swap(swap::Args),
     /// List running `asv run` sessions and their active controllers.
     Status(status::Args),
+    /// Remove the shared memory of runs whose processes all died (asv run and status do too).
+    Clean(clean::Args),
     /// Measure the loop's latency and jitter against ping-pong and cyclictest baselines.
     Bench(bench::Args),
     /// Optimise a controller's parameters in process and write the tuned scenario.
@@ -108,6 +111,7 @@ impl Cli {
             Command::Compare(a) => compare::run(a),
             Command::Swap(a) => swap::run(a),
             Command::Status(a) => status::run(a),
+            Command::Clean(a) => clean::run(a),
             Command::Bench(a) => bench::run(a),
             Command::Tune(a) => tune::run(a),
             Command::Study(a) => study::run(a),

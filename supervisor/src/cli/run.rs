@@ -102,6 +102,8 @@ pub fn run(args: Args) -> Result<()> {
         false => "realtime",
     };
     let plan = args.scenario.out_plan(&scenario, &folder_name, mode)?;
+    // The shared memory of runs killed whole before this one (asv clean does the same).
+    asv::registry::sweep_dead_runs();
     let opts = RunOptions {
         scenario,
         controller: kind,

@@ -37,6 +37,8 @@ pub fn run(args: Args) -> Result<()> {
     };
     let mut out = std::io::stdout().lock();
     loop {
+        // Runs killed whole leave their shared memory: gone before they would be listed.
+        asv::registry::sweep_dead_runs();
         let sessions = asv::registry::list()?;
         let text = if args.json {
             let json = match period {

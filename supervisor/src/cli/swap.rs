@@ -29,16 +29,12 @@ pub struct Args {
     scenario: Option<PathBuf>,
 }
 
-/// Asks the session to swap and prints its answer.
+/// Asks the session to swap and prints its answer. The caller's own input (the binary, the
+/// scenario) is checked before the session is looked for.
 pub fn run(args: Args) -> Result<()> {
+    let req = asv::swap::swap_request(args.kind, args.bin.as_deref(), args.scenario.as_deref())?;
     let session = asv::swap::find_session(args.run.as_deref())?;
-    let done = asv::swap::request_swap(
-        &session,
-        args.kind,
-        args.bin.as_deref(),
-        args.scenario.as_deref(),
-        SWAP_TIMEOUT,
-    )?;
+    let done = asv::swap::request_swap(&session, req, SWAP_TIMEOUT)?;
     outln!("{}: {}", session.run, done.message);
     Ok(())
 }
