@@ -350,15 +350,91 @@ fn swaps_with_a_bad_bin_are_refused_at_both_ends_and_the_run_goes_on() {
 
 /// Whether `uid` may open `path` for writing (a child process that switches to `uid`).
 fn writable_by(uid: u32, path: &str) -> bool {
+    as_uid(uid, "exec 3>>\"$1\"", &[Path::new(path)])
+}
+
+/// The binaries `asv run` starts as another user, copied with the scenario into a folder of
+/// their own that every user may read and enter: the clone may sit under a folder closed to
+/// them (a 0700 home, `/root`, `mktemp -d`). Removed when dropped, also when the test fails.
+struct SharedInstall(tempfile::TempDir);
+
+impl SharedInstall {
+    /// The loop binaries beside `asv`, as `asv` looks for them.
+    const BINARIES: [&'static str; 4] = ["asv", "asv-plant", "asv-controller", "asv-reference"];
+    const SCENARIO: &'static str = "config/circular.toml";
+
+    /// Copies them for `uid` under `/tmp` (not `$TMPDIR`, which may be private too); fails
+    /// with what to do where `uid` still cannot reach them.
+    fn for_uid(uid: u32) -> Self {
+        let dir = tempfile::Builder::new()
+            .prefix("asv-shared-install-")
+            .tempdir_in("/tmp")
+            .expect("a folder under /tmp");
+        let bins = support::process_binaries();
+        for name in Self::BINARIES {
+            let to = dir.path().join(name);
+            std::fs::copy(bins.join(name), &to)
+                .unwrap_or_else(|e| panic!("copying {} to {}: {e}", name, to.display()));
+            std::fs::set_permissions(&to, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+        }
+        let config = dir.path().join("config");
+        std::fs::create_dir(&config).expect("mkdir config");
+        std::fs::set_permissions(&config, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+        let scenario = dir.path().join(Self::SCENARIO);
+        std::fs::copy(repo().join(Self::SCENARIO), &scenario).expect("copying the scenario");
+        std::fs::set_permissions(&scenario, std::fs::Permissions::from_mode(0o644)).expect("chmod");
+        // Last, so that nobody else can see the folder before it is complete.
+        std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755))
+            .expect("chmod");
+        let asv = dir.path().join("asv");
+        assert!(
+            as_uid(uid, "test -x \"$1\" && test -r \"$2\"", &[&asv, &scenario]),
+            "uid {uid} cannot execute {} or read {}: /tmp must be open to every user",
+            asv.display(),
+            scenario.display()
+        );
+        SharedInstall(dir)
+    }
+
+    /// `asv ARGS` as `uid` from this folder, with none of our registry, temp or log settings.
+    fn asv_as(&self, uid: u32, args: &[&str]) -> Command {
+        use std::os::unix::process::CommandExt;
+        let mut c = Command::new(self.0.path().join("asv"));
+        c.args(args)
+            .current_dir(self.0.path())
+            .env_remove("XDG_RUNTIME_DIR")
+            .env_remove("TMPDIR")
+            .env_remove("RUST_LOG")
+            .uid(uid)
+            .gid(uid)
+            .stdin(Stdio::null());
+        c
+    }
+}
+
+/// Whether `sh -c SCRIPT sh ARGS…` succeeds as `uid`.
+fn as_uid(uid: u32, script: &str, args: &[&Path]) -> bool {
     use std::os::unix::process::CommandExt;
     Command::new("/bin/sh")
-        .args(["-c", "exec 3>>\"$1\"", "sh", path])
+        .args(["-c", script, "sh"])
+        .args(args)
         .uid(uid)
         .gid(uid)
         .stderr(Stdio::null())
         .status()
         .expect("sh starts")
         .success()
+}
+
+/// A folder under `/tmp` that belongs to `uid` (0700), removed when dropped.
+fn folder_of(uid: u32) -> tempfile::TempDir {
+    let d = tempfile::Builder::new()
+        .prefix("asv-perm-")
+        .tempdir_in("/tmp")
+        .expect("a folder under /tmp");
+    std::fs::set_permissions(d.path(), std::fs::Permissions::from_mode(0o700)).expect("chmod");
+    std::os::unix::fs::chown(d.path(), Some(uid), Some(uid)).expect("chown");
+    d
 }
 
 #[test]
@@ -410,33 +486,24 @@ fn every_file_of_a_run_is_private_and_another_user_runs_beside_it() {
             !writable_by(OTHER_UID, &segment),
             "as root: uid {OTHER_UID} must not open {segment} for writing"
         );
-        let theirs = tempfile::tempdir().expect("temp dir");
-        // SAFETY: chown on a path we just created; no memory preconditions.
-        let c =
-            std::ffi::CString::new(theirs.path().as_os_str().as_encoded_bytes()).expect("no NUL");
-        assert_eq!(unsafe { libc::chown(c.as_ptr(), OTHER_UID, OTHER_UID) }, 0);
-        let o = {
-            use std::os::unix::process::CommandExt;
-            support::asv_command()
-                .args([
+        let theirs = folder_of(OTHER_UID);
+        let install = SharedInstall::for_uid(OTHER_UID);
+        let o = install
+            .asv_as(
+                OTHER_UID,
+                &[
                     "run",
-                    "config/circular.toml",
+                    SharedInstall::SCENARIO,
                     "--lockstep",
                     "--duration",
                     "2",
-                ])
-                .args(["-q", "--out"])
-                .arg(theirs.path())
-                .current_dir(repo())
-                .env_remove("XDG_RUNTIME_DIR")
-                .env_remove("TMPDIR")
-                .env_remove("RUST_LOG")
-                .uid(OTHER_UID)
-                .gid(OTHER_UID)
-                .stdin(Stdio::null())
-                .output()
-                .expect("asv starts as another user")
-        };
+                    "-q",
+                    "--out",
+                ],
+            )
+            .arg(theirs.path())
+            .output()
+            .expect("asv starts as another user");
         assert_eq!(
             o.status.code(),
             Some(0),
