@@ -531,3 +531,101 @@ fn every_file_of_a_run_is_private_and_another_user_runs_beside_it() {
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert_eq!(run_files(&prefix), Vec::<String>::new());
 }
+
+/// A symlink planted as another user's iceoryx2 root, `/dev/shm/ix2-<uid>`; removed when
+/// dropped if it is still the one planted here. Never replaces what is there already.
+struct PlantedRoot {
+    link: PathBuf,
+    target: PathBuf,
+}
+
+impl PlantedRoot {
+    fn plant(uid: u32, target: &Path) -> Self {
+        let link = PathBuf::from(format!("/dev/shm/ix2-{uid}"));
+        // symlink(2) fails on anything there already: a live root is never touched.
+        std::os::unix::fs::symlink(target, &link).unwrap_or_else(|e| {
+            panic!(
+                "planting {} -> {}: {e} (uid {uid} is taken here; nothing was changed)",
+                link.display(),
+                target.display()
+            )
+        });
+        PlantedRoot {
+            link,
+            target: target.to_owned(),
+        }
+    }
+}
+
+impl Drop for PlantedRoot {
+    fn drop(&mut self) {
+        if std::fs::read_link(&self.link).is_ok_and(|t| t == self.target) {
+            let _ = std::fs::remove_file(&self.link);
+        }
+    }
+}
+
+#[test]
+fn a_symlink_planted_as_the_iceoryx2_root_is_refused() {
+    assert_eq!(
+        euid(),
+        0,
+        "this test plants /dev/shm/ix2-<uid> for a uid of its own and runs asv as that uid: \
+         run it as root (CI does)"
+    );
+    // A uid nobody has, one per test process: the root of a user with live runs, or of
+    // this test in another checkout at the same time, is never planted over.
+    let uid = 3_000_000_000 + std::process::id();
+    // Owned by the victim and private, so the old checks (which followed the link) passed
+    // and the run wrote its folders there.
+    let target = folder_of(uid);
+    let out = folder_of(uid);
+    let runtime = folder_of(uid);
+    let install = SharedInstall::for_uid(uid);
+    let planted = PlantedRoot::plant(uid, target.path());
+    let o = install
+        .asv_as(
+            uid,
+            &[
+                "run",
+                SharedInstall::SCENARIO,
+                "--lockstep",
+                "--duration",
+                "1",
+                "-q",
+                "--out",
+            ],
+        )
+        .arg(out.path())
+        .env("XDG_RUNTIME_DIR", runtime.path())
+        .output()
+        .expect("asv starts as another user");
+    let stderr = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains(&format!("{}/: is a symlink", planted.link.display())),
+        "the error names the planted root: {stderr}"
+    );
+    assert_eq!(
+        entry_names(target.path()),
+        Vec::<String>::new(),
+        "nothing written through the symlink"
+    );
+    assert_eq!(
+        entry_names(out.path()),
+        Vec::<String>::new(),
+        "no run folder for a run that never started"
+    );
+    let litter: Vec<String> = entry_names(Path::new("/dev/shm"))
+        .into_iter()
+        .filter(|n| {
+            std::fs::symlink_metadata(Path::new("/dev/shm").join(n))
+                .is_ok_and(|m| m.uid() == uid && !m.file_type().is_symlink())
+        })
+        .collect();
+    assert_eq!(
+        litter,
+        Vec::<String>::new(),
+        "nothing of uid {uid} in /dev/shm"
+    );
+}

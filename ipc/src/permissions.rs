@@ -54,12 +54,16 @@ pub fn iceoryx2_root() -> PathBuf {
 /// Creates `path` (mode 0700) if missing, then checks that it is a real directory (not a
 /// symlink), owned by us and closed to group and others. Anything else is refused rather than
 /// repaired: it is not ours to change, or someone has had the chance to put files in it.
+/// `path` may end in `/` (as [`iceoryx2_root`] does): the checks look at it without, since a
+/// trailing slash makes `lstat` follow a symlink in the last component.
 pub fn ensure_private_dir(path: &Path) -> Result<()> {
     let unsafe_dir = |reason: String| IpcError::UnsafePath {
         path: path.to_owned(),
         reason,
     };
-    match DirBuilder::new().mode(0o700).create(path) {
+    // `components` drops trailing slashes and `.`s: the last component is the name itself.
+    let plain: PathBuf = path.components().collect();
+    match DirBuilder::new().mode(0o700).create(&plain) {
         Ok(()) => {}
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
         Err(source) => {
@@ -70,7 +74,7 @@ pub fn ensure_private_dir(path: &Path) -> Result<()> {
             })
         }
     }
-    let meta = std::fs::symlink_metadata(path).map_err(|source| IpcError::Io {
+    let meta = std::fs::symlink_metadata(&plain).map_err(|source| IpcError::Io {
         op: "stat",
         path: path.to_owned(),
         source,
@@ -261,6 +265,36 @@ mod tests {
             e.to_string(),
             format!("{}: is not a directory", file.display())
         );
+        std::fs::remove_dir_all(&base).expect("clean up");
+    }
+
+    #[test]
+    fn a_symlink_is_refused_with_or_without_a_trailing_slash() {
+        // A trailing slash (or `/.`) makes lstat and mkdir resolve the last component, so a
+        // symlink to a private folder of ours would pass every check as that folder.
+        let base = scratch("slash");
+        let target = base.join("target");
+        ensure_private_dir(&target).expect("created");
+        let link = base.join("link");
+        std::os::unix::fs::symlink(&target, &link).expect("symlink");
+        let text = link.display().to_string();
+        for given in [
+            text.clone(),
+            format!("{text}/"),
+            format!("{text}//"),
+            format!("{text}/."),
+        ] {
+            let e = ensure_private_dir(Path::new(&given))
+                .expect_err(&format!("{given}: a symlink is refused"));
+            assert_eq!(e.to_string(), format!("{given}: is a symlink"));
+        }
+        assert_eq!(
+            std::fs::read_dir(&target).expect("target").count(),
+            0,
+            "nothing created through the symlink"
+        );
+        ensure_private_dir(Path::new(&format!("{}/", target.display())))
+            .expect("a real private folder with a trailing slash is fine");
         std::fs::remove_dir_all(&base).expect("clean up");
     }
 

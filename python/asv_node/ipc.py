@@ -54,8 +54,9 @@ def normalize_prefix(prefix):
 
 def _check_private_dir(path):
     """The root must exist already (the supervisor made it), be ours and closed to others;
-    never follows a symlink."""
-    st = os.lstat(path)
+    never follows a symlink (looked at without its trailing `/`, which makes lstat follow
+    one)."""
+    st = os.lstat(path.rstrip("/") or "/")
     if stat.S_ISLNK(st.st_mode) or not stat.S_ISDIR(st.st_mode):
         raise IpcError(f"{path}: not a directory")
     if st.st_uid != os.geteuid():
