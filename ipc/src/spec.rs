@@ -54,12 +54,22 @@ pub const RECORDER_LEAD: u64 = (RECORDER_BUFFER / 4) as u64;
 
 const DATA_NODES: usize = 64;
 
+/// Subscribers the run itself may have on a loop data service at once: four controller
+/// instances (the active one, a standby during a swap, a restarted one and a dead one not yet
+/// cleaned up), the plant or the reference, and the supervisor's recorder.
+pub const RUN_SUBSCRIBERS: usize = 6;
+
+/// Monitoring tools ("taps": outside iceoryx2 clients, see docs/protocol.md, "Attaching a
+/// monitoring tool") that can subscribe to each loop data service beside the run, whatever
+/// the run is doing (a swap, a restart).
+pub const TAP_SUBSCRIBERS: usize = 4;
+
 /// Subscribers a loop data service (state, reference, command, applied) may have at once:
-/// four controller instances (the active one, a standby during a swap, a restarted one and a
-/// dead one not yet cleaned up), the plant or the reference, the supervisor's recorder, and
-/// two spare. Every publisher's sample pool is sized `max_subscribers * (RECORDER_BUFFER +
-/// 2)` samples, so 16 made a run create 55 MB of shared memory where 8 makes it half that.
-pub const DATA_SUBSCRIBERS: usize = 8;
+/// [`RUN_SUBSCRIBERS`], two spare (ports of a dead process or tap not cleaned up yet) and
+/// [`TAP_SUBSCRIBERS`]. Every publisher's sample pool is sized `max_subscribers *
+/// (RECORDER_BUFFER + 2)` samples: 16 made a run create 55 MB of shared memory, 8 (no taps)
+/// 28 MB, 12 makes it 42 MB.
+pub const DATA_SUBSCRIBERS: usize = RUN_SUBSCRIBERS + 2 + TAP_SUBSCRIBERS;
 
 /// References kept for late subscribers: the reference generator runs up to 512 ticks
 /// ahead, so a controller that starts mid-run (swap, restart) asks for this much history to

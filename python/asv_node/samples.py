@@ -255,7 +255,7 @@ STATE = ServiceSpec(
     default_buffer_size=64,
     history_size=1,
     max_publishers=2,
-    max_subscribers=8,
+    max_subscribers=12,
     max_nodes=64,
 )
 
@@ -266,7 +266,7 @@ REFERENCE = ServiceSpec(
     default_buffer_size=64,
     history_size=1024,
     max_publishers=2,
-    max_subscribers=8,
+    max_subscribers=12,
     max_nodes=64,
 )
 
@@ -277,7 +277,7 @@ COMMAND = ServiceSpec(
     default_buffer_size=64,
     history_size=1,
     max_publishers=8,
-    max_subscribers=8,
+    max_subscribers=12,
     max_nodes=64,
 )
 
@@ -288,7 +288,7 @@ APPLIED = ServiceSpec(
     default_buffer_size=64,
     history_size=1,
     max_publishers=2,
-    max_subscribers=8,
+    max_subscribers=12,
     max_nodes=64,
 )
 
