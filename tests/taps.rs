@@ -89,6 +89,9 @@ fn listed_runs(runtime: &Path) -> Vec<String> {
 
 #[test]
 fn the_documented_tap_prints_every_state_of_a_realtime_run_from_where_it_attaches() {
+    // Before the run starts: the first call may make the interpreter's environment (pip),
+    // which can take longer than the whole run.
+    let interpreter = python::python();
     let scratch = private_dir();
     let script = scratch.path().join("tap.py");
     std::fs::write(&script, documented_tap()).expect("writing the tap");
@@ -123,7 +126,7 @@ fn the_documented_tap_prints_every_state_of_a_realtime_run_from_where_it_attache
     assert_eq!(run, prefix);
 
     // Only the iceoryx2 package: not this repository's (no PYTHONPATH).
-    let mut child = Command::new(python::python())
+    let mut child = Command::new(interpreter)
         .arg(&script)
         .arg(&run)
         .current_dir(scratch.path())
