@@ -336,7 +336,8 @@ pub fn sweep_dead_runs() -> Vec<asv_ipc::StaleRun> {
     let live: Vec<String> = match list() {
         Ok(sessions) => sessions.into_iter().map(|s| s.run).collect(),
         Err(e) => {
-            tracing::warn!("not looking for dead runs' files: {e}");
+            // Said by the caller, which needs the registry too (or only warns without it).
+            tracing::debug!("not looking for dead runs' files: {e}");
             return Vec::new();
         }
     };
