@@ -491,6 +491,7 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
             no_spin,
             fault: None,
             tuning: opts.tuning.clone(),
+            remote: None,
             out_dir: Default::default(),
         };
     let paced_n = ((opts.duration * 1e6) / period_us as f64).round().max(10.0) as u64;

@@ -20,6 +20,8 @@ pub enum Role {
     Controller,
     /// `asv-reference`.
     Reference,
+    /// `asv-bridge vessel` (`asv run --remote`): the run's services over Zenoh.
+    Bridge,
 }
 
 impl Role {
@@ -29,6 +31,7 @@ impl Role {
             Role::Plant => "asv-plant",
             Role::Controller => "asv-controller",
             Role::Reference => "asv-reference",
+            Role::Bridge => "asv-bridge",
         }
     }
 
@@ -38,6 +41,7 @@ impl Role {
             Role::Plant => "plant",
             Role::Controller => "controller",
             Role::Reference => "reference",
+            Role::Bridge => "bridge",
         }
     }
 }
@@ -272,7 +276,8 @@ pub fn spawn_binary(path: &Path, role: Role, epoch: u32, args: &[String]) -> Res
     spawn_program(&Program::at(path), role, epoch, args)
 }
 
-fn spawn_program(program: &Program, role: Role, epoch: u32, args: &[String]) -> Result<Child> {
+/// Starts `program` in `role` with `args` (see [`spawn`]).
+pub fn spawn_program(program: &Program, role: Role, epoch: u32, args: &[String]) -> Result<Child> {
     use std::os::unix::process::CommandExt;
     let path = program.path.clone();
     let mut command = program.command();

@@ -127,6 +127,8 @@ pub(super) struct ScenarioFile {
     pub(super) realtime: RealtimeFile,
     #[serde(default)]
     pub(super) swap: Vec<SwapFile>,
+    #[serde(default)]
+    pub(super) remote: super::remote::RemoteFile,
     /// `[external.<controller>]`: settings of controllers this crate does not know (a user's
     /// law reads its own table with [`super::Scenario::external`]).
     #[serde(default)]

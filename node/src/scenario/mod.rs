@@ -12,10 +12,12 @@ use asv_plant::{DisturbanceSpec, Plant, PlantOptions, VesselModel, VesselParams,
 use asv_reference::{Reference, Trajectory};
 
 mod file;
+mod remote;
 mod words;
 
 pub use file::Failsafe;
 use file::*;
+pub use remote::{RemoteSettings, DEFAULT_LINK_TIMEOUT, LINK_TIMEOUT_LIMITS};
 use words::*;
 
 /// Longest run, in ticks. 10,000,000 ticks are 27.8 h at the paper's 10 ms: longer than any
@@ -120,6 +122,8 @@ pub struct Scenario {
     pub controller: ControllerConfig,
     /// Realtime settings for `asv run`.
     pub realtime: RealtimeSettings,
+    /// `[remote]`: the link to a controller on another host (`asv run --remote`).
+    pub remote: RemoteSettings,
     /// Scheduled controller swaps, in tick order.
     pub swaps: Vec<ScheduledSwap>,
     /// The swaps as asked for, in the order given, to name one that a change rules out.
@@ -412,6 +416,7 @@ impl Scenario {
                 format!("two swaps at the same tick {t}; give each its own time"),
             )
         })?;
+        let remote = f.remote.validate(path, f.simulation.dt)?;
         Ok(Scenario {
             text: std::sync::Arc::from(""),
             name: f.name,
@@ -444,6 +449,7 @@ impl Scenario {
                 restart_window: rt.restart_window,
                 hang_timeout: rt.hang_timeout,
             },
+            remote,
             swaps,
             requested,
             model,

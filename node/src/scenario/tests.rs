@@ -69,3 +69,29 @@ fn external_tables_are_checked_for_finite_numbers_like_every_other() {
     let e = Scenario::parse(Path::new("my.toml"), &text).expect_err("refused");
     assert_eq!(e.key, "external.my-law.kp[1]");
 }
+
+/// `[remote]`: defaults without the table; a relative credentials file is taken from the
+/// scenario file's folder, an absolute one as written.
+#[test]
+fn the_remote_table_has_defaults_and_resolves_credentials_beside_the_file() {
+    let none = Scenario::parse(Path::new("/srv/vessel/run.toml"), CIRCULAR).expect("valid");
+    assert_eq!(none.remote.link_timeout, 0.5);
+    assert_eq!(none.remote.fallback, asv_controller::ControllerKind::Pid);
+    assert_eq!(none.remote.credentials, None);
+    let text = format!(
+        "{CIRCULAR}\n[remote]\nlink_timeout = 0.2\nfallback = \"fuzzy-pid\"\ncredentials = \"keys/zenoh.txt\"\n"
+    );
+    let s = Scenario::parse(Path::new("/srv/vessel/run.toml"), &text).expect("valid");
+    assert_eq!(s.remote.link_timeout, 0.2);
+    assert_eq!(s.remote.fallback, asv_controller::ControllerKind::FuzzyPid);
+    assert_eq!(
+        s.remote.credentials.as_deref(),
+        Some(Path::new("/srv/vessel/keys/zenoh.txt"))
+    );
+    let text = format!("{CIRCULAR}\n[remote]\ncredentials = \"/etc/asv/zenoh.txt\"\n");
+    let s = Scenario::parse(Path::new("run.toml"), &text).expect("valid");
+    assert_eq!(
+        s.remote.credentials.as_deref(),
+        Some(Path::new("/etc/asv/zenoh.txt"))
+    );
+}

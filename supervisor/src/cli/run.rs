@@ -37,6 +37,14 @@ pub struct Args {
     /// (docs/controller-protocol.md), or a build of asv-controller (then give --controller).
     #[arg(long, value_name = "PATH")]
     controller_bin: Option<std::path::PathBuf>,
+    /// Make the run reachable over Zenoh for a controller on another host:
+    /// `listen=tcp/ADDR:PORT` (docs/remote.md). Off loopback it needs credentials.
+    #[arg(long, value_name = "listen=tcp/ADDR:PORT")]
+    remote: Option<String>,
+    /// With --remote: the credentials file (`user:password` lines, 0600, yours); default:
+    /// the scenario's `[remote] credentials`.
+    #[arg(long, value_name = "FILE", requires = "remote")]
+    credentials: Option<std::path::PathBuf>,
     /// Folder of asv-plant, asv-controller and asv-reference (default: beside asv).
     #[arg(long, hide = true)]
     bin_dir: Option<std::path::PathBuf>,
@@ -88,6 +96,18 @@ pub fn run(args: Args) -> Result<()> {
         None => Some(args.scenario.kind(&scenario)),
     };
     let bin_dir = bin_dir_or_default(args.bin_dir)?;
+    let remote = match &args.remote {
+        Some(spec) => {
+            let credentials = args
+                .credentials
+                .clone()
+                .or_else(|| scenario.remote.credentials.clone());
+            let r = asv::run::remote::RemoteOptions::new(spec, credentials, &bin_dir)
+                .map_err(|e| BadInput(format!("--remote: {e}")))?;
+            Some(r)
+        }
+        None => None,
+    };
     let folder_name = kind
         .map(|k| k.name().to_string())
         .or_else(|| {
@@ -118,6 +138,7 @@ pub fn run(args: Args) -> Result<()> {
             cpu,
             controller_wait: args.controller_wait,
         },
+        remote,
         out_dir: Default::default(),
     };
     let described = Described {

@@ -57,6 +57,7 @@ pub(super) fn timing(wake: LatencyStats, lat: LatencyStats) -> Timing {
         host: Default::default(),
         cpu_percent: Default::default(),
         startup_ms: Default::default(),
+        remote: None,
     }
 }
 

@@ -9,6 +9,7 @@ mod liveness;
 mod processes;
 mod progress;
 mod recorder;
+pub mod remote;
 pub mod restart;
 mod swap_server;
 mod tally;
@@ -82,6 +83,8 @@ pub struct RunOptions {
     pub fault: Option<String>,
     /// CPU pins and the controller's wait (`--cpu`, `--controller-wait`).
     pub tuning: Tuning,
+    /// `--remote`: the run's services over Zenoh, for a controller on another host.
+    pub remote: Option<remote::RemoteOptions>,
     /// The run's output folder once the sink has created it, for `asv status` (never set
     /// where rows are not written, e.g. by `asv bench`).
     pub out_dir: std::sync::Arc<std::sync::OnceLock<PathBuf>>,
@@ -151,6 +154,11 @@ struct Supervisor<'a> {
     clean_exits: Vec<u32>,
     /// The plant's final state has been received: the run is over for the controllers.
     final_seen: bool,
+    /// States received so far, and as of the last look at the children: in lockstep the
+    /// plant may run far ahead of the recorder, and a clean exit is judged only once the
+    /// states have caught up (stopped arriving).
+    states_seen: u64,
+    states_at_last_check: u64,
     restarts: Vec<RestartRecord>,
     policy: Restarts,
     ready: Vec<ReadySample>,
@@ -192,6 +200,8 @@ impl<'a> Supervisor<'a> {
             refused: Vec::new(),
             clean_exits: Vec::new(),
             final_seen: false,
+            states_seen: 0,
+            states_at_last_check: 0,
             restarts: Vec::new(),
             policy: Restarts::new(rt.max_restarts, Duration::from_secs_f64(rt.restart_window)),
             ready: Vec::new(),
@@ -330,8 +340,10 @@ impl<'a> Supervisor<'a> {
     /// Hands every sample received to the recorder, noting who showed life.
     fn receive(&mut self, inputs: &Inputs, rec: &mut Recorder, health: &mut Health) -> Result<()> {
         let final_seen = &mut self.final_seen;
+        let states_seen = &mut self.states_seen;
         inputs.state.drain(&mut |v| {
             *final_seen |= v.is_final();
+            *states_seen += 1;
             health.state(&v);
             rec.state(v)
         })?;
@@ -405,7 +417,10 @@ impl<'a> Supervisor<'a> {
             },
             startup: self.startup,
         };
-        let timing = timing::assemble(rec.tally(), &summary);
+        let mut timing = timing::assemble(rec.tally(), &summary);
+        if self.opts.remote.is_some() {
+            timing.remote = remote::read_stats(self.prefix);
+        }
         Ok(RunReport {
             prefix: self.prefix.to_string(),
             ticks: rec.tally().rows,

@@ -99,7 +99,7 @@ impl CpuPins {
         let own = match role {
             Role::Plant => self.roles.plant,
             Role::Controller => self.roles.controller,
-            Role::Reference => self.roles.reference,
+            Role::Reference | Role::Bridge => self.roles.reference,
         };
         let list = match (own, self.roles.supervisor) {
             (Some(c), _) => c.to_string(),
@@ -244,6 +244,8 @@ impl RunGuard {
                 Role::Plant => &mut p.plant,
                 Role::Controller => &mut p.controller,
                 Role::Reference => &mut p.reference,
+                // Not a loop process: its cost is the link's, reported with it.
+                Role::Bridge => continue,
             };
             *slot = combine(*slot, value(c));
         }
@@ -339,7 +341,8 @@ impl Supervisor<'_> {
         self.guard
             .children
             .push(children::spawn(&opts.bin_dir, Role::Plant, 0, &args)?);
-        self.spawn_reference()
+        self.spawn_reference()?;
+        self.spawn_bridge()
     }
 
     /// Waits until every process [`Supervisor::spawn_all`] started is ready, then lists the
@@ -486,14 +489,23 @@ impl Supervisor<'_> {
         tick: u64,
         active_epoch: u32,
     ) -> Result<Option<String>> {
-        // Exits with code 0 seen at the last poll: the states read since then tell a
-        // superseded instance or the run's end from one that quit while it was needed.
-        let mut dead_controllers: Vec<(u32, Exit)> = std::mem::take(&mut self.clean_exits)
-            .into_iter()
-            .filter(|&e| !self.final_seen && self.quit_while_needed(e, tick, active_epoch))
-            .map(|e| (e, Exit::Code(0)))
-            .collect();
+        // Exits with code 0 seen before: the states read since then tell a superseded
+        // instance or the run's end from one that quit while it was needed. In lockstep the
+        // plant may be far ahead of what was read: judge once the states stop coming.
+        let caught_up = !self.opts.lockstep || self.states_seen == self.states_at_last_check;
+        self.states_at_last_check = self.states_seen;
+        let mut dead_controllers: Vec<(u32, Exit)> = Vec::new();
+        for e in std::mem::take(&mut self.clean_exits) {
+            if self.final_seen || !self.quit_while_needed(e, tick, active_epoch) {
+                continue;
+            }
+            match caught_up {
+                true => dead_controllers.push((e, Exit::Code(0))),
+                false => self.clean_exits.push(e),
+            }
+        }
         let mut dead_reference = None;
+        let mut dead_bridge = None;
         for c in &mut self.guard.children {
             let was_running = c.exit.is_none();
             let Some(exit) = c.poll() else { continue };
@@ -521,12 +533,22 @@ impl Supervisor<'_> {
                         dead_reference = Some(exit);
                     }
                 }
+                Role::Bridge => {
+                    if exit != Exit::Code(0) {
+                        dead_bridge = Some(exit);
+                    }
+                }
                 Role::Controller if exit == Exit::Code(0) => self.clean_exits.push(c.epoch),
                 Role::Controller => dead_controllers.push((c.epoch, exit)),
             }
         }
         if let Some(exit) = dead_reference {
             if let Some(f) = self.restart_reference(tick, exit)? {
+                return Ok(Some(f));
+            }
+        }
+        if let Some(exit) = dead_bridge {
+            if let Some(f) = self.restart_bridge(tick, exit)? {
                 return Ok(Some(f));
             }
         }

@@ -94,6 +94,8 @@ pub struct Restarts {
     pub controller: RestartPolicy,
     /// The reference generator.
     pub reference: RestartPolicy,
+    /// The Zenoh bridge of `asv run --remote`.
+    pub bridge: RestartPolicy,
 }
 
 impl Restarts {
@@ -102,6 +104,7 @@ impl Restarts {
         Self {
             controller: RestartPolicy::new(max_restarts, window),
             reference: RestartPolicy::new(max_restarts, window),
+            bridge: RestartPolicy::new(max_restarts, window),
         }
     }
 }
@@ -201,21 +204,42 @@ impl Supervisor<'_> {
     /// Restarts the reference generator after it ended with `exit`, or the failure when the
     /// restart limit is reached.
     pub(super) fn restart_reference(&mut self, tick: u64, exit: Exit) -> Result<Option<String>> {
+        self.restart_helper(Role::Reference, tick, exit)
+    }
+
+    /// Restarts the Zenoh bridge after it ended with `exit` (a remote controller loses its
+    /// link meanwhile, as if the network failed), or the failure at the restart limit.
+    pub(super) fn restart_bridge(&mut self, tick: u64, exit: Exit) -> Result<Option<String>> {
+        self.restart_helper(Role::Bridge, tick, exit)
+    }
+
+    /// A process that is not a controller (the reference, the bridge), restarted under its
+    /// own policy.
+    fn restart_helper(&mut self, role: Role, tick: u64, exit: Exit) -> Result<Option<String>> {
         self.restarts.push(RestartRecord {
             tick,
-            process: "reference".into(),
+            process: role.name().into(),
             reason: format!("ended with {exit}"),
         });
-        match self.policy.reference.on_failure(monotonic_ns()) {
+        let policy = match role {
+            Role::Bridge => &mut self.policy.bridge,
+            _ => &mut self.policy.reference,
+        };
+        match policy.on_failure(monotonic_ns()) {
             Ok(backoff) => std::thread::sleep(backoff),
             Err(limit) => {
                 return Ok(Some(format!(
-                    "reference generator ended with {exit}; not restarted: {limit}"
+                    "{} ended with {exit}; not restarted: {limit}",
+                    role.name()
                 )))
             }
         }
+        tracing::warn!(tick, "{} ended with {exit}; restarting it", role.name());
         let _ = self.session.cleanup_dead_nodes();
-        self.spawn_reference()?;
+        match role {
+            Role::Bridge => self.spawn_bridge()?,
+            _ => self.spawn_reference()?,
+        }
         Ok(None)
     }
 }

@@ -239,6 +239,10 @@ pub struct Timing {
     /// From `asv run` to tick 0, by phase (absent from older files: read as zeros).
     #[serde(default)]
     pub startup_ms: StartupMs,
+    /// `asv run --remote`: the Zenoh bridge's counters — samples forwarded each way and
+    /// network messages refused, by kind (docs/remote.md); absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub remote: Option<serde_json::Value>,
 }
 
 /// What `timing.json` says beyond the recorded ticks: how the run went as a whole.
@@ -296,6 +300,7 @@ pub(super) fn assemble(tally: &Tally, run: &RunSummary<'_>) -> Timing {
         rt_priority: run.rt_priority,
         host: run.host,
         startup_ms: run.startup,
+        remote: None,
     }
 }
 
