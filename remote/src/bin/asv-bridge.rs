@@ -1,0 +1,200 @@
+//! `asv-bridge`: carries one run's samples between the vessel's host and the shore's over
+//! zenoh. `asv-bridge vessel` runs beside the plant, `asv-bridge shore` beside the
+//! controllers. See `docs/remote.md`.
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use asv_remote::config::{parse_endpoint, zenoh_config, Role};
+use asv_remote::counts::Counts;
+use asv_remote::keys::Keys;
+use asv_remote::{credentials, files, shore, vessel};
+use clap::{Args, Parser, Subcommand};
+
+/// Exit code for input refused up front (as the loop's processes: 2).
+const EXIT_BAD_INPUT: u8 = 2;
+/// Largest scenario file served.
+const MAX_SCENARIO: u64 = shore::MAX_SCENARIO_LEN as u64;
+
+/// Input refused before anything started.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct BadInput(String);
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "asv-bridge",
+    about = "Carries an ASV run's samples between two hosts over zenoh"
+)]
+struct Cli {
+    #[command(subcommand)]
+    mode: Mode,
+}
+
+#[derive(Debug, Subcommand)]
+enum Mode {
+    /// Beside the plant: the run's samples out, the shore's checked commands in.
+    Vessel(VesselArgs),
+    /// Beside the controllers: the vessel's samples mirrored into this host's run.
+    Shore(ShoreArgs),
+}
+
+#[derive(Debug, Args)]
+struct Common {
+    /// Run id as `asv` prints it (asv_<16 hex>_): names the zenoh keys.
+    #[arg(long)]
+    run: String,
+    /// iceoryx2 run prefix on this host (usually the run id).
+    #[arg(long)]
+    prefix: String,
+    /// `user:password` lines (zenoh's dictionary format), mode 0600, owned by you.
+    #[arg(long)]
+    credentials: Option<PathBuf>,
+    /// Where to write the counters (JSON, 0600) at exit.
+    #[arg(long)]
+    stats: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct VesselArgs {
+    #[command(flatten)]
+    common: Common,
+    /// Endpoint to listen on, tcp/IP:PORT (beyond loopback only with --credentials).
+    #[arg(long)]
+    listen: String,
+    /// The run's scenario file, served to the shore.
+    #[arg(long)]
+    scenario: PathBuf,
+}
+
+#[derive(Debug, Args)]
+struct ShoreArgs {
+    #[command(flatten)]
+    common: Common,
+    /// The vessel's endpoint, tcp/IP:PORT.
+    #[arg(long)]
+    connect: String,
+    /// Where to write the scenario fetched from the vessel (0600).
+    #[arg(long)]
+    scenario_out: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    asv_ipc::owner_only_umask();
+    init_tracing();
+    files::die_with_parent();
+    let cli = Cli::parse();
+    let result = match &cli.mode {
+        Mode::Vessel(a) => run_vessel(a),
+        Mode::Shore(a) => run_shore(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("asv-bridge: error: {e:#}");
+            if e.downcast_ref::<BadInput>().is_some() {
+                ExitCode::from(EXIT_BAD_INPUT)
+            } else {
+                ExitCode::from(1)
+            }
+        }
+    }
+}
+
+/// stderr at `warn` unless `RUST_LOG` says otherwise; zenoh's own chatter only at error
+/// (its connection retries would bury our one clear message).
+fn init_tracing() {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| EnvFilter::new("warn,iceoryx2=error,zenoh=error"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .try_init();
+}
+
+/// The run's keys, its prefix and credentials, checked.
+fn common(c: &Common) -> Result<(Keys, Option<credentials::Credentials>)> {
+    let keys = Keys::new(&c.run).ok_or_else(|| {
+        BadInput(format!(
+            "--run {}: not a run id (asv_<16 lowercase hex>_, as asv prints it)",
+            c.run
+        ))
+    })?;
+    asv_ipc::validate_prefix(&c.prefix)
+        .map_err(|e| BadInput(format!("--prefix {}: {e}", c.prefix)))?;
+    let creds = match &c.credentials {
+        Some(p) => Some(credentials::load(p).map_err(|e| BadInput(e.to_string()))?),
+        None => None,
+    };
+    Ok((keys, creds))
+}
+
+/// The scenario file's text: at most 1 MiB of UTF-8.
+fn read_scenario(path: &Path) -> Result<String> {
+    let bad = |reason: String| BadInput(format!("{}: {reason}", path.display()));
+    let f = std::fs::File::open(path).map_err(|e| bad(format!("cannot open: {e}")))?;
+    let mut text = String::new();
+    f.take(MAX_SCENARIO + 1)
+        .read_to_string(&mut text)
+        .map_err(|e| bad(format!("cannot read as UTF-8 text: {e}")))?;
+    if text.len() as u64 > MAX_SCENARIO {
+        return Err(bad(format!("larger than {MAX_SCENARIO} bytes")).into());
+    }
+    Ok(text)
+}
+
+fn write_stats(path: Option<&PathBuf>, counts: &Counts) -> Result<()> {
+    if let Some(p) = path {
+        files::write_private_atomic(p, counts.to_json().as_bytes())
+            .with_context(|| format!("{}: cannot write the stats", p.display()))?;
+    }
+    Ok(())
+}
+
+fn run_vessel(a: &VesselArgs) -> Result<()> {
+    let (keys, creds) = common(&a.common)?;
+    let listen = parse_endpoint("--listen", &a.listen).map_err(|e| BadInput(e.to_string()))?;
+    let config = zenoh_config(Role::Vessel { listen }, creds.as_ref())
+        .map_err(|e| BadInput(e.to_string()))?;
+    let opts = vessel::VesselOptions {
+        keys,
+        prefix: a.common.prefix.clone(),
+        scenario: read_scenario(&a.scenario)?,
+    };
+    let counts = vessel::run(config, &opts)?;
+    write_stats(a.common.stats.as_ref(), &counts)
+}
+
+fn run_shore(a: &ShoreArgs) -> Result<()> {
+    let (keys, creds) = common(&a.common)?;
+    let connect = parse_endpoint("--connect", &a.connect).map_err(|e| BadInput(e.to_string()))?;
+    let config = zenoh_config(Role::Shore { connect }, creds.as_ref())
+        .map_err(|e| BadInput(e.to_string()))?;
+    let session = shore::connect(config, &a.connect)?;
+    let scenario = shore::fetch_scenario(&session, &keys)?;
+    if let Some(p) = &a.scenario_out {
+        files::write_private_atomic(p, scenario.as_bytes())
+            .with_context(|| format!("{}: cannot write the scenario", p.display()))?;
+    }
+    let opts = shore::ShoreOptions {
+        keys,
+        prefix: a.common.prefix.clone(),
+        endpoint: a.connect.clone(),
+    };
+    // Both threads say when their ports are open; then one line for the caller.
+    let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel(2);
+    let printer = std::thread::spawn(move || {
+        if ready_rx.recv().is_ok() && ready_rx.recv().is_ok() {
+            let mut out = std::io::stdout().lock();
+            let _ = writeln!(out, "ready");
+            let _ = out.flush();
+        }
+    });
+    let counts = shore::run(session, &opts, ready_tx);
+    let _ = printer.join();
+    write_stats(a.common.stats.as_ref(), &counts?)
+}

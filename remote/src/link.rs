@@ -1,0 +1,105 @@
+//! What both sides do with zenoh: publishers tuned for latency and no loss, and
+//! subscribers that hand their samples to a bounded queue without ever blocking zenoh.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
+use std::sync::Arc;
+use std::time::Instant;
+
+use zenoh::bytes::ZBytes;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::{Session, Wait};
+
+use crate::BridgeError;
+
+/// The sample keys of a run (see [`crate::keys`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Topic {
+    State,
+    Reference,
+    Control,
+    Command,
+    Ready,
+}
+
+/// One message from zenoh, stamped on arrival (the flood check needs arrival times, not
+/// the times the forwarding thread got to them).
+#[derive(Debug)]
+pub struct Inbound {
+    pub topic: Topic,
+    pub at: Instant,
+    pub payload: ZBytes,
+}
+
+/// A bounded queue from zenoh's callbacks to one forwarding thread. When it is full the
+/// message is dropped and counted: zenoh's own FIFO handler would block zenoh's receive task
+/// instead, stalling every key of the link behind one flooded one.
+#[derive(Debug)]
+pub struct Inbox {
+    tx: SyncSender<Inbound>,
+    /// Messages dropped because the queue was full.
+    pub dropped: Arc<AtomicU64>,
+}
+
+impl Inbox {
+    /// A queue of `capacity` messages, and its receiving end for the forwarding thread.
+    pub fn new(capacity: usize) -> (Self, Receiver<Inbound>) {
+        let (tx, rx) = std::sync::mpsc::sync_channel(capacity);
+        let inbox = Self {
+            tx,
+            dropped: Arc::new(AtomicU64::new(0)),
+        };
+        (inbox, rx)
+    }
+
+    /// How many messages were dropped so far.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Subscribes to `key`, queueing its samples as `topic`.
+    pub fn subscribe(
+        &self,
+        session: &Session,
+        key: &str,
+        topic: Topic,
+    ) -> Result<Subscriber<()>, BridgeError> {
+        let tx = self.tx.clone();
+        let dropped = Arc::clone(&self.dropped);
+        session
+            .declare_subscriber(key.to_owned())
+            .callback(move |sample| {
+                let msg = Inbound {
+                    topic,
+                    at: Instant::now(),
+                    payload: sample.payload().clone(),
+                };
+                if let Err(TrySendError::Full(_)) = tx.try_send(msg) {
+                    dropped.fetch_add(1, Ordering::Relaxed);
+                }
+            })
+            .wait()
+            .map_err(|e| BridgeError::zenoh(format!("subscribing to {key}"), e))
+    }
+}
+
+/// A publisher on `key`: express (sent at once, not held for batching), blocking instead of
+/// dropping under congestion (the loop must not lose a tick), real-time priority.
+pub fn publisher(session: &Session, key: &str) -> Result<Publisher<'static>, BridgeError> {
+    session
+        .declare_publisher(key.to_owned())
+        .express(true)
+        .congestion_control(CongestionControl::Block)
+        .priority(Priority::RealTime)
+        .wait()
+        .map_err(|e| BridgeError::zenoh(format!("declaring a publisher on {key}"), e))
+}
+
+/// Puts one encoded sample.
+pub fn put(publisher: &Publisher<'_>, bytes: Vec<u8>) -> Result<(), BridgeError> {
+    publisher
+        .put(bytes)
+        .wait()
+        .map_err(|e| BridgeError::zenoh(format!("putting on {}", publisher.key_expr()), e))
+}

@@ -1,0 +1,319 @@
+//! The shore side: the vessel's samples mirrored into a run of this host (where the
+//! controllers run), and their commands and ready samples carried back.
+//!
+//! Start-up: open the session (the vessel must answer within
+//! [`CONNECT_PATIENCE`](crate::config::CONNECT_PATIENCE)), subscribe, fetch the scenario
+//! and the history, publish the history, then `ready`. Samples that arrive live while the
+//! history is fetched are queued and forwarded after it, less the ones it already held.
+
+use std::sync::atomic::AtomicBool;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender};
+use std::time::{Duration, Instant};
+
+use asv_ipc::samples::{CommandSample, ControlSample, ReadySample, ReferenceSample, StateSample};
+use asv_ipc::{IpcError, Sender};
+use zenoh::query::{ConsolidationMode, ReplyKeyExpr};
+use zenoh::Wait;
+
+use crate::counts::Counts;
+use crate::keys::Keys;
+use crate::link::{self, Inbound, Inbox, Topic};
+use crate::wire::{decode, encode, Refusal};
+use crate::{stopping, BridgeError, POLL};
+
+/// How long a query of the vessel may take.
+pub const QUERY_TIMEOUT: Duration = Duration::from_secs(5);
+/// Largest scenario text accepted from the vessel.
+pub const MAX_SCENARIO_LEN: usize = 1 << 20;
+/// Inbound queue: references come in batches of up to 512 ahead of the plant.
+pub const INBOX: usize = 8192;
+
+/// What the shore side needs besides its zenoh config.
+#[derive(Debug, Clone)]
+pub struct ShoreOptions {
+    pub keys: Keys,
+    /// iceoryx2 run prefix on this host (on one machine: not the vessel's).
+    pub prefix: String,
+    /// The endpoint, for messages.
+    pub endpoint: String,
+}
+
+/// What the vessel held when the shore joined.
+#[derive(Debug, Default)]
+pub struct Replay {
+    pub references: Vec<ReferenceSample>,
+    pub controls: Vec<ControlSample>,
+}
+
+/// Connects; `Err(Unreachable)` when the vessel cannot be reached or refuses us.
+pub fn connect(config: zenoh::Config, endpoint: &str) -> Result<zenoh::Session, BridgeError> {
+    let unreachable = |reason: String| BridgeError::Unreachable {
+        endpoint: endpoint.to_owned(),
+        reason,
+    };
+    let session = zenoh::open(config)
+        .wait()
+        .map_err(|e| unreachable(e.to_string()))?;
+    if session.info().peers_zid().wait().next().is_none() {
+        let _ = session.close().wait();
+        return Err(unreachable("no session with the vessel".into()));
+    }
+    Ok(session)
+}
+
+/// The scenario's text, from the vessel's queryable.
+pub fn fetch_scenario(session: &zenoh::Session, keys: &Keys) -> Result<String, BridgeError> {
+    let what = || format!("fetching {}", keys.scenario);
+    let replies = session
+        .get(keys.scenario.clone())
+        .timeout(QUERY_TIMEOUT)
+        .wait()
+        .map_err(|e| BridgeError::zenoh(what(), e))?;
+    while let Ok(reply) = replies.recv() {
+        let Ok(sample) = reply.result() else { continue };
+        let bytes = sample.payload().to_bytes();
+        if bytes.len() > MAX_SCENARIO_LEN {
+            return Err(BridgeError::Query {
+                what: what(),
+                reason: format!("larger than {MAX_SCENARIO_LEN} bytes"),
+            });
+        }
+        return String::from_utf8(bytes.into_owned()).map_err(|_| BridgeError::Query {
+            what: what(),
+            reason: "not UTF-8".into(),
+        });
+    }
+    Err(BridgeError::Query {
+        what: what(),
+        reason: format!("no reply within {} s", QUERY_TIMEOUT.as_secs()),
+    })
+}
+
+/// The references and control samples the vessel holds (replies that do not decode are
+/// counted as refused and skipped).
+pub fn fetch_history(
+    session: &zenoh::Session,
+    keys: &Keys,
+    counts: &mut Counts,
+) -> Result<Replay, BridgeError> {
+    let replies = session
+        .get(keys.history.clone())
+        .accept_replies(ReplyKeyExpr::Any)
+        // Every reply: many share a key, and consolidation would keep one per key.
+        .consolidation(ConsolidationMode::None)
+        .timeout(QUERY_TIMEOUT)
+        .wait()
+        .map_err(|e| BridgeError::zenoh(format!("fetching {}", keys.history), e))?;
+    let mut replay = Replay::default();
+    let cap = asv_ipc::spec::REFERENCE_HISTORY + crate::vessel::CONTROL_HISTORY;
+    while let Ok(reply) = replies.recv() {
+        let Ok(sample) = reply.result() else { continue };
+        if replay.references.len() + replay.controls.len() >= cap {
+            break;
+        }
+        let bytes = sample.payload().to_bytes();
+        let key = sample.key_expr().as_str();
+        let got = if key == keys.reference {
+            decode(keys.tag, &bytes).map(|r| replay.references.push(r))
+        } else if key == keys.control {
+            decode(keys.tag, &bytes).map(|c| replay.controls.push(c))
+        } else {
+            continue;
+        };
+        if let Err(r) = got {
+            counts.refused.count(&r);
+        }
+    }
+    replay.references.sort_by_key(|r| r.k);
+    Ok(replay)
+}
+
+/// Runs the shore side on an open `session`; `ready` is sent once every port is open and
+/// the history is published.
+pub fn run(
+    session: zenoh::Session,
+    opts: &ShoreOptions,
+    ready: SyncSender<()>,
+) -> Result<Counts, BridgeError> {
+    let (inbox, rx) = Inbox::new(INBOX);
+    let k = &opts.keys;
+    let _subs = (
+        inbox.subscribe(&session, &k.state, Topic::State)?,
+        inbox.subscribe(&session, &k.reference, Topic::Reference)?,
+        inbox.subscribe(&session, &k.control, Topic::Control)?,
+    );
+    let mut counts = Counts::default();
+    let replay = fetch_history(&session, k, &mut counts)?;
+    let stop = AtomicBool::new(false);
+    let result = std::thread::scope(|s| {
+        let up_ready = ready.clone();
+        let up = s.spawn(|| stopping(&stop, up(&session, opts, &stop, up_ready)));
+        let down = s.spawn(|| stopping(&stop, down(opts, replay, rx, &stop, ready)));
+        let up = up.join().map_err(|_| BridgeError::Panic("up"))?;
+        let down = down.join().map_err(|_| BridgeError::Panic("down"))?;
+        counts.merge(&up?);
+        counts.merge(&down?);
+        Ok(counts)
+    });
+    let _ = session.close().wait();
+    result.map(|mut c: Counts| {
+        c.refused.queue_full += inbox.dropped();
+        c
+    })
+}
+
+/// The iceoryx2 → zenoh thread: the local controllers' commands and ready samples.
+fn up(
+    session: &zenoh::Session,
+    opts: &ShoreOptions,
+    stop: &AtomicBool,
+    ready: SyncSender<()>,
+) -> Result<Counts, BridgeError> {
+    let ipc = asv_ipc::Session::open(&opts.prefix, "bridge-shore-up")?;
+    let commands = ipc.receiver_with_buffer::<CommandSample>(asv_ipc::RECORDER_BUFFER)?;
+    let readies =
+        ipc.receiver_with_buffer::<ReadySample>(asv_ipc::spec::READY.subscriber_max_buffer_size)?;
+    let (p_cmd, p_ready) = (
+        link::publisher(session, &opts.keys.command)?,
+        link::publisher(session, &opts.keys.ready)?,
+    );
+    let _ = ready.send(());
+    let tag = opts.keys.tag;
+    let mut counts = Counts::default();
+    let mut failed = None;
+    while crate::keep_going(stop, None) {
+        let deadline = asv_ipc::monotonic_ns() + POLL.as_nanos() as u64;
+        match asv_ipc::wait_any(&[&commands, &readies], deadline) {
+            Ok(_) => {}
+            Err(IpcError::TerminationRequested) => break,
+            Err(e) => return Err(e.into()),
+        }
+        commands.drain(&mut |c| {
+            counts.forwarded.command += 1;
+            if let Err(e) = link::put(&p_cmd, encode(tag, &c)) {
+                failed.get_or_insert(e);
+            }
+        })?;
+        readies.drain(&mut |r| {
+            counts.forwarded.ready += 1;
+            if let Err(e) = link::put(&p_ready, encode(tag, &r)) {
+                failed.get_or_insert(e);
+            }
+        })?;
+        if let Some(e) = failed.take() {
+            return Err(e);
+        }
+    }
+    Ok(counts)
+}
+
+/// The local publishers of what the vessel's run publishes, opened as the run's own
+/// processes open them (the plant's `sender::<StateSample>()`, ...).
+struct Mirror {
+    states: Sender<StateSample>,
+    references: Sender<ReferenceSample>,
+    controls: Sender<ControlSample>,
+    /// Newest reference published (live ones at or below it came with the history).
+    newest_reference: Option<u64>,
+    /// Replayed control samples not yet seen live: each hides one identical live one.
+    replayed_controls: Vec<ControlSample>,
+}
+
+impl Mirror {
+    /// Publishes one inbound message; `Ok(Some(state))` when it was a state.
+    fn forward(
+        &mut self,
+        tag: u64,
+        msg: &Inbound,
+        counts: &mut Counts,
+    ) -> Result<Result<Option<StateSample>, Refusal>, IpcError> {
+        let bytes = msg.payload.to_bytes();
+        match msg.topic {
+            Topic::State => {
+                counts.received.state += 1;
+                let s = match decode::<StateSample>(tag, &bytes) {
+                    Ok(s) => s,
+                    Err(e) => return Ok(Err(e)),
+                };
+                self.states.send(s)?;
+                counts.forwarded.state += 1;
+                Ok(Ok(Some(s)))
+            }
+            Topic::Reference => {
+                counts.received.reference += 1;
+                let r = match decode::<ReferenceSample>(tag, &bytes) {
+                    Ok(r) => r,
+                    Err(e) => return Ok(Err(e)),
+                };
+                if self.newest_reference.is_none_or(|n| r.k > n) {
+                    self.newest_reference = Some(r.k);
+                    self.references.send(r)?;
+                    counts.forwarded.reference += 1;
+                }
+                Ok(Ok(None))
+            }
+            Topic::Control => {
+                counts.received.control += 1;
+                let c = match decode::<ControlSample>(tag, &bytes) {
+                    Ok(c) => c,
+                    Err(e) => return Ok(Err(e)),
+                };
+                if let Some(i) = self.replayed_controls.iter().position(|x| *x == c) {
+                    self.replayed_controls.swap_remove(i);
+                } else {
+                    self.controls.send(c)?;
+                    counts.forwarded.control += 1;
+                }
+                Ok(Ok(None))
+            }
+            Topic::Command | Topic::Ready => Ok(Ok(None)),
+        }
+    }
+}
+
+/// The zenoh → iceoryx2 thread: the history first, then every live sample.
+fn down(
+    opts: &ShoreOptions,
+    replay: Replay,
+    rx: Receiver<Inbound>,
+    stop: &AtomicBool,
+    ready: SyncSender<()>,
+) -> Result<Counts, BridgeError> {
+    let ipc = asv_ipc::Session::open(&opts.prefix, "bridge-shore-down")?;
+    let mut mirror = Mirror {
+        states: ipc.sender::<StateSample>()?,
+        references: ipc.sender::<ReferenceSample>()?,
+        controls: ipc.sender::<ControlSample>()?,
+        newest_reference: replay.references.last().map(|r| r.k),
+        replayed_controls: replay.controls.clone(),
+    };
+    let mut counts = Counts::default();
+    for r in &replay.references {
+        mirror.references.send(*r)?;
+        counts.forwarded.reference += 1;
+    }
+    for c in &replay.controls {
+        mirror.controls.send(*c)?;
+        counts.forwarded.control += 1;
+    }
+    let _ = ready.send(());
+    let mut final_at: Option<Instant> = None;
+    while crate::keep_going(stop, final_at) {
+        let msg = match rx.recv_timeout(POLL) {
+            Ok(msg) => msg,
+            Err(RecvTimeoutError::Timeout) => continue,
+            Err(RecvTimeoutError::Disconnected) => break,
+        };
+        match mirror.forward(opts.keys.tag, &msg, &mut counts)? {
+            Ok(Some(s)) if s.is_final() => {
+                final_at.get_or_insert_with(Instant::now);
+            }
+            Ok(_) => {}
+            Err(refusal) => {
+                counts.refused.count(&refusal);
+                tracing::debug!(topic = ?msg.topic, %refusal, "refused");
+            }
+        }
+    }
+    Ok(counts)
+}

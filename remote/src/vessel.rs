@@ -1,0 +1,239 @@
+//! The vessel side: the run's samples out to zenoh, the shore's checked commands and ready
+//! samples into the loop, and the two queryables (scenario, history).
+//!
+//! Two threads, each with its own iceoryx2 node: "up" blocks in iceoryx2's waits and puts
+//! on zenoh (and answers queries between batches, so the history it keeps needs no lock);
+//! "down" blocks on the inbound queue and publishes into iceoryx2.
+
+use std::collections::VecDeque;
+use std::sync::atomic::AtomicBool;
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::time::Instant;
+
+use asv_ipc::samples::{CommandSample, ControlSample, ReadySample, ReferenceSample, StateSample};
+use asv_ipc::spec::{CONTROL, REFERENCE, REFERENCE_HISTORY, STATE};
+use asv_ipc::{IpcError, ReceiverOptions};
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::query::{Query, Queryable};
+use zenoh::Wait;
+
+use crate::counts::Counts;
+use crate::guard::{Guard, LoopView};
+use crate::keys::Keys;
+use crate::link::{self, Inbound, Inbox, Topic};
+use crate::wire::encode;
+use crate::{stopping, BridgeError, POLL};
+
+/// Control samples the history keeps (the CONTROL service's own history).
+pub const CONTROL_HISTORY: usize = 16;
+/// Inbound commands and ready samples queued for the down thread: a burst of a thousand
+/// is counted as a flood rather than dropped unread.
+pub const INBOX: usize = 2048;
+
+/// What the vessel side needs besides its zenoh config.
+#[derive(Debug, Clone)]
+pub struct VesselOptions {
+    pub keys: Keys,
+    /// iceoryx2 run prefix on this host (usually the run id).
+    pub prefix: String,
+    /// The scenario file's text, for the `scenario` queryable.
+    pub scenario: String,
+}
+
+/// Runs the vessel side until a signal, or [`FINAL_LINGER`] after the final state.
+pub fn run(config: zenoh::Config, opts: &VesselOptions) -> Result<Counts, BridgeError> {
+    let session = zenoh::open(config)
+        .wait()
+        .map_err(|e| BridgeError::zenoh("opening the session".into(), e))?;
+    let view = LoopView::default();
+    let stop = AtomicBool::new(false);
+    let (inbox, rx) = Inbox::new(INBOX);
+    let _subs = (
+        inbox.subscribe(&session, &opts.keys.command, Topic::Command)?,
+        inbox.subscribe(&session, &opts.keys.ready, Topic::Ready)?,
+    );
+    let result = std::thread::scope(|s| {
+        let up = s.spawn(|| stopping(&stop, up(&session, opts, &view, &stop)));
+        let down = s.spawn(|| stopping(&stop, down(opts, &view, rx, &stop)));
+        let up = up.join().map_err(|_| BridgeError::Panic("up"))?;
+        let down = down.join().map_err(|_| BridgeError::Panic("down"))?;
+        let mut counts = up?;
+        counts.merge(&down?);
+        Ok(counts)
+    });
+    let _ = session.close().wait();
+    result.map(|mut c: Counts| {
+        c.refused.queue_full += inbox.dropped();
+        c
+    })
+}
+
+/// What the `history` queryable replies with.
+#[derive(Debug, Default)]
+struct History {
+    references: VecDeque<ReferenceSample>,
+    controls: VecDeque<ControlSample>,
+}
+
+impl History {
+    fn keep<T>(q: &mut VecDeque<T>, cap: usize, v: T) {
+        if q.len() == cap {
+            q.pop_front();
+        }
+        q.push_back(v);
+    }
+}
+
+/// The iceoryx2 → zenoh thread.
+fn up(
+    session: &zenoh::Session,
+    opts: &VesselOptions,
+    view: &LoopView,
+    stop: &AtomicBool,
+) -> Result<Counts, BridgeError> {
+    let ipc = asv_ipc::Session::open(&opts.prefix, "bridge-vessel-up")?;
+    let opt = |buffer, history| ReceiverOptions {
+        buffer_size: Some(buffer),
+        history,
+    };
+    // History as a late controller asks for it: the state the plant waits on, the
+    // references already published, the run control so far.
+    let states = ipc.receiver_on::<StateSample>(&STATE, opt(asv_ipc::RECORDER_BUFFER, 1))?;
+    let refs = ipc.receiver_on::<ReferenceSample>(
+        &REFERENCE,
+        opt(2 * REFERENCE_HISTORY, REFERENCE_HISTORY),
+    )?;
+    let controls = ipc.receiver_on::<ControlSample>(&CONTROL, opt(64, CONTROL_HISTORY))?;
+    let k = &opts.keys;
+    let (p_state, p_ref, p_ctl) = (
+        link::publisher(session, &k.state)?,
+        link::publisher(session, &k.reference)?,
+        link::publisher(session, &k.control)?,
+    );
+    let queries = Queries::declare(session, k)?;
+    let mut history = History::default();
+    let mut counts = Counts::default();
+    let mut final_at: Option<Instant> = None;
+    let mut failed = None;
+    while crate::keep_going(stop, final_at) {
+        let deadline = asv_ipc::monotonic_ns() + POLL.as_nanos() as u64;
+        match asv_ipc::wait_any(&[&states, &refs, &controls], deadline) {
+            Ok(_) => {}
+            Err(IpcError::TerminationRequested) => break,
+            Err(e) => return Err(e.into()),
+        }
+        let mut put = |p: &zenoh::pubsub::Publisher<'_>, bytes| {
+            if let Err(e) = link::put(p, bytes) {
+                failed.get_or_insert(e);
+            }
+        };
+        states.drain(&mut |s| {
+            put(&p_state, encode(k.tag, &s));
+            counts.forwarded.state += 1;
+            view.saw_state(s.k, s.active_epoch);
+            if s.is_final() {
+                final_at.get_or_insert_with(Instant::now);
+            }
+        })?;
+        refs.drain(&mut |r| {
+            put(&p_ref, encode(k.tag, &r));
+            counts.forwarded.reference += 1;
+            History::keep(&mut history.references, REFERENCE_HISTORY, r);
+        })?;
+        controls.drain(&mut |c| {
+            put(&p_ctl, encode(k.tag, &c));
+            counts.forwarded.control += 1;
+            History::keep(&mut history.controls, CONTROL_HISTORY, c);
+        })?;
+        if let Some(e) = failed.take() {
+            return Err(e);
+        }
+        queries.answer(k, &opts.scenario, &history);
+    }
+    Ok(counts)
+}
+
+/// The two queryables, read between batches by the up thread.
+struct Queries {
+    scenario: Queryable<FifoChannelHandler<Query>>,
+    history: Queryable<FifoChannelHandler<Query>>,
+}
+
+impl Queries {
+    fn declare(session: &zenoh::Session, keys: &Keys) -> Result<Self, BridgeError> {
+        let declare = |key: &str| {
+            session
+                .declare_queryable(key.to_owned())
+                .complete(true)
+                .with(zenoh::handlers::FifoChannel::new(16))
+                .wait()
+                .map_err(|e| BridgeError::zenoh(format!("declaring queryable {key}"), e))
+        };
+        Ok(Self {
+            scenario: declare(&keys.scenario)?,
+            history: declare(&keys.history)?,
+        })
+    }
+
+    /// Replies to every pending query; a reply that fails (the querier left) is dropped.
+    fn answer(&self, keys: &Keys, scenario: &str, history: &History) {
+        while let Ok(Some(q)) = self.scenario.try_recv() {
+            let _ = q.reply(keys.scenario.clone(), scenario.to_owned()).wait();
+        }
+        while let Ok(Some(q)) = self.history.try_recv() {
+            for r in &history.references {
+                let _ = q.reply(keys.reference.clone(), encode(keys.tag, r)).wait();
+            }
+            for c in &history.controls {
+                let _ = q.reply(keys.control.clone(), encode(keys.tag, c)).wait();
+            }
+        }
+    }
+}
+
+/// The zenoh → iceoryx2 thread: every inbound message checked, the good ones published.
+fn down(
+    opts: &VesselOptions,
+    view: &LoopView,
+    rx: Receiver<Inbound>,
+    stop: &AtomicBool,
+) -> Result<Counts, BridgeError> {
+    let ipc = asv_ipc::Session::open(&opts.prefix, "bridge-vessel-down")?;
+    let commands = ipc.sender::<CommandSample>()?;
+    let readies = ipc.sender::<ReadySample>()?;
+    let mut guard = Guard::new(opts.keys.tag, view, Instant::now());
+    let mut counts = Counts::default();
+    while crate::keep_going(stop, None) {
+        let msg = match rx.recv_timeout(POLL) {
+            Ok(msg) => msg,
+            Err(RecvTimeoutError::Timeout) => continue,
+            Err(RecvTimeoutError::Disconnected) => break,
+        };
+        let bytes = msg.payload.to_bytes();
+        let verdict = match msg.topic {
+            Topic::Command => {
+                counts.received.command += 1;
+                guard.command(msg.at, &bytes).map(|c| {
+                    counts.forwarded.command += 1;
+                    commands.send(c)
+                })
+            }
+            Topic::Ready => {
+                counts.received.ready += 1;
+                guard.ready(msg.at, &bytes).map(|r| {
+                    counts.forwarded.ready += 1;
+                    readies.send(r)
+                })
+            }
+            _ => continue,
+        };
+        match verdict {
+            Ok(sent) => sent?,
+            Err(refusal) => {
+                counts.refused.count(&refusal);
+                tracing::debug!(topic = ?msg.topic, %refusal, "refused");
+            }
+        }
+    }
+    Ok(counts)
+}
