@@ -220,6 +220,14 @@ struct Mirror {
 }
 
 impl Mirror {
+    /// Connects subscribers that came since the last sample (a controller started after
+    /// the history was published gets it now, not at the next live sample).
+    fn refresh(&self) -> Result<(), IpcError> {
+        self.states.update_connections()?;
+        self.references.update_connections()?;
+        self.controls.update_connections()
+    }
+
     /// Publishes one inbound message; `Ok(Some(state))` when it was a state.
     fn forward(
         &mut self,
@@ -298,7 +306,12 @@ fn down(
     }
     let _ = ready.send(());
     let mut final_at: Option<Instant> = None;
+    let mut last_refresh = Instant::now();
     while crate::keep_going(stop, final_at) {
+        if last_refresh.elapsed() >= POLL {
+            mirror.refresh()?;
+            last_refresh = Instant::now();
+        }
         let msg = match rx.recv_timeout(POLL) {
             Ok(msg) => msg,
             Err(RecvTimeoutError::Timeout) => continue,

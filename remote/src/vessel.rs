@@ -7,7 +7,7 @@
 
 use std::collections::VecDeque;
 use std::sync::atomic::AtomicBool;
-use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender};
 use std::time::Instant;
 
 use asv_ipc::samples::{CommandSample, ControlSample, ReadySample, ReferenceSample, StateSample};
@@ -40,8 +40,13 @@ pub struct VesselOptions {
     pub scenario: String,
 }
 
-/// Runs the vessel side until a signal, or [`FINAL_LINGER`] after the final state.
-pub fn run(config: zenoh::Config, opts: &VesselOptions) -> Result<Counts, BridgeError> {
+/// Runs the vessel side until a signal, or [`FINAL_LINGER`](crate::FINAL_LINGER) after the
+/// final state; each thread sends on `ready` once its ports are open.
+pub fn run(
+    config: zenoh::Config,
+    opts: &VesselOptions,
+    ready: SyncSender<()>,
+) -> Result<Counts, BridgeError> {
     let session = zenoh::open(config)
         .wait()
         .map_err(|e| BridgeError::zenoh("opening the session".into(), e))?;
@@ -53,8 +58,9 @@ pub fn run(config: zenoh::Config, opts: &VesselOptions) -> Result<Counts, Bridge
         inbox.subscribe(&session, &opts.keys.ready, Topic::Ready)?,
     );
     let result = std::thread::scope(|s| {
-        let up = s.spawn(|| stopping(&stop, up(&session, opts, &view, &stop)));
-        let down = s.spawn(|| stopping(&stop, down(opts, &view, rx, &stop)));
+        let up_ready = ready.clone();
+        let up = s.spawn(|| stopping(&stop, up(&session, opts, &view, &stop, up_ready)));
+        let down = s.spawn(|| stopping(&stop, down(opts, &view, rx, &stop, ready)));
         let up = up.join().map_err(|_| BridgeError::Panic("up"))?;
         let down = down.join().map_err(|_| BridgeError::Panic("down"))?;
         let mut counts = up?;
@@ -90,6 +96,7 @@ fn up(
     opts: &VesselOptions,
     view: &LoopView,
     stop: &AtomicBool,
+    ready: SyncSender<()>,
 ) -> Result<Counts, BridgeError> {
     let ipc = asv_ipc::Session::open(&opts.prefix, "bridge-vessel-up")?;
     let opt = |buffer, history| ReceiverOptions {
@@ -111,6 +118,7 @@ fn up(
         link::publisher(session, &k.control)?,
     );
     let queries = Queries::declare(session, k)?;
+    let _ = ready.send(());
     let mut history = History::default();
     let mut counts = Counts::default();
     let mut final_at: Option<Instant> = None;
@@ -197,10 +205,12 @@ fn down(
     view: &LoopView,
     rx: Receiver<Inbound>,
     stop: &AtomicBool,
+    ready: SyncSender<()>,
 ) -> Result<Counts, BridgeError> {
     let ipc = asv_ipc::Session::open(&opts.prefix, "bridge-vessel-down")?;
     let commands = ipc.sender::<CommandSample>()?;
     let readies = ipc.sender::<ReadySample>()?;
+    let _ = ready.send(());
     let mut guard = Guard::new(opts.keys.tag, view, Instant::now());
     let mut counts = Counts::default();
     while crate::keep_going(stop, None) {

@@ -5,6 +5,7 @@
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::mpsc::SyncSender;
 
 use anyhow::{Context, Result};
 use asv_remote::config::{parse_endpoint, zenoh_config, Role};
@@ -155,6 +156,20 @@ fn write_stats(path: Option<&PathBuf>, counts: &Counts) -> Result<()> {
     Ok(())
 }
 
+/// Prints `ready` (one line, flushed: a caller waits on it) once both forwarding threads
+/// said their ports are open; nothing if one failed first.
+fn announce_ready() -> (SyncSender<()>, std::thread::JoinHandle<()>) {
+    let (tx, rx) = std::sync::mpsc::sync_channel(2);
+    let printer = std::thread::spawn(move || {
+        if rx.recv().is_ok() && rx.recv().is_ok() {
+            let mut out = std::io::stdout().lock();
+            let _ = writeln!(out, "ready");
+            let _ = out.flush();
+        }
+    });
+    (tx, printer)
+}
+
 fn run_vessel(a: &VesselArgs) -> Result<()> {
     let (keys, creds) = common(&a.common)?;
     let listen = parse_endpoint("--listen", &a.listen).map_err(|e| BadInput(e.to_string()))?;
@@ -165,8 +180,10 @@ fn run_vessel(a: &VesselArgs) -> Result<()> {
         prefix: a.common.prefix.clone(),
         scenario: read_scenario(&a.scenario)?,
     };
-    let counts = vessel::run(config, &opts)?;
-    write_stats(a.common.stats.as_ref(), &counts)
+    let (ready, printer) = announce_ready();
+    let counts = vessel::run(config, &opts, ready);
+    let _ = printer.join();
+    write_stats(a.common.stats.as_ref(), &counts?)
 }
 
 fn run_shore(a: &ShoreArgs) -> Result<()> {
@@ -185,16 +202,8 @@ fn run_shore(a: &ShoreArgs) -> Result<()> {
         prefix: a.common.prefix.clone(),
         endpoint: a.connect.clone(),
     };
-    // Both threads say when their ports are open; then one line for the caller.
-    let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel(2);
-    let printer = std::thread::spawn(move || {
-        if ready_rx.recv().is_ok() && ready_rx.recv().is_ok() {
-            let mut out = std::io::stdout().lock();
-            let _ = writeln!(out, "ready");
-            let _ = out.flush();
-        }
-    });
-    let counts = shore::run(session, &opts, ready_tx);
+    let (ready, printer) = announce_ready();
+    let counts = shore::run(session, &opts, ready);
     let _ = printer.join();
     write_stats(a.common.stats.as_ref(), &counts?)
 }
