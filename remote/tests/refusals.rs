@@ -1,0 +1,217 @@
+//! A vessel with credentials, against shores without the right ones and against malformed
+//! payloads put straight on its keys by a raw zenoh session.
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use asv_ipc::samples::{CommandSample, ReadySample, StateSample};
+use asv_ipc::Session;
+use asv_remote::config::{parse_endpoint, zenoh_config, Role};
+use asv_remote::keys::Keys;
+use asv_remote::{credentials, wire};
+use common::{free_port, shore_args, stats, vessel_args, write_file, Prefixes, Proc};
+use zenoh::Wait;
+
+const WAIT: Duration = Duration::from_secs(10);
+
+#[test]
+fn shores_with_wrong_or_no_credentials_cannot_connect() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (a, b1, b2) = (
+        asv_ipc::unique_prefix("asv"),
+        asv_ipc::unique_prefix("asv"),
+        asv_ipc::unique_prefix("asv"),
+    );
+    let _files = Prefixes(vec![a.clone(), b1.clone(), b2.clone()]);
+    let good = write_file(dir.path(), "good", "asv:right-one\n", 0o600);
+    let wrong = write_file(dir.path(), "wrong", "asv:wrong-one\n", 0o600);
+    let plant = Session::open(&a, "plant").expect("session A");
+    let rx_cmd = plant.receiver::<CommandSample>().expect("commands");
+    let port = free_port();
+    let mut vessel = Proc::spawn("vessel", &vessel_args(&a, port, dir.path(), Some(&good)));
+    assert!(
+        vessel.wait_line("ready", WAIT),
+        "vessel: {}",
+        vessel.stderr()
+    );
+    let started = Instant::now();
+    let mut shores = [
+        Proc::spawn("wrong", &shore_args(&a, &b1, port, Some(&wrong))),
+        Proc::spawn("none", &shore_args(&a, &b2, port, None)),
+    ];
+    for s in &mut shores {
+        let status = s
+            .wait_exit(Duration::from_secs(25))
+            .expect("the shore gives up");
+        let err = s.stderr();
+        assert_eq!(status.code(), Some(1), "{}: {err}", s.name);
+        assert!(
+            err.contains("cannot reach tcp/127.0.0.1:"),
+            "{}: {err}",
+            s.name
+        );
+        assert!(
+            !s.wait_line("ready", Duration::ZERO),
+            "{} said ready",
+            s.name
+        );
+    }
+    assert!(started.elapsed() < Duration::from_secs(25));
+    assert_eq!(
+        rx_cmd.try_recv().expect("recv"),
+        None,
+        "no command reached A"
+    );
+    vessel.terminate();
+    let status = vessel.wait_exit(WAIT).expect("vessel exits");
+    assert!(status.success(), "{}", vessel.stderr());
+    assert_eq!(stats(dir.path())["received"]["command"], 0);
+}
+
+/// A raw zenoh session with the vessel's credentials: anything can be put.
+fn raw_session(creds: &std::path::Path, port: u16) -> zenoh::Session {
+    let creds = credentials::load(creds).expect("credentials");
+    let ep = parse_endpoint("--connect", &format!("tcp/127.0.0.1:{port}")).expect("endpoint");
+    let config = zenoh_config(Role::Shore { connect: ep }, Some(&creds)).expect("config");
+    zenoh::open(config).wait().expect("raw session")
+}
+
+/// Waits for the plant to receive a command of tick `k`.
+fn wait_command(rx: &asv_ipc::Receiver<CommandSample>, k: u64) -> bool {
+    let end = Instant::now() + WAIT;
+    while Instant::now() < end {
+        if let Ok(Some(c)) = rx.recv_blocking(Duration::from_millis(100)) {
+            if c.k == k {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+#[test]
+fn malformed_payloads_are_refused_counted_and_good_ones_still_pass() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let a = asv_ipc::unique_prefix("asv");
+    let _files = Prefixes(vec![a.clone()]);
+    let creds = write_file(dir.path(), "creds", "asv:right-one\n", 0o600);
+    let plant = Session::open(&a, "plant").expect("session A");
+    let tx_state = plant.sender::<StateSample>().expect("state");
+    let rx_cmd = plant
+        .receiver_with_buffer::<CommandSample>(4096)
+        .expect("commands");
+    let port = free_port();
+    let mut vessel = Proc::spawn("vessel", &vessel_args(&a, port, dir.path(), Some(&creds)));
+    assert!(
+        vessel.wait_line("ready", WAIT),
+        "vessel: {}",
+        vessel.stderr()
+    );
+    let z = raw_session(&creds, port);
+    let keys = Keys::new(&a).expect("keys");
+    let states = z
+        .declare_subscriber(keys.state.clone())
+        .wait()
+        .expect("sub");
+    // Until our subscription has reached the vessel, its puts go nowhere: repeat.
+    let state = StateSample {
+        k: 100,
+        active_epoch: 1,
+        ..Default::default()
+    };
+    let end = Instant::now() + WAIT;
+    let seen = loop {
+        tx_state.send(state).expect("state");
+        if let Some(s) = states
+            .recv_timeout(Duration::from_millis(100))
+            .expect("recv")
+        {
+            break s;
+        }
+        assert!(Instant::now() < end, "state 100 never crossed");
+    };
+    let decoded = wire::decode::<StateSample>(keys.tag, &seen.payload().to_bytes());
+    assert_eq!(decoded.map(|s| s.k), Ok(100));
+    let put = |key: &str, bytes: Vec<u8>| {
+        z.put(key.to_owned(), bytes).wait().expect("put");
+        // Past the flood bucket's refill, so each lands in its own counter.
+        std::thread::sleep(Duration::from_millis(15));
+    };
+    let good = |k| wire::encode(keys.tag, &command(k, 1));
+    put(&keys.command, good(100));
+    assert!(wait_command(&rx_cmd, 100), "a good command passes");
+    for bytes in malformed(keys.tag) {
+        put(&keys.command, bytes);
+    }
+    let plant_ready = ReadySample {
+        process: ReadySample::PLANT,
+        epoch: 1,
+        ..Default::default()
+    };
+    put(&keys.ready, wire::encode(keys.tag, &plant_ready));
+    put(&keys.command, good(101));
+    assert!(
+        wait_command(&rx_cmd, 101),
+        "still forwarding after the malformed ones"
+    );
+    for _ in 0..1000 {
+        z.put(keys.command.clone(), good(100)).wait().expect("put");
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    put(&keys.command, good(102));
+    assert!(
+        wait_command(&rx_cmd, 102),
+        "still forwarding after the flood"
+    );
+    vessel.terminate();
+    let status = vessel.wait_exit(WAIT).expect("vessel exits on SIGTERM");
+    assert!(status.success(), "{}", vessel.stderr());
+    let s = stats(dir.path());
+    let r = &s["refused"];
+    for (kind, n) in [
+        ("size", 2),
+        ("magic", 1),
+        ("version", 1),
+        ("run", 1),
+        ("non_finite", 1),
+        ("stale", 1),
+        ("forged", 2),
+        ("epoch", 1),
+    ] {
+        assert_eq!(r[kind], n, "{kind}: {s}");
+    }
+    let flood = r["flood"].as_u64().unwrap_or(0) + r["queue_full"].as_u64().unwrap_or(0);
+    assert!(flood >= 900, "{s}");
+    assert_eq!(s["received"]["ready"], 1, "{s}");
+}
+
+fn command(k: u64, epoch: u32) -> CommandSample {
+    CommandSample {
+        k,
+        epoch,
+        ..Default::default()
+    }
+}
+
+/// One payload per refusal kind, for a plant at tick 100 whose active epoch is 1.
+fn malformed(tag: u64) -> Vec<Vec<u8>> {
+    let good = wire::encode(tag, &command(100, 1));
+    let mut magic = good.clone();
+    magic[..4].copy_from_slice(b"ASVX");
+    let mut version = good.clone();
+    version[4..8].copy_from_slice(&(asv_ipc::PAYLOAD_VERSION + 1).to_le_bytes());
+    let mut nan = command(100, 1);
+    nan.tau[2] = f64::NAN;
+    vec![
+        good[..good.len() - 8].to_vec(),
+        b"hello".to_vec(),
+        magic,
+        version,
+        wire::encode(tag ^ 0xff, &command(100, 1)),
+        wire::encode(tag, &nan),
+        wire::encode(tag, &command(10, 1)),
+        wire::encode(tag, &command(100, 0)),
+        wire::encode(tag, &command(100, 7)),
+    ]
+}
