@@ -207,16 +207,51 @@ fn up(
     Ok(counts)
 }
 
+/// Which live samples the history already delivered.
+#[derive(Debug, Default)]
+struct Dedup {
+    /// Newest reference published (live ones at or below it came with the history).
+    newest_reference: Option<u64>,
+    /// Replayed control samples not yet seen live: each hides one identical live one.
+    replayed_controls: Vec<ControlSample>,
+}
+
+impl Dedup {
+    fn after(replay: &Replay) -> Self {
+        Self {
+            newest_reference: replay.references.last().map(|r| r.k),
+            replayed_controls: replay.controls.clone(),
+        }
+    }
+
+    /// Whether a live reference of tick `k` is new (references only move forward).
+    fn reference(&mut self, k: u64) -> bool {
+        let new = self.newest_reference.is_none_or(|n| k > n);
+        if new {
+            self.newest_reference = Some(k);
+        }
+        new
+    }
+
+    /// Whether a live control sample is new, not one the history held.
+    fn control(&mut self, c: &ControlSample) -> bool {
+        match self.replayed_controls.iter().position(|x| x == c) {
+            Some(i) => {
+                self.replayed_controls.swap_remove(i);
+                false
+            }
+            None => true,
+        }
+    }
+}
+
 /// The local publishers of what the vessel's run publishes, opened as the run's own
 /// processes open them (the plant's `sender::<StateSample>()`, ...).
 struct Mirror {
     states: Sender<StateSample>,
     references: Sender<ReferenceSample>,
     controls: Sender<ControlSample>,
-    /// Newest reference published (live ones at or below it came with the history).
-    newest_reference: Option<u64>,
-    /// Replayed control samples not yet seen live: each hides one identical live one.
-    replayed_controls: Vec<ControlSample>,
+    dedup: Dedup,
 }
 
 impl Mirror {
@@ -253,8 +288,7 @@ impl Mirror {
                     Ok(r) => r,
                     Err(e) => return Ok(Err(e)),
                 };
-                if self.newest_reference.is_none_or(|n| r.k > n) {
-                    self.newest_reference = Some(r.k);
+                if self.dedup.reference(r.k) {
                     self.references.send(r)?;
                     counts.forwarded.reference += 1;
                 }
@@ -266,9 +300,7 @@ impl Mirror {
                     Ok(c) => c,
                     Err(e) => return Ok(Err(e)),
                 };
-                if let Some(i) = self.replayed_controls.iter().position(|x| *x == c) {
-                    self.replayed_controls.swap_remove(i);
-                } else {
+                if self.dedup.control(&c) {
                     self.controls.send(c)?;
                     counts.forwarded.control += 1;
                 }
@@ -292,8 +324,7 @@ fn down(
         states: ipc.sender::<StateSample>()?,
         references: ipc.sender::<ReferenceSample>()?,
         controls: ipc.sender::<ControlSample>()?,
-        newest_reference: replay.references.last().map(|r| r.k),
-        replayed_controls: replay.controls.clone(),
+        dedup: Dedup::after(&replay),
     };
     let mut counts = Counts::default();
     for r in &replay.references {
@@ -329,4 +360,33 @@ fn down(
         }
     }
     Ok(counts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn live_samples_the_history_held_are_forwarded_once() {
+        let replay = Replay {
+            references: (0..5)
+                .map(|k| ReferenceSample {
+                    k,
+                    ..Default::default()
+                })
+                .collect(),
+            controls: vec![ControlSample::start(1)],
+        };
+        let mut d = Dedup::after(&replay);
+        assert!(!d.reference(3));
+        assert!(!d.reference(4));
+        assert!(d.reference(5));
+        assert!(!d.reference(5));
+        assert!(!d.control(&ControlSample::start(1)), "held by the history");
+        assert!(d.control(&ControlSample::start(1)), "a second one is live");
+        assert!(d.control(&ControlSample::stop(9)));
+        let mut empty = Dedup::after(&Replay::default());
+        assert!(empty.reference(0));
+        assert!(empty.control(&ControlSample::stop(0)));
+    }
 }
