@@ -10,7 +10,8 @@
 //!
 //! Latency: every publisher is `express` (each message leaves at once instead of waiting
 //! for a batch to fill; see [`crate::link`]); QoS stays on and `transport/unicast/lowlatency`
-//! off, since 1.10 refuses lowlatency with QoS and it cannot fragment.
+//! off: 1.10 takes lowlatency only with QoS off, and it measured no faster than express
+//! (docs/remote.md, Latency).
 
 use std::net::SocketAddr;
 use std::time::Duration;

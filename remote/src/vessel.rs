@@ -135,6 +135,18 @@ fn up(
                 failed.get_or_insert(e);
             }
         };
+        // Run control and references before the states of the same batch: a controller
+        // that holds state k must already have ref k (and a switch named for tick k).
+        controls.drain(&mut |c| {
+            put(&p_ctl, encode(k.tag, &c));
+            counts.forwarded.control += 1;
+            History::keep(&mut history.controls, CONTROL_HISTORY, c);
+        })?;
+        refs.drain(&mut |r| {
+            put(&p_ref, encode(k.tag, &r));
+            counts.forwarded.reference += 1;
+            History::keep(&mut history.references, REFERENCE_HISTORY, r);
+        })?;
         states.drain(&mut |s| {
             put(&p_state, encode(k.tag, &s));
             counts.forwarded.state += 1;
@@ -142,16 +154,6 @@ fn up(
             if s.is_final() {
                 final_at.get_or_insert_with(Instant::now);
             }
-        })?;
-        refs.drain(&mut |r| {
-            put(&p_ref, encode(k.tag, &r));
-            counts.forwarded.reference += 1;
-            History::keep(&mut history.references, REFERENCE_HISTORY, r);
-        })?;
-        controls.drain(&mut |c| {
-            put(&p_ctl, encode(k.tag, &c));
-            counts.forwarded.control += 1;
-            History::keep(&mut history.controls, CONTROL_HISTORY, c);
         })?;
         if let Some(e) = failed.take() {
             return Err(e);
