@@ -21,6 +21,9 @@ use crate::credentials::Credentials;
 /// How long the shore keeps trying to reach the vessel.
 pub const CONNECT_PATIENCE: Duration = Duration::from_secs(10);
 
+/// Largest message zenoh reassembles: the scenario reply (at most 1 MiB) and some slack.
+pub const MAX_MESSAGE_SIZE: usize = 2 << 20;
+
 /// A refused flag or a configuration zenoh did not take.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -93,6 +96,12 @@ pub fn zenoh_config(role: Role, creds: Option<&Credentials>) -> Result<zenoh::Co
     set("scouting/gossip/enabled", "false".into())?;
     set("timestamping/enabled", "false".into())?;
     set("adminspace/enabled", "false".into())?;
+    // Zenoh would reassemble a message of up to 1 GiB from a peer; ours are a few hundred
+    // bytes, and the largest (the scenario) at most 1 MiB.
+    set(
+        "transport/link/rx/max_message_size",
+        MAX_MESSAGE_SIZE.to_string(),
+    )?;
     match role {
         Role::Vessel { listen } => {
             set(

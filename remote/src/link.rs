@@ -35,27 +35,41 @@ pub struct Inbound {
 /// A bounded queue from zenoh's callbacks to one forwarding thread. When it is full the
 /// message is dropped and counted: zenoh's own FIFO handler would block zenoh's receive task
 /// instead, stalling every key of the link behind one flooded one.
+///
+/// Messages longer than `max_len` (no sample is) are dropped on arrival and counted as
+/// refused for their size, so a full queue holds `capacity` small messages at most.
 #[derive(Debug)]
 pub struct Inbox {
     tx: SyncSender<Inbound>,
+    max_len: usize,
     /// Messages dropped because the queue was full.
-    pub dropped: Arc<AtomicU64>,
+    dropped: Arc<AtomicU64>,
+    /// Messages dropped because they were longer than any sample.
+    oversized: Arc<AtomicU64>,
 }
 
 impl Inbox {
-    /// A queue of `capacity` messages, and its receiving end for the forwarding thread.
-    pub fn new(capacity: usize) -> (Self, Receiver<Inbound>) {
+    /// A queue of `capacity` messages of at most `max_len` bytes, and its receiving end for
+    /// the forwarding thread.
+    pub fn new(capacity: usize, max_len: usize) -> (Self, Receiver<Inbound>) {
         let (tx, rx) = std::sync::mpsc::sync_channel(capacity);
         let inbox = Self {
             tx,
+            max_len,
             dropped: Arc::new(AtomicU64::new(0)),
+            oversized: Arc::new(AtomicU64::new(0)),
         };
         (inbox, rx)
     }
 
-    /// How many messages were dropped so far.
+    /// How many messages were dropped because the queue was full.
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// How many messages were dropped for being longer than any sample.
+    pub fn oversized(&self) -> u64 {
+        self.oversized.load(Ordering::Relaxed)
     }
 
     /// Subscribes to `key`, queueing its samples as `topic`.
@@ -67,9 +81,15 @@ impl Inbox {
     ) -> Result<Subscriber<()>, BridgeError> {
         let tx = self.tx.clone();
         let dropped = Arc::clone(&self.dropped);
+        let oversized = Arc::clone(&self.oversized);
+        let max_len = self.max_len;
         session
             .declare_subscriber(key.to_owned())
             .callback(move |sample| {
+                if sample.payload().len() > max_len {
+                    oversized.fetch_add(1, Ordering::Relaxed);
+                    return;
+                }
                 let msg = Inbound {
                     topic,
                     at: Instant::now(),

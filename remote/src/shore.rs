@@ -18,7 +18,7 @@ use zenoh::Wait;
 use crate::counts::Counts;
 use crate::keys::Keys;
 use crate::link::{self, Inbound, Inbox, Topic};
-use crate::wire::{decode, encode, Refusal};
+use crate::wire::{self, decode, encode, Refusal};
 use crate::{stopping, BridgeError, POLL};
 
 /// How long a query of the vessel may take.
@@ -135,7 +135,7 @@ pub fn run(
     opts: &ShoreOptions,
     ready: SyncSender<()>,
 ) -> Result<Counts, BridgeError> {
-    let (inbox, rx) = Inbox::new(INBOX);
+    let (inbox, rx) = Inbox::new(INBOX, wire::wire_len::<ReferenceSample>());
     let k = &opts.keys;
     let _subs = (
         inbox.subscribe(&session, &k.state, Topic::State)?,
@@ -158,6 +158,7 @@ pub fn run(
     let _ = session.close().wait();
     result.map(|mut c: Counts| {
         c.refused.queue_full += inbox.dropped();
+        c.refused.size += inbox.oversized();
         c
     })
 }

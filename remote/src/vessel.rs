@@ -13,7 +13,7 @@ use std::time::Instant;
 use asv_ipc::samples::{CommandSample, ControlSample, ReadySample, ReferenceSample, StateSample};
 use asv_ipc::spec::{CONTROL, REFERENCE, REFERENCE_HISTORY, STATE};
 use asv_ipc::{IpcError, ReceiverOptions};
-use zenoh::handlers::FifoChannelHandler;
+use zenoh::handlers::{RingChannel, RingChannelHandler};
 use zenoh::query::{Query, Queryable};
 use zenoh::Wait;
 
@@ -21,7 +21,7 @@ use crate::counts::Counts;
 use crate::guard::{Guard, LoopView};
 use crate::keys::Keys;
 use crate::link::{self, Inbound, Inbox, Topic};
-use crate::wire::encode;
+use crate::wire::{self, encode};
 use crate::{stopping, BridgeError, POLL};
 
 /// Control samples the history keeps (the CONTROL service's own history).
@@ -52,7 +52,7 @@ pub fn run(
         .map_err(|e| BridgeError::zenoh("opening the session".into(), e))?;
     let view = LoopView::default();
     let stop = AtomicBool::new(false);
-    let (inbox, rx) = Inbox::new(INBOX);
+    let (inbox, rx) = Inbox::new(INBOX, wire::wire_len::<CommandSample>());
     let _subs = (
         inbox.subscribe(&session, &opts.keys.command, Topic::Command)?,
         inbox.subscribe(&session, &opts.keys.ready, Topic::Ready)?,
@@ -70,6 +70,7 @@ pub fn run(
     let _ = session.close().wait();
     result.map(|mut c: Counts| {
         c.refused.queue_full += inbox.dropped();
+        c.refused.size += inbox.oversized();
         c
     })
 }
@@ -163,10 +164,11 @@ fn up(
     Ok(counts)
 }
 
-/// The two queryables, read between batches by the up thread.
+/// The two queryables, read between batches by the up thread. Ring handlers: a burst of
+/// queries drops the oldest instead of blocking zenoh's receive task (and the commands).
 struct Queries {
-    scenario: Queryable<FifoChannelHandler<Query>>,
-    history: Queryable<FifoChannelHandler<Query>>,
+    scenario: Queryable<RingChannelHandler<Query>>,
+    history: Queryable<RingChannelHandler<Query>>,
 }
 
 impl Queries {
@@ -175,7 +177,7 @@ impl Queries {
             session
                 .declare_queryable(key.to_owned())
                 .complete(true)
-                .with(zenoh::handlers::FifoChannel::new(16))
+                .with(RingChannel::new(4))
                 .wait()
                 .map_err(|e| BridgeError::zenoh(format!("declaring queryable {key}"), e))
         };

@@ -170,7 +170,7 @@ fn malformed_payloads_are_refused_counted_and_good_ones_still_pass() {
     let s = stats(dir.path());
     let r = &s["refused"];
     for (kind, n) in [
-        ("size", 2),
+        ("size", 3),
         ("magic", 1),
         ("version", 1),
         ("run", 1),
@@ -206,6 +206,7 @@ fn malformed(tag: u64) -> Vec<Vec<u8>> {
     vec![
         good[..good.len() - 8].to_vec(),
         b"hello".to_vec(),
+        vec![0; 100_000],
         magic,
         version,
         wire::encode(tag ^ 0xff, &command(100, 1)),
