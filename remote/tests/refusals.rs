@@ -36,6 +36,12 @@ fn shores_with_wrong_or_no_credentials_cannot_connect() {
         vessel.stderr()
     );
     let started = Instant::now();
+    // A raw zenoh client without credentials is refused as well.
+    let raw = std::thread::spawn(move || {
+        let ep = parse_endpoint("--connect", &format!("tcp/127.0.0.1:{port}")).expect("endpoint");
+        let config = zenoh_config(Role::Shore { connect: ep }, None).expect("config");
+        zenoh::open(config).wait().is_err()
+    });
     let mut shores = [
         Proc::spawn("wrong", &shore_args(&a, &b1, port, Some(&wrong))),
         Proc::spawn("none", &shore_args(&a, &b2, port, None)),
@@ -57,6 +63,10 @@ fn shores_with_wrong_or_no_credentials_cannot_connect() {
             s.name
         );
     }
+    assert!(
+        raw.join().expect("raw client"),
+        "a raw client without credentials got in"
+    );
     assert!(started.elapsed() < Duration::from_secs(25));
     assert_eq!(
         rx_cmd.try_recv().expect("recv"),
