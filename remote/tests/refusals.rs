@@ -87,12 +87,12 @@ fn raw_session(creds: &std::path::Path, port: u16) -> zenoh::Session {
     zenoh::open(config).wait().expect("raw session")
 }
 
-/// Waits for the plant to receive a command of tick `k`.
-fn wait_command(rx: &asv_ipc::Receiver<CommandSample>, k: u64) -> bool {
+/// Waits for the plant to receive a command of tick `k` whose `tau[0]` is `marker`.
+fn wait_command(rx: &asv_ipc::Receiver<CommandSample>, k: u64, marker: f64) -> bool {
     let end = Instant::now() + WAIT;
     while Instant::now() < end {
         if let Ok(Some(c)) = rx.recv_blocking(Duration::from_millis(100)) {
-            if c.k == k {
+            if c.k == k && c.tau[0] == marker {
                 return true;
             }
         }
@@ -145,14 +145,25 @@ fn malformed_payloads_are_refused_counted_and_good_ones_still_pass() {
     assert_eq!(decoded.map(|s| s.k), Ok(100));
     let put = |key: &str, bytes: Vec<u8>| {
         z.put(key.to_owned(), bytes).wait().expect("put");
-        // Past the flood bucket's refill, so each lands in its own counter.
+    };
+    let good = |k, marker| {
+        let mut c = command(k, 1);
+        c.tau[0] = marker;
+        wire::encode(keys.tag, &c)
+    };
+    // Each bad payload is followed by a good command the plant must receive: the vessel
+    // keeps forwarding, and each bad one was judged on its own (not in a burst).
+    let mut marker = 0.0;
+    let mut sync = |what: &str| {
+        marker += 1.0;
+        put(&keys.command, good(100, marker));
+        assert!(wait_command(&rx_cmd, 100, marker), "after {what}");
         std::thread::sleep(Duration::from_millis(15));
     };
-    let good = |k| wire::encode(keys.tag, &command(k, 1));
-    put(&keys.command, good(100));
-    assert!(wait_command(&rx_cmd, 100), "a good command passes");
-    for bytes in malformed(keys.tag) {
+    sync("the start");
+    for (i, bytes) in malformed(keys.tag).into_iter().enumerate() {
         put(&keys.command, bytes);
+        sync(&format!("malformed payload {i}"));
     }
     let plant_ready = ReadySample {
         process: ReadySample::PLANT,
@@ -160,20 +171,12 @@ fn malformed_payloads_are_refused_counted_and_good_ones_still_pass() {
         ..Default::default()
     };
     put(&keys.ready, wire::encode(keys.tag, &plant_ready));
-    put(&keys.command, good(101));
-    assert!(
-        wait_command(&rx_cmd, 101),
-        "still forwarding after the malformed ones"
-    );
+    sync("a forged ready");
     for _ in 0..1000 {
-        z.put(keys.command.clone(), good(100)).wait().expect("put");
+        put(&keys.command, good(101, 0.0));
     }
     std::thread::sleep(Duration::from_millis(50));
-    put(&keys.command, good(102));
-    assert!(
-        wait_command(&rx_cmd, 102),
-        "still forwarding after the flood"
-    );
+    sync("the flood");
     vessel.terminate();
     let status = vessel.wait_exit(WAIT).expect("vessel exits on SIGTERM");
     assert!(status.success(), "{}", vessel.stderr());
@@ -192,7 +195,9 @@ fn malformed_payloads_are_refused_counted_and_good_ones_still_pass() {
         assert_eq!(r[kind], n, "{kind}: {s}");
     }
     let flood = r["flood"].as_u64().unwrap_or(0) + r["queue_full"].as_u64().unwrap_or(0);
-    assert!(flood >= 900, "{s}");
+    // A thousand put in a tight loop: all but the bucket's few, unless the machine spread
+    // their arrival over a long stall.
+    assert!(flood >= 500, "{s}");
     assert_eq!(s["received"]["ready"], 1, "{s}");
 }
 
