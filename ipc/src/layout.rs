@@ -193,6 +193,7 @@ pub fn constants() -> Vec<(&'static str, Vec<(&'static str, u64)>)> {
                 ("PLANT", ReadySample::PLANT.into()),
                 ("CONTROLLER", ReadySample::CONTROLLER.into()),
                 ("REFERENCE", ReadySample::REFERENCE.into()),
+                ("BRIDGE", ReadySample::BRIDGE.into()),
             ],
         ),
     ]

@@ -343,7 +343,8 @@ impl Default for SwapReply {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[type_name("asv::ReadySample")]
 pub struct ReadySample {
-    /// Who: [`ReadySample::PLANT`], [`ReadySample::CONTROLLER`] or [`ReadySample::REFERENCE`].
+    /// Who: [`ReadySample::PLANT`], [`ReadySample::CONTROLLER`], [`ReadySample::REFERENCE`]
+    /// or [`ReadySample::BRIDGE`].
     pub process: u32,
     /// Controller epoch (0 for plant and reference).
     pub epoch: u32,
@@ -372,6 +373,9 @@ impl ReadySample {
     pub const CONTROLLER: u32 = 1;
     /// `process`: the reference generator.
     pub const REFERENCE: u32 = 2;
+    /// `process`: the Zenoh bridge of `asv run --remote` (`asv-bridge vessel`), once it
+    /// listens and its ports are open.
+    pub const BRIDGE: u32 = 3;
 }
 
 #[cfg(test)]

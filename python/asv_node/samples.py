@@ -214,6 +214,7 @@ class ReadySample(ctypes.Structure):
     PLANT = 0
     CONTROLLER = 1
     REFERENCE = 2
+    BRIDGE = 3
     _fields_ = [
         ("process", ctypes.c_uint32),
         ("epoch", ctypes.c_uint32),

@@ -6,7 +6,7 @@
 //! "down" blocks on the inbound queue and publishes into iceoryx2.
 
 use std::collections::VecDeque;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender};
 use std::time::Instant;
 
@@ -57,10 +57,15 @@ pub fn run(
         inbox.subscribe(&session, &opts.keys.command, Topic::Command)?,
         inbox.subscribe(&session, &opts.keys.ready, Topic::Ready)?,
     );
+    let up_open = AtomicBool::new(false);
+    let (view, stop, up_open, session_ref) = (&view, &stop, &up_open, &session);
     let result = std::thread::scope(|s| {
         let up_ready = ready.clone();
-        let up = s.spawn(|| stopping(&stop, up(&session, opts, &view, &stop, up_ready)));
-        let down = s.spawn(|| stopping(&stop, down(opts, &view, rx, &stop, ready)));
+        let up = s.spawn(move || {
+            let r = up(session_ref, opts, view, stop, up_ready, up_open);
+            stopping(stop, r)
+        });
+        let down = s.spawn(move || stopping(stop, down(opts, view, rx, stop, ready, up_open)));
         let up = up.join().map_err(|_| BridgeError::Panic("up"))?;
         let down = down.join().map_err(|_| BridgeError::Panic("down"))?;
         let mut counts = up?;
@@ -98,6 +103,7 @@ fn up(
     view: &LoopView,
     stop: &AtomicBool,
     ready: SyncSender<()>,
+    open: &AtomicBool,
 ) -> Result<Counts, BridgeError> {
     let ipc = asv_ipc::Session::open(&opts.prefix, "bridge-vessel-up")?;
     let opt = |buffer, history| ReceiverOptions {
@@ -120,6 +126,7 @@ fn up(
     );
     let queries = Queries::declare(session, k)?;
     let _ = ready.send(());
+    open.store(true, Ordering::Release);
     let mut history = History::default();
     let mut counts = Counts::default();
     let mut final_at: Option<Instant> = None;
@@ -210,14 +217,22 @@ fn down(
     rx: Receiver<Inbound>,
     stop: &AtomicBool,
     ready: SyncSender<()>,
+    up_open: &AtomicBool,
 ) -> Result<Counts, BridgeError> {
     let ipc = asv_ipc::Session::open(&opts.prefix, "bridge-vessel-down")?;
     let commands = ipc.sender::<CommandSample>()?;
     let readies = ipc.sender::<ReadySample>()?;
     let _ = ready.send(());
+    // The supervisor starts tick 0 once the bridge, too, says it is ready: both threads'
+    // ports open, the listener up.
+    let mut announced = false;
     let mut guard = Guard::new(opts.keys.tag, view, Instant::now());
     let mut counts = Counts::default();
     while crate::keep_going(stop, None) {
+        if !announced && up_open.load(Ordering::Acquire) {
+            readies.send(bridge_ready(&ipc))?;
+            announced = true;
+        }
         let msg = match rx.recv_timeout(POLL) {
             Ok(msg) => msg,
             Err(RecvTimeoutError::Timeout) => continue,
@@ -250,4 +265,17 @@ fn down(
         }
     }
     Ok(counts)
+}
+
+/// The bridge's "ready" for the supervisor (`ReadySample::BRIDGE`).
+fn bridge_ready(ipc: &asv_ipc::Session) -> ReadySample {
+    let (t_join_ns, t_node_ns) = ipc.joined_ns();
+    ReadySample {
+        process: ReadySample::BRIDGE,
+        pid: std::process::id(),
+        t_join_ns,
+        t_node_ns,
+        t_ports_ns: asv_ipc::monotonic_ns(),
+        ..ReadySample::default()
+    }
 }

@@ -12,8 +12,9 @@ pub use asv_testkit::process::{
     wait_for_loop, KillOnDrop,
 };
 
-/// Further packages whose binaries the tests start: the external controller of `examples/`.
-const PROCESS_PACKAGES_EXTRA: &[&str] = &["-p", "asv-fl-controller"];
+/// Further packages whose binaries the tests start: the external controller of `examples/`
+/// and the Zenoh bridge of `asv run --remote`.
+const PROCESS_PACKAGES_EXTRA: &[&str] = &["-p", "asv-fl-controller", "-p", "asv-remote"];
 
 /// The process binaries `asv run` starts and the example controller, built once per test
 /// binary beside `asv`; their folder.

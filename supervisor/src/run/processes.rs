@@ -446,6 +446,7 @@ impl Supervisor<'_> {
             let has = |p: u32, e: u32| self.ready.iter().any(|r| r.process == p && r.epoch == e);
             if has(ReadySample::PLANT, 0)
                 && has(ReadySample::REFERENCE, 0)
+                && (self.opts.remote.is_none() || has(ReadySample::BRIDGE, 0))
                 && self
                     .epochs
                     .iter()

@@ -1,5 +1,5 @@
-//! A Python for the cross-language tests: an interpreter that imports `iceoryx2` 0.10.0 and
-//! numpy, with the repository's `python/` package on its path.
+//! A Python for the cross-language tests: an interpreter that imports `iceoryx2` 0.10.0,
+//! numpy and `zenoh` (eclipse-zenoh 1.10), with the repository's `python/` package on its path.
 //!
 //! `ASV_PYTHON` names one (CI makes a virtual environment and installs the package there).
 //! Without it the tests make their own once, `target/asv-python/` (`python3 -m venv`, then
@@ -13,11 +13,17 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-/// What the tests' environment installs (the package's own dependency and the LQR example's).
-pub const REQUIREMENTS: &[&str] = &["iceoryx2==0.10.0", "numpy", "pytest"];
+/// What the tests' environment installs: the package's own dependency, the LQR example's,
+/// and the independent Zenoh client of `examples/python/zenoh_tap.py`.
+pub const REQUIREMENTS: &[&str] = &[
+    "iceoryx2==0.10.0",
+    "numpy",
+    "pytest",
+    "eclipse-zenoh==1.10.2",
+];
 
 /// The check that an interpreter is usable.
-const PROBE: &str = "import iceoryx2, numpy, pytest, tomllib";
+const PROBE: &str = "import iceoryx2, numpy, pytest, tomllib, zenoh";
 
 fn works(python: &Path) -> bool {
     Command::new(python)
