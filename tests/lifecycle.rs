@@ -396,3 +396,50 @@ fn asv_swap_interrupted_while_it_waits_exits_130() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+/// SIGINT at any moment of a run — while the processes start, at tick 0, mid-run — is exit
+/// 130 every time, never 1: the run either left no folder (before tick 0) or a complete
+/// partial one (no `.partial` file), and nothing in shared memory.
+#[test]
+fn sigint_at_any_moment_is_exit_130() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    for (i, delay_ms) in [0u64, 20, 60, 120, 250, 500, 900, 1500]
+        .into_iter()
+        .enumerate()
+    {
+        let out = dir.path().join(format!("run-{i}"));
+        let mut cmd = asv_run(&run_args(&out, &["--duration", "20"]));
+        let child = cmd.spawn().expect("asv run starts");
+        let sup = child.id();
+        let guard = support::KillOnDrop(Some(child), Vec::new());
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        kill(sup, libc::SIGINT);
+        let mut guard = guard;
+        let o = guard
+            .0
+            .take()
+            .expect("the supervisor")
+            .wait_with_output()
+            .expect("asv run ends");
+        let err = String::from_utf8_lossy(&o.stderr);
+        // Before asv has its handlers (its first milliseconds), SIGINT's default action ends
+        // it: the shell's $? is 130 for that too.
+        use std::os::unix::process::ExitStatusExt;
+        let shell_status = o.status.code().or(o.status.signal().map(|s| 128 + s));
+        assert_eq!(shell_status, Some(130), "SIGINT after {delay_ms} ms: {err}");
+        if out.exists() {
+            let names: Vec<String> = std::fs::read_dir(&out)
+                .expect("the run folder")
+                .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+                .collect();
+            assert!(
+                !names.iter().any(|n| n.ends_with(".partial")),
+                "after {delay_ms} ms: {names:?}"
+            );
+            assert!(
+                names.iter().any(|n| n == "log.csv"),
+                "after {delay_ms} ms: {names:?}"
+            );
+        }
+    }
+}
