@@ -292,10 +292,11 @@ fn sighup_stops_a_run_as_ctrl_c_does_and_keeps_its_log() {
 /// SIGKILLs a run's supervisor and its loop processes at once, so nobody cleans up; waits
 /// until they are gone.
 fn kill_whole(run: &mut Running) {
+    // The supervisor first, so that it cannot restart a child it sees die.
+    kill(run.sup, libc::SIGKILL);
     for (pid, _) in &run.kids {
         kill(*pid, libc::SIGKILL);
     }
-    kill(run.sup, libc::SIGKILL);
     let _ = run.guard.0.take().expect("the supervisor").wait();
     for (pid, cmd) in &run.kids {
         assert_gone(*pid, cmd);
@@ -313,30 +314,32 @@ fn the_shared_memory_of_a_run_killed_whole_is_removed_by_status_and_clean() {
     let live = Running::start(&run_args(&dir.path().join("live"), &["--duration", "60"]));
     kill_whole(&mut a);
     assert!(!run_files(&a.prefix).is_empty(), "the kill left the files");
-    // Dead runs are taken for dead once their files are a little older than this.
-    std::thread::sleep(Duration::from_millis(2500));
-    let o = asv(&["status"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(
-        run_files(&a.prefix),
-        Vec::<String>::new(),
-        "removed by status"
-    );
+    // Dead runs are taken for dead once their files are a little older than 2 s: each
+    // command sweeps, so ask until it has (bounded).
+    let swept = |cmd: &str, prefix: &str| {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            let o = asv(&[cmd]);
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            if run_files(prefix).is_empty() {
+                return String::from_utf8_lossy(&o.stdout).into_owned();
+            }
+            assert!(Instant::now() < deadline, "{cmd} never removed {prefix}");
+            std::thread::sleep(Duration::from_millis(500));
+        }
+    };
+    swept("status", &a.prefix);
     assert!(
         !run_files(&live.prefix).is_empty(),
         "a live run is untouched"
     );
     kill_whole(&mut b);
-    std::thread::sleep(Duration::from_millis(2500));
-    let o = asv(&["clean"]);
-    let said = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(said.contains(&format!("removed {}", b.prefix)), "{said}");
-    assert_eq!(
-        run_files(&b.prefix),
-        Vec::<String>::new(),
-        "removed by clean"
-    );
+    let said = swept("clean", &b.prefix);
+    // Any asv run or status sweeps too (another test's, in parallel): the run is gone
+    // either way, and when clean removed it, it says so.
+    if !said.starts_with("0 dead runs removed") {
+        assert!(said.contains(&format!("removed {}", b.prefix)), "{said}");
+    }
     assert!(
         !run_files(&live.prefix).is_empty(),
         "a live run is untouched"

@@ -42,8 +42,10 @@ pub fn remove_stale_runs(
         if live(&prefix) || !all_nodes_dead(&prefix)? || !untouched_for(&prefix, min_age)? {
             continue;
         }
+        // Counted before iceoryx2's own clean-up of the dead nodes removes most of them.
+        let files = prefix_files(&prefix)?.len();
         let _ = cleanup_dead_nodes(&prefix);
-        let files = crate::prefix::remove_prefix_files(&prefix)?;
+        crate::prefix::remove_prefix_files(&prefix)?;
         tracing::info!(prefix = %prefix, files, "removed a stale run's files");
         removed.push(StaleRun { prefix, files });
     }
