@@ -62,6 +62,30 @@ impl Inbox {
         (inbox, rx)
     }
 
+    /// Ends a mode: the counts of its two threads (`up`, `down`) merged into `counts`, the
+    /// session closed, and what the inbox dropped added (both modes end this way).
+    pub fn finish(
+        &self,
+        session: Session,
+        mut counts: crate::counts::Counts,
+        threads: [std::thread::Result<Result<crate::counts::Counts, BridgeError>>; 2],
+    ) -> Result<crate::counts::Counts, BridgeError> {
+        let mut result = Ok(());
+        for (name, t) in ["up", "down"].into_iter().zip(threads) {
+            match t {
+                Ok(Ok(c)) => counts.merge(&c),
+                Ok(Err(e)) => result = result.and(Err(e)),
+                Err(_) => result = result.and(Err(BridgeError::Panic(name))),
+            }
+        }
+        let _ = session.close().wait();
+        result.map(|()| {
+            counts.refused.queue_full += self.dropped();
+            counts.refused.size += self.oversized();
+            counts
+        })
+    }
+
     /// How many messages were dropped because the queue was full.
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)

@@ -145,22 +145,13 @@ pub fn run(
     let mut counts = Counts::default();
     let replay = fetch_history(&session, k, &mut counts)?;
     let stop = AtomicBool::new(false);
-    let result = std::thread::scope(|s| {
+    let threads = std::thread::scope(|s| {
         let up_ready = ready.clone();
         let up = s.spawn(|| stopping(&stop, up(&session, opts, &stop, up_ready)));
         let down = s.spawn(|| stopping(&stop, down(opts, replay, rx, &stop, ready)));
-        let up = up.join().map_err(|_| BridgeError::Panic("up"))?;
-        let down = down.join().map_err(|_| BridgeError::Panic("down"))?;
-        counts.merge(&up?);
-        counts.merge(&down?);
-        Ok(counts)
+        [up.join(), down.join()]
     });
-    let _ = session.close().wait();
-    result.map(|mut c: Counts| {
-        c.refused.queue_full += inbox.dropped();
-        c.refused.size += inbox.oversized();
-        c
-    })
+    inbox.finish(session, counts, threads)
 }
 
 /// The iceoryx2 → zenoh thread: the local controllers' commands and ready samples.

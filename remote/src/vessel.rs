@@ -59,25 +59,16 @@ pub fn run(
     );
     let up_open = AtomicBool::new(false);
     let (view, stop, up_open, session_ref) = (&view, &stop, &up_open, &session);
-    let result = std::thread::scope(|s| {
+    let threads = std::thread::scope(|s| {
         let up_ready = ready.clone();
         let up = s.spawn(move || {
             let r = up(session_ref, opts, view, stop, up_ready, up_open);
             stopping(stop, r)
         });
         let down = s.spawn(move || stopping(stop, down(opts, view, rx, stop, ready, up_open)));
-        let up = up.join().map_err(|_| BridgeError::Panic("up"))?;
-        let down = down.join().map_err(|_| BridgeError::Panic("down"))?;
-        let mut counts = up?;
-        counts.merge(&down?);
-        Ok(counts)
+        [up.join(), down.join()]
     });
-    let _ = session.close().wait();
-    result.map(|mut c: Counts| {
-        c.refused.queue_full += inbox.dropped();
-        c.refused.size += inbox.oversized();
-        c
-    })
+    inbox.finish(session, Counts::default(), threads)
 }
 
 /// What the `history` queryable replies with.

@@ -99,7 +99,9 @@ impl CpuPins {
         let own = match role {
             Role::Plant => self.roles.plant,
             Role::Controller => self.roles.controller,
-            Role::Reference | Role::Bridge => self.roles.reference,
+            Role::Reference => self.roles.reference,
+            // Not a node: it takes no --cpu (and is never pinned).
+            Role::Bridge => return Vec::new(),
         };
         let list = match (own, self.roles.supervisor) {
             (Some(c), _) => c.to_string(),
@@ -510,7 +512,8 @@ impl Supervisor<'_> {
         for c in &mut self.guard.children {
             let was_running = c.exit.is_none();
             let Some(exit) = c.poll() else { continue };
-            if !was_running || self.refused.contains(&c.epoch) && c.role == Role::Controller {
+            let refused = c.role == Role::Controller && self.refused.contains(&c.epoch);
+            if !was_running || refused {
                 continue; // reaped before, or a refused swap's candidate, killed on purpose
             }
             if self.t0.is_none() && exit == Exit::Code(asv_node::args::EXIT_BAD_INPUT.into()) {
