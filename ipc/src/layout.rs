@@ -114,7 +114,7 @@ pub fn layouts() -> Vec<Layout> {
             kind: U32, 1; epoch: U32, 1; arg: U64, 1; tick: U64, 1
         }),
         layout!(SwapRequest, "asv::SwapRequest", {
-            id: U64, 1; kind: U32, 1; bin_len: U32, 1; scenario_len: U32, 1; _pad: U32, 1;
+            id: U64, 1; kind: U32, 1; bin_len: U32, 1; scenario_len: U32, 1; mode: U32, 1;
             bin: U8, SWAP_TEXT_LEN; scenario: U8, SWAP_TEXT_LEN
         }),
         layout!(SwapReply, "asv::SwapReply", {

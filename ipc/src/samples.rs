@@ -281,12 +281,25 @@ pub struct SwapRequest {
     pub bin_len: u32,
     /// Bytes used in `scenario`.
     pub scenario_len: u32,
-    /// Explicit padding; always 0.
-    pub _pad: u32,
-    /// Controller binary to start (UTF-8 path; empty: the usual `asv-controller`).
+    /// What is asked: [`SwapRequest::START`] (0, what every older client sends),
+    /// [`SwapRequest::JOIN`] or [`SwapRequest::REMOTE`].
+    pub mode: u32,
+    /// [`SwapRequest::START`]: the controller binary to start (UTF-8 path; empty: the
+    /// usual `asv-controller`). [`SwapRequest::JOIN`] and [`SwapRequest::REMOTE`]: the
+    /// remote controller's name.
     pub bin: [u8; SWAP_TEXT_LEN],
     /// Scenario file for the new controller's settings (UTF-8 path; empty: the run's).
     pub scenario: [u8; SWAP_TEXT_LEN],
+}
+
+impl SwapRequest {
+    /// Start a controller on this host and hand it the loop (`asv swap KIND`).
+    pub const START: u32 = 0;
+    /// Reserve an epoch for a controller on another host, which then shadows the loop as
+    /// a standby (`asv join`); the reply's `epoch` is its epoch, its `tick` 1 in lockstep.
+    pub const JOIN: u32 = 1;
+    /// Hand the loop to the joined remote controller named in `bin` (`asv swap --remote`).
+    pub const REMOTE: u32 = 2;
 }
 
 impl Default for SwapRequest {
@@ -296,7 +309,7 @@ impl Default for SwapRequest {
             kind: 0,
             bin_len: 0,
             scenario_len: 0,
-            _pad: 0,
+            mode: Self::START,
             bin: [0; SWAP_TEXT_LEN],
             scenario: [0; SWAP_TEXT_LEN],
         }

@@ -170,13 +170,13 @@ class SwapRequest(ctypes.Structure):
     TYPE_NAME = "asv::SwapRequest"
     SIZE = 536
     ALIGN = 8
-    OFFSETS = {"id": 0, "kind": 8, "bin_len": 12, "scenario_len": 16, "_pad": 20, "bin": 24, "scenario": 280}
+    OFFSETS = {"id": 0, "kind": 8, "bin_len": 12, "scenario_len": 16, "mode": 20, "bin": 24, "scenario": 280}
     _fields_ = [
         ("id", ctypes.c_uint64),
         ("kind", ctypes.c_uint32),
         ("bin_len", ctypes.c_uint32),
         ("scenario_len", ctypes.c_uint32),
-        ("_pad", ctypes.c_uint32),
+        ("mode", ctypes.c_uint32),
         ("bin", ctypes.c_uint8 * 256),
         ("scenario", ctypes.c_uint8 * 256),
     ]

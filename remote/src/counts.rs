@@ -12,6 +12,10 @@ pub struct PerKey {
     pub control: u64,
     pub command: u64,
     pub ready: u64,
+    pub onboard_command: u64,
+    pub applied: u64,
+    /// Swap and join requests.
+    pub swap: u64,
 }
 
 impl PerKey {
@@ -21,6 +25,9 @@ impl PerKey {
         self.control += o.control;
         self.command += o.command;
         self.ready += o.ready;
+        self.onboard_command += o.onboard_command;
+        self.applied += o.applied;
+        self.swap += o.swap;
     }
 }
 
@@ -36,6 +43,9 @@ pub struct Refused {
     pub flood: u64,
     pub forged: u64,
     pub epoch: u64,
+    /// Swap requests to start a program or read a file of the vessel's host.
+    #[serde(rename = "unsafe")]
+    pub unsafe_swap: u64,
     /// Dropped unread: the inbound queue was full.
     pub queue_full: u64,
 }
@@ -53,6 +63,7 @@ impl Refused {
             Refusal::Flood => &mut self.flood,
             Refusal::Forged => &mut self.forged,
             Refusal::Epoch { .. } => &mut self.epoch,
+            Refusal::Unsafe => &mut self.unsafe_swap,
         };
         *slot += 1;
     }
@@ -67,6 +78,7 @@ impl Refused {
         self.flood += o.flood;
         self.forged += o.forged;
         self.epoch += o.epoch;
+        self.unsafe_swap += o.unsafe_swap;
         self.queue_full += o.queue_full;
     }
 }

@@ -1,7 +1,7 @@
 //! The vessel's checks on what comes from the shore: a command or ready sample is
 //! published into the loop only after [`Guard`] found nothing wrong with it.
 
-use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicU64, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use asv_ipc::samples::{CommandSample, ReadySample};
@@ -14,14 +14,18 @@ pub const FLOOD_BURST: f64 = 8.0;
 pub const FLOOD_WINDOW: Duration = Duration::from_millis(10);
 /// A command may be this many ticks older than the newest state forwarded.
 pub const STALE_TICKS: u64 = 2;
-/// Epochs announced by ready samples that are remembered (newest win).
-const ANNOUNCED: usize = 16;
+/// Granted epochs remembered (newest win): more than a run's remote controllers shadow at
+/// once.
+pub const GRANTED: usize = 16;
 
-/// A token bucket: at most [`FLOOD_BURST`] samples in any [`FLOOD_WINDOW`] on average.
+/// A token bucket: at most [`FLOOD_BURST`] samples in any [`FLOOD_WINDOW`] on average, or
+/// per tick of the plant where the plant runs faster (lockstep: a tick per round trip).
 #[derive(Debug, Clone, Copy)]
 pub struct TokenBucket {
     tokens: f64,
     last: Instant,
+    /// The newest state when the bucket was last refilled for one.
+    state: Option<u64>,
 }
 
 impl TokenBucket {
@@ -30,15 +34,21 @@ impl TokenBucket {
         Self {
             tokens: FLOOD_BURST,
             last: now,
+            state: None,
         }
     }
 
-    /// Takes a token for a sample that arrived at `at`; false when none is left.
-    pub fn take(&mut self, at: Instant) -> bool {
+    /// Takes a token for a sample that arrived at `at`, with `state` the newest state
+    /// forwarded; false when none is left. A new state refills the bucket.
+    pub fn take(&mut self, at: Instant, state: Option<u64>) -> bool {
         let dt = at.saturating_duration_since(self.last).as_secs_f64();
         self.last = self.last.max(at);
         self.tokens =
             (self.tokens + dt * FLOOD_BURST / FLOOD_WINDOW.as_secs_f64()).min(FLOOD_BURST);
+        if state.is_some() && state != self.state {
+            self.state = state;
+            self.tokens = FLOOD_BURST;
+        }
         if self.tokens >= 1.0 {
             self.tokens -= 1.0;
             true
@@ -48,13 +58,18 @@ impl TokenBucket {
     }
 }
 
-/// What the vessel's iceoryx2 → zenoh thread tells the checks, without a lock.
+/// What the forwarding threads tell each other, without a lock: the loop's progress (from
+/// the states forwarded) and the epochs the supervisor granted to remote controllers
+/// (from the join replies that crossed this bridge).
 #[derive(Debug)]
 pub struct LoopView {
     /// Tick of the newest state forwarded ([`u64::MAX`]: none yet).
     newest_state: AtomicU64,
     /// The active epoch that state named.
     active_epoch: AtomicU32,
+    /// Granted epochs, newest [`GRANTED`] (0: empty slot).
+    granted: [AtomicU32; GRANTED],
+    next_grant: AtomicUsize,
 }
 
 impl Default for LoopView {
@@ -62,6 +77,8 @@ impl Default for LoopView {
         Self {
             newest_state: AtomicU64::new(u64::MAX),
             active_epoch: AtomicU32::new(0),
+            granted: std::array::from_fn(|_| AtomicU32::new(0)),
+            next_grant: AtomicUsize::new(0),
         }
     }
 }
@@ -76,15 +93,34 @@ impl LoopView {
     fn newest_state(&self) -> Option<u64> {
         Some(self.newest_state.load(Ordering::Relaxed)).filter(|k| *k != u64::MAX)
     }
+
+    /// The supervisor granted `epoch` to a remote controller (a join's reply). Stored
+    /// before the reply is passed on, so the controller's first sample finds it.
+    pub fn grant(&self, epoch: u32) {
+        if epoch == 0 || self.is_granted(epoch) {
+            return;
+        }
+        let slot = self.next_grant.fetch_add(1, Ordering::AcqRel) % GRANTED;
+        self.granted[slot].store(epoch, Ordering::Release);
+    }
+
+    /// Whether `epoch` is a remote controller's.
+    pub fn is_granted(&self, epoch: u32) -> bool {
+        epoch != 0
+            && self
+                .granted
+                .iter()
+                .any(|g| g.load(Ordering::Acquire) == epoch)
+    }
 }
 
-/// Validates inbound commands and ready samples (see [`Refusal`] for every check).
+/// Validates inbound commands and ready samples (see [`Refusal`] for every check). Only
+/// epochs granted to remote controllers may come from the network: a peer can never
+/// command as the vessel's own controller (two writers of one epoch).
 #[derive(Debug)]
 pub struct Guard<'a> {
     tag: u64,
     view: &'a LoopView,
-    announced: [u32; ANNOUNCED],
-    next_slot: usize,
     command_bucket: TokenBucket,
     ready_bucket: TokenBucket,
 }
@@ -95,8 +131,6 @@ impl<'a> Guard<'a> {
         Self {
             tag,
             view,
-            announced: [0; ANNOUNCED],
-            next_slot: 0,
             command_bucket: TokenBucket::new(now),
             ready_bucket: TokenBucket::new(now),
         }
@@ -104,7 +138,7 @@ impl<'a> Guard<'a> {
 
     /// The command in `bytes`, which arrived at `at`, if it may reach the plant.
     pub fn command(&mut self, at: Instant, bytes: &[u8]) -> Result<CommandSample, Refusal> {
-        if !self.command_bucket.take(at) {
+        if !self.command_bucket.take(at, self.view.newest_state()) {
             return Err(Refusal::Flood);
         }
         let c: CommandSample = wire::decode(self.tag, bytes)?;
@@ -119,25 +153,23 @@ impl<'a> Guard<'a> {
                 return Err(Refusal::Stale { k: c.k, newest });
             }
         }
-        let active = self.view.active_epoch.load(Ordering::Relaxed);
-        if c.epoch != active && !self.announced.contains(&c.epoch) {
+        if !self.view.is_granted(c.epoch) {
             return Err(Refusal::Epoch { epoch: c.epoch });
         }
         Ok(c)
     }
 
-    /// The ready sample in `bytes`, if it is a controller's; its epoch is then announced.
+    /// The ready sample (or heartbeat) in `bytes`, if it is a remote controller's.
     pub fn ready(&mut self, at: Instant, bytes: &[u8]) -> Result<ReadySample, Refusal> {
-        if !self.ready_bucket.take(at) {
+        if !self.ready_bucket.take(at, self.view.newest_state()) {
             return Err(Refusal::Flood);
         }
         let r: ReadySample = wire::decode(self.tag, bytes)?;
         if r.process != ReadySample::CONTROLLER || r.epoch == 0 {
             return Err(Refusal::Forged);
         }
-        if !self.announced.contains(&r.epoch) {
-            self.announced[self.next_slot] = r.epoch;
-            self.next_slot = (self.next_slot + 1) % ANNOUNCED;
+        if !self.view.is_granted(r.epoch) {
+            return Err(Refusal::Epoch { epoch: r.epoch });
         }
         Ok(r)
     }
@@ -179,35 +211,35 @@ mod tests {
             at += FLOOD_WINDOW;
             at
         };
-        // No state yet: epoch 1 is not active and not announced.
+        view.saw_state(10, 1);
+        // The vessel's own epoch 1 is active, but was never granted: no peer commands as it.
         assert_eq!(
-            g.command(next(), &encode(TAG, &command(0, 1))),
+            g.command(next(), &encode(TAG, &command(10, 1))),
             Err(Refusal::Epoch { epoch: 1 })
         );
-        view.saw_state(10, 1);
-        assert!(g.command(next(), &encode(TAG, &command(10, 1))).is_ok());
-        assert!(g.command(next(), &encode(TAG, &command(8, 1))).is_ok());
         assert_eq!(
-            g.command(next(), &encode(TAG, &command(7, 1))),
+            g.ready(next(), &ready(ReadySample::CONTROLLER, 2)),
+            Err(Refusal::Epoch { epoch: 2 }),
+            "a ready sample announces nothing by itself"
+        );
+        view.grant(2);
+        assert!(g.ready(next(), &ready(ReadySample::CONTROLLER, 2)).is_ok());
+        assert!(g.command(next(), &encode(TAG, &command(10, 2))).is_ok());
+        assert!(g.command(next(), &encode(TAG, &command(8, 2))).is_ok());
+        assert_eq!(
+            g.command(next(), &encode(TAG, &command(7, 2))),
             Err(Refusal::Stale { k: 7, newest: 10 })
         );
         assert_eq!(
             g.command(next(), &encode(TAG, &command(10, 0))),
             Err(Refusal::Forged)
         );
-        let mut nan = command(10, 1);
+        let mut nan = command(10, 2);
         nan.tau[0] = f64::NAN;
         assert_eq!(
             g.command(next(), &encode(TAG, &nan)),
             Err(Refusal::NonFinite)
         );
-        assert_eq!(
-            g.command(next(), &encode(TAG, &command(10, 2))),
-            Err(Refusal::Epoch { epoch: 2 })
-        );
-        // A controller of epoch 2 says ready: its commands pass.
-        assert!(g.ready(next(), &ready(ReadySample::CONTROLLER, 2)).is_ok());
-        assert!(g.command(next(), &encode(TAG, &command(10, 2))).is_ok());
         assert!(matches!(
             g.command(next(), &[0u8; 3]),
             Err(Refusal::Size { .. })
@@ -215,11 +247,12 @@ mod tests {
     }
 
     #[test]
-    fn forged_readies_are_refused() {
+    fn forged_readies_are_refused_and_grants_are_bounded() {
         let view = LoopView::default();
         let t0 = Instant::now();
         let mut g = Guard::new(TAG, &view, t0);
         let later = t0 + FLOOD_WINDOW;
+        view.grant(1);
         assert_eq!(
             g.ready(later, &ready(ReadySample::PLANT, 1)),
             Err(Refusal::Forged)
@@ -228,28 +261,31 @@ mod tests {
             g.ready(later, &ready(ReadySample::CONTROLLER, 0)),
             Err(Refusal::Forged)
         );
-        assert_eq!(
-            g.ready(later, &ready(ReadySample::CONTROLLER, 0)),
-            Err(Refusal::Forged)
-        );
-        // Forged epochs were not announced.
-        view.saw_state(0, 5);
-        assert_eq!(
-            g.command(later, &encode(TAG, &command(0, 1))),
-            Err(Refusal::Epoch { epoch: 1 })
-        );
+        view.grant(0);
+        assert!(!view.is_granted(0));
+        for e in 2..=(GRANTED as u32 + 1) {
+            view.grant(e);
+        }
+        assert!(!view.is_granted(1), "the oldest grant made room");
+        assert!(view.is_granted(GRANTED as u32 + 1));
+        view.grant(5);
+        assert!(view.is_granted(2), "a grant held already takes no slot");
     }
 
     #[test]
-    fn a_burst_beyond_eight_per_window_is_a_flood() {
+    fn a_burst_beyond_eight_per_window_or_tick_is_a_flood() {
         let t0 = Instant::now();
         let mut b = TokenBucket::new(t0);
-        let passed = (0..1000).filter(|_| b.take(t0)).count();
+        let passed = (0..1000).filter(|_| b.take(t0, None)).count();
         assert_eq!(passed, 8);
         // One tick later, eight more; a steady 100 Hz never floods.
-        assert!((0..8).all(|_| b.take(t0 + FLOOD_WINDOW)));
-        assert!(!b.take(t0 + FLOOD_WINDOW));
+        assert!((0..8).all(|_| b.take(t0 + FLOOD_WINDOW, None)));
+        assert!(!b.take(t0 + FLOOD_WINDOW, None));
         let mut steady = TokenBucket::new(t0);
-        assert!((1..10_000u32).all(|i| steady.take(t0 + FLOOD_WINDOW * i)));
+        assert!((1..10_000u32).all(|i| steady.take(t0 + FLOOD_WINDOW * i, None)));
+        // Lockstep: a tick per round trip, far faster than 100 Hz, one command a tick.
+        let mut fast = TokenBucket::new(t0);
+        assert!((0..10_000u64).all(|k| fast.take(t0, Some(k))));
+        assert_eq!((0..1000).filter(|_| fast.take(t0, Some(9_999))).count(), 7);
     }
 }

@@ -6,8 +6,11 @@
 //! | `asv/<run>/state` | vessel → shore | `StateSample` |
 //! | `asv/<run>/reference` | vessel → shore | `ReferenceSample` |
 //! | `asv/<run>/control` | vessel → shore | `ControlSample` |
-//! | `asv/<run>/command` | shore → vessel | `CommandSample` |
-//! | `asv/<run>/ready` | shore → vessel | `ReadySample` (controllers only) |
+//! | `asv/<run>/command` | shore → vessel | `CommandSample` (remote controllers' epochs only) |
+//! | `asv/<run>/ready` | shore → vessel | `ReadySample` (remote controllers only) |
+//! | `asv/<run>/onboard-command` | vessel → shore | `CommandSample` of the vessel's own controllers (a remote standby takes over from them) |
+//! | `asv/<run>/applied` | vessel → shore | `AppliedSample` |
+//! | `asv/<run>/swap` | queryable on the vessel | query: `SwapRequest`; reply: `SwapReply` (join, swap) |
 //! | `asv/<run>/scenario` | queryable on the vessel | the scenario file's text (UTF-8) |
 //! | `asv/<run>/history` | queryable on the vessel | one reply per held reference and control sample, on the `reference`/`control` keys |
 //!
@@ -25,6 +28,9 @@ pub struct Keys {
     pub control: String,
     pub command: String,
     pub ready: String,
+    pub onboard_command: String,
+    pub applied: String,
+    pub swap: String,
     pub scenario: String,
     pub history: String,
 }
@@ -41,6 +47,9 @@ impl Keys {
             control: key("control"),
             command: key("command"),
             ready: key("ready"),
+            onboard_command: key("onboard-command"),
+            applied: key("applied"),
+            swap: key("swap"),
             scenario: key("scenario"),
             history: key("history"),
             tag,
@@ -57,7 +66,16 @@ mod tests {
     fn keys_are_valid_key_expressions() {
         let k = Keys::new("asv_0123456789abcdef").expect("a run id");
         assert_eq!(k.state, "asv/asv_0123456789abcdef_/state");
-        for key in [&k.state, &k.reference, &k.control, &k.command, &k.ready] {
+        for key in [
+            &k.state,
+            &k.reference,
+            &k.control,
+            &k.command,
+            &k.ready,
+            &k.onboard_command,
+            &k.applied,
+            &k.swap,
+        ] {
             assert!(
                 zenoh::key_expr::KeyExpr::try_from(key.as_str()).is_ok(),
                 "{key}"

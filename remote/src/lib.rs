@@ -15,6 +15,7 @@ pub mod guard;
 pub mod keys;
 pub mod link;
 pub mod shore;
+pub mod swaps;
 pub mod vessel;
 pub mod wire;
 
@@ -59,6 +60,14 @@ pub(crate) fn keep_going(stop: &AtomicBool, final_at: Option<Instant>) -> bool {
     !stop.load(Ordering::Relaxed)
         && !asv_ipc::termination_requested()
         && final_at.is_none_or(|t| t.elapsed() < FINAL_LINGER)
+}
+
+/// One line on stdout, flushed: `ready`, `final` (the callers wait on them).
+pub fn say(line: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{line}");
+    let _ = out.flush();
 }
 
 /// Tells the other thread to stop once this one has, whatever its result.

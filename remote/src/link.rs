@@ -21,6 +21,9 @@ pub enum Topic {
     Control,
     Command,
     Ready,
+    /// The vessel's own controllers' commands, for the shore's standbys.
+    OnboardCommand,
+    Applied,
 }
 
 /// One message from zenoh, stamped on arrival (the flood check needs arrival times, not
@@ -62,16 +65,17 @@ impl Inbox {
         (inbox, rx)
     }
 
-    /// Ends a mode: the counts of its two threads (`up`, `down`) merged into `counts`, the
-    /// session closed, and what the inbox dropped added (both modes end this way).
+    /// Ends a mode: the counts of its threads (named `up`, `down`, `swap`) merged into
+    /// `counts`, the session closed, and what the inbox dropped added (both modes end this
+    /// way).
     pub fn finish(
         &self,
         session: Session,
         mut counts: crate::counts::Counts,
-        threads: [std::thread::Result<Result<crate::counts::Counts, BridgeError>>; 2],
+        threads: [std::thread::Result<Result<crate::counts::Counts, BridgeError>>; 3],
     ) -> Result<crate::counts::Counts, BridgeError> {
         let mut result = Ok(());
-        for (name, t) in ["up", "down"].into_iter().zip(threads) {
+        for (name, t) in ["up", "down", "swap"].into_iter().zip(threads) {
             match t {
                 Ok(Ok(c)) => counts.merge(&c),
                 Ok(Err(e)) => result = result.and(Err(e)),

@@ -10,14 +10,18 @@ use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender};
 use std::time::{Duration, Instant};
 
-use asv_ipc::samples::{CommandSample, ControlSample, ReadySample, ReferenceSample, StateSample};
+use asv_ipc::samples::{
+    AppliedSample, CommandSample, ControlSample, ReadySample, ReferenceSample, StateSample,
+};
 use asv_ipc::{IpcError, Sender};
 use zenoh::query::{ConsolidationMode, ReplyKeyExpr};
 use zenoh::Wait;
 
 use crate::counts::Counts;
+use crate::guard::LoopView;
 use crate::keys::Keys;
 use crate::link::{self, Inbound, Inbox, Topic};
+use crate::swaps;
 use crate::wire::{self, decode, encode, Refusal};
 use crate::{stopping, BridgeError, POLL};
 
@@ -135,21 +139,33 @@ pub fn run(
     opts: &ShoreOptions,
     ready: SyncSender<()>,
 ) -> Result<Counts, BridgeError> {
-    let (inbox, rx) = Inbox::new(INBOX, wire::wire_len::<ReferenceSample>());
+    // The longest sample the vessel sends: its controllers' commands.
+    let (inbox, rx) = Inbox::new(INBOX, wire::wire_len::<CommandSample>());
     let k = &opts.keys;
     let _subs = (
         inbox.subscribe(&session, &k.state, Topic::State)?,
         inbox.subscribe(&session, &k.reference, Topic::Reference)?,
         inbox.subscribe(&session, &k.control, Topic::Control)?,
+        inbox.subscribe(&session, &k.onboard_command, Topic::OnboardCommand)?,
+        inbox.subscribe(&session, &k.applied, Topic::Applied)?,
     );
     let mut counts = Counts::default();
     let replay = fetch_history(&session, k, &mut counts)?;
     let stop = AtomicBool::new(false);
+    // Epochs granted to this host's controllers, from the join replies that came back.
+    let view = LoopView::default();
     let threads = std::thread::scope(|s| {
-        let up_ready = ready.clone();
-        let up = s.spawn(|| stopping(&stop, up(&session, opts, &stop, up_ready)));
+        let (up_ready, swap_ready) = (ready.clone(), ready.clone());
+        let up = s.spawn(|| stopping(&stop, up(&session, opts, &view, &stop, up_ready)));
         let down = s.spawn(|| stopping(&stop, down(opts, replay, rx, &stop, ready)));
-        [up.join(), down.join()]
+        let swap = s.spawn(|| {
+            let (p, k) = (&opts.prefix, &opts.keys);
+            stopping(
+                &stop,
+                swaps::shore(&session, p, k, &view, &stop, swap_ready),
+            )
+        });
+        [up.join(), down.join(), swap.join()]
     });
     inbox.finish(session, counts, threads)
 }
@@ -158,6 +174,7 @@ pub fn run(
 fn up(
     session: &zenoh::Session,
     opts: &ShoreOptions,
+    view: &LoopView,
     stop: &AtomicBool,
     ready: SyncSender<()>,
 ) -> Result<Counts, BridgeError> {
@@ -181,12 +198,19 @@ fn up(
             Err(e) => return Err(e.into()),
         }
         commands.drain(&mut |c| {
+            // Only this host's controllers' commands: the vessel's own come the other way.
+            if !view.is_granted(c.epoch) {
+                return;
+            }
             counts.forwarded.command += 1;
             if let Err(e) = link::put(&p_cmd, encode(tag, &c)) {
                 failed.get_or_insert(e);
             }
         })?;
         readies.drain(&mut |r| {
+            if !view.is_granted(r.epoch) {
+                return;
+            }
             counts.forwarded.ready += 1;
             if let Err(e) = link::put(&p_ready, encode(tag, &r)) {
                 failed.get_or_insert(e);
@@ -243,6 +267,8 @@ struct Mirror {
     states: Sender<StateSample>,
     references: Sender<ReferenceSample>,
     controls: Sender<ControlSample>,
+    commands: Sender<CommandSample>,
+    applied: Sender<AppliedSample>,
     dedup: Dedup,
 }
 
@@ -252,7 +278,9 @@ impl Mirror {
     fn refresh(&self) -> Result<(), IpcError> {
         self.states.update_connections()?;
         self.references.update_connections()?;
-        self.controls.update_connections()
+        self.controls.update_connections()?;
+        self.commands.update_connections()?;
+        self.applied.update_connections()
     }
 
     /// Publishes one inbound message; `Ok(Some(state))` when it was a state.
@@ -298,6 +326,26 @@ impl Mirror {
                 }
                 Ok(Ok(None))
             }
+            Topic::OnboardCommand => {
+                counts.received.onboard_command += 1;
+                let c = match decode::<CommandSample>(tag, &bytes) {
+                    Ok(c) => c,
+                    Err(e) => return Ok(Err(e)),
+                };
+                self.commands.send(c)?;
+                counts.forwarded.onboard_command += 1;
+                Ok(Ok(None))
+            }
+            Topic::Applied => {
+                counts.received.applied += 1;
+                let a = match decode::<AppliedSample>(tag, &bytes) {
+                    Ok(a) => a,
+                    Err(e) => return Ok(Err(e)),
+                };
+                self.applied.send(a)?;
+                counts.forwarded.applied += 1;
+                Ok(Ok(None))
+            }
             Topic::Command | Topic::Ready => Ok(Ok(None)),
         }
     }
@@ -316,6 +364,8 @@ fn down(
         states: ipc.sender::<StateSample>()?,
         references: ipc.sender::<ReferenceSample>()?,
         controls: ipc.sender::<ControlSample>()?,
+        commands: ipc.sender::<CommandSample>()?,
+        applied: ipc.sender::<AppliedSample>()?,
         dedup: Dedup::after(&replay),
     };
     let mut counts = Counts::default();
@@ -342,6 +392,10 @@ fn down(
         };
         match mirror.forward(opts.keys.tag, &msg, &mut counts)? {
             Ok(Some(s)) if s.is_final() => {
+                if final_at.is_none() {
+                    // For `asv join`: the run is over, its controllers leave for good.
+                    crate::say("final");
+                }
                 final_at.get_or_insert_with(Instant::now);
             }
             Ok(_) => {}

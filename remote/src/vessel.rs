@@ -10,7 +10,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender};
 use std::time::Instant;
 
-use asv_ipc::samples::{CommandSample, ControlSample, ReadySample, ReferenceSample, StateSample};
+use asv_ipc::samples::{
+    AppliedSample, CommandSample, ControlSample, ReadySample, ReferenceSample, StateSample,
+};
 use asv_ipc::spec::{CONTROL, REFERENCE, REFERENCE_HISTORY, STATE};
 use asv_ipc::{IpcError, ReceiverOptions};
 use zenoh::handlers::{RingChannel, RingChannelHandler};
@@ -21,6 +23,7 @@ use crate::counts::Counts;
 use crate::guard::{Guard, LoopView};
 use crate::keys::Keys;
 use crate::link::{self, Inbound, Inbox, Topic};
+use crate::swaps;
 use crate::wire::{self, encode};
 use crate::{stopping, BridgeError, POLL};
 
@@ -60,13 +63,20 @@ pub fn run(
     let up_open = AtomicBool::new(false);
     let (view, stop, up_open, session_ref) = (&view, &stop, &up_open, &session);
     let threads = std::thread::scope(|s| {
-        let up_ready = ready.clone();
+        let (up_ready, swap_ready) = (ready.clone(), ready.clone());
         let up = s.spawn(move || {
             let r = up(session_ref, opts, view, stop, up_ready, up_open);
             stopping(stop, r)
         });
         let down = s.spawn(move || stopping(stop, down(opts, view, rx, stop, ready, up_open)));
-        [up.join(), down.join()]
+        let swap = s.spawn(move || {
+            let (p, k) = (&opts.prefix, &opts.keys);
+            stopping(
+                stop,
+                swaps::vessel(session_ref, p, k, view, stop, swap_ready),
+            )
+        });
+        [up.join(), down.join(), swap.join()]
     });
     inbox.finish(session, Counts::default(), threads)
 }
@@ -109,11 +119,19 @@ fn up(
         opt(2 * REFERENCE_HISTORY, REFERENCE_HISTORY),
     )?;
     let controls = ipc.receiver_on::<ControlSample>(&CONTROL, opt(64, CONTROL_HISTORY))?;
+    // For a remote standby that takes over from the vessel's own controller: what it
+    // commands and what the plant applies, as a local standby watches them.
+    let commands = ipc.receiver_with_buffer::<CommandSample>(asv_ipc::RECORDER_BUFFER)?;
+    let applied = ipc.receiver_with_buffer::<AppliedSample>(asv_ipc::RECORDER_BUFFER)?;
     let k = &opts.keys;
     let (p_state, p_ref, p_ctl) = (
         link::publisher(session, &k.state)?,
         link::publisher(session, &k.reference)?,
         link::publisher(session, &k.control)?,
+    );
+    let (p_cmd, p_applied) = (
+        link::publisher(session, &k.onboard_command)?,
+        link::publisher(session, &k.applied)?,
     );
     let queries = Queries::declare(session, k)?;
     let _ = ready.send(());
@@ -124,7 +142,7 @@ fn up(
     let mut failed = None;
     while crate::keep_going(stop, final_at) {
         let deadline = asv_ipc::monotonic_ns() + POLL.as_nanos() as u64;
-        match asv_ipc::wait_any(&[&states, &refs, &controls], deadline) {
+        match asv_ipc::wait_any(&[&states, &refs, &controls, &commands, &applied], deadline) {
             Ok(_) => {}
             Err(IpcError::TerminationRequested) => break,
             Err(e) => return Err(e.into()),
@@ -145,6 +163,17 @@ fn up(
             put(&p_ref, encode(k.tag, &r));
             counts.forwarded.reference += 1;
             History::keep(&mut history.references, REFERENCE_HISTORY, r);
+        })?;
+        commands.drain(&mut |c| {
+            // A remote controller's own commands went the other way already.
+            if !view.is_granted(c.epoch) {
+                put(&p_cmd, encode(k.tag, &c));
+                counts.forwarded.onboard_command += 1;
+            }
+        })?;
+        applied.drain(&mut |a| {
+            put(&p_applied, encode(k.tag, &a));
+            counts.forwarded.applied += 1;
         })?;
         states.drain(&mut |s| {
             put(&p_state, encode(k.tag, &s));

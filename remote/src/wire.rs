@@ -9,7 +9,10 @@
 //! | 8 | 8 | `u64` LE run tag: the 16 hex digits of the run id `asv_<16hex>_` |
 //! | 16 | `size_of::<T>()` | the sample |
 
-use asv_ipc::samples::{CommandSample, ControlSample, ReadySample, ReferenceSample, StateSample};
+use asv_ipc::samples::{
+    AppliedSample, CommandSample, ControlSample, ReadySample, ReferenceSample, StateSample,
+    SwapReply, SwapRequest,
+};
 use asv_ipc::PAYLOAD_VERSION;
 
 /// First four bytes of every message.
@@ -45,9 +48,14 @@ pub enum Refusal {
     /// A ready sample that is not a controller's, or a command/ready of epoch 0.
     #[error("forged ready or epoch 0")]
     Forged,
-    /// A command of an epoch neither active nor announced by a ready sample.
-    #[error("command of epoch {epoch}, neither active nor announced")]
+    /// A command or ready sample of an epoch the supervisor did not grant to a remote
+    /// controller over this bridge (a join).
+    #[error("epoch {epoch} was not granted to a remote controller")]
     Epoch { epoch: u32 },
+    /// A swap request the network may not make: starting a program or reading a file on
+    /// the vessel (`--bin`, `--scenario`).
+    #[error("a swap to a program or a scenario file of the vessel's host")]
+    Unsafe,
 }
 
 /// A sample type that may cross the network byte for byte.
@@ -69,6 +77,12 @@ unsafe impl WireSample for CommandSample {}
 unsafe impl WireSample for ControlSample {}
 // SAFETY: as above.
 unsafe impl WireSample for ReadySample {}
+// SAFETY: as above.
+unsafe impl WireSample for AppliedSample {}
+// SAFETY: as above.
+unsafe impl WireSample for SwapRequest {}
+// SAFETY: as above.
+unsafe impl WireSample for SwapReply {}
 
 /// The run tag of run id `id` (`asv_<16hex>_`, trailing `_` optional); `None` if it is not one.
 pub fn run_tag(id: &str) -> Option<u64> {

@@ -10,7 +10,10 @@ use asv_ipc::samples::{
     CommandSample, ControlSample, ControllerName, ReadySample, ReferenceSample, StateSample,
 };
 use asv_ipc::{ReceiverOptions, Session};
-use common::{free_port, shore_args, stats, vessel_args, write_file, Prefixes, Proc};
+use common::{
+    fake_supervisor, free_port, join_through, shore_args, stats, vessel_args, write_file, Prefixes,
+    Proc,
+};
 
 const TICKS: u64 = 500;
 const WAIT: Duration = Duration::from_secs(10);
@@ -149,6 +152,17 @@ fn every_tick_crosses_both_ways_in_order() {
     assert!(std::fs::read_to_string(&scenario_out)
         .expect("scenario")
         .contains("a test scenario"));
+    // Only a granted epoch's commands cross: the controller joins first, as asv join does.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let supervisor = fake_supervisor(&a, 1, stop.clone());
+    let joined = join_through(&b, "pid");
+    assert_eq!((joined.status, joined.epoch), (0, 1), "the join is granted");
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    assert_eq!(
+        supervisor.join().expect("supervisor"),
+        1,
+        "one request reached it"
+    );
     let ctl_b = b.clone();
     let (opened_tx, opened) = std::sync::mpsc::channel();
     let ctl = std::thread::spawn(move || controller(&ctl_b, opened_tx));

@@ -5,7 +5,7 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use asv_ipc::samples::{CommandSample, ReadySample, StateSample};
+use asv_ipc::samples::{CommandSample, ReadySample, StateSample, SwapReply, SwapRequest};
 use asv_ipc::Session;
 use asv_remote::config::{parse_endpoint, zenoh_config, Role};
 use asv_remote::keys::Keys;
@@ -120,6 +120,41 @@ fn malformed_payloads_are_refused_counted_and_good_ones_still_pass() {
     );
     let z = raw_session(&creds, port);
     let keys = Keys::new(&a).expect("keys");
+    // Commands cross only for an epoch granted to a joined controller: join as one.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let supervisor = common::fake_supervisor(&a, 1, stop.clone());
+    let ask = |req: &SwapRequest, tag: u64, within: Duration| {
+        let replies = z
+            .get(keys.swap.clone())
+            .payload(wire::encode(tag, req))
+            .timeout(within)
+            .wait()
+            .expect("get");
+        let reply = replies.recv().ok().and_then(|r| r.result().ok().cloned());
+        reply.and_then(|s| wire::decode::<SwapReply>(keys.tag, &s.payload().to_bytes()).ok())
+    };
+    let mut join = SwapRequest {
+        id: 7,
+        mode: SwapRequest::JOIN,
+        bin_len: 3,
+        ..SwapRequest::default()
+    };
+    join.bin[..3].copy_from_slice(b"raw");
+    // Another run's tag, and a swap that would start a program on the vessel: no answer.
+    assert!(ask(&join, keys.tag ^ 1, Duration::from_secs(1)).is_none());
+    let unsafe_swap = SwapRequest {
+        bin_len: 7,
+        ..SwapRequest::default()
+    };
+    assert!(ask(&unsafe_swap, keys.tag, Duration::from_secs(1)).is_none());
+    let granted = ask(&join, keys.tag, WAIT).expect("the join is answered");
+    assert_eq!((granted.id, granted.status, granted.epoch), (7, 0, 1));
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    assert_eq!(
+        supervisor.join().expect("supervisor"),
+        1,
+        "only the good one reached it"
+    );
     let states = z
         .declare_subscriber(keys.state.clone())
         .wait()
@@ -186,11 +221,12 @@ fn malformed_payloads_are_refused_counted_and_good_ones_still_pass() {
         ("size", 3),
         ("magic", 1),
         ("version", 1),
-        ("run", 1),
+        ("run", 2),
         ("non_finite", 1),
         ("stale", 1),
         ("forged", 2),
         ("epoch", 1),
+        ("unsafe", 1),
     ] {
         assert_eq!(r[kind], n, "{kind}: {s}");
     }

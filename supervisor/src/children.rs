@@ -278,13 +278,36 @@ pub fn spawn_binary(path: &Path, role: Role, epoch: u32, args: &[String]) -> Res
 
 /// Starts `program` in `role` with `args` (see [`spawn`]).
 pub fn spawn_program(program: &Program, role: Role, epoch: u32, args: &[String]) -> Result<Child> {
+    start(program, role, epoch, args, Stdio::null()).map(|(c, _)| c)
+}
+
+/// Starts `program` as [`spawn_program`] does, with its stdout a pipe to read (`asv join`
+/// waits for the bridge's `ready` and `final` lines).
+pub fn spawn_program_piped(
+    program: &Program,
+    role: Role,
+    epoch: u32,
+    args: &[String],
+) -> Result<(Child, std::process::ChildStdout)> {
+    let (child, stdout) = start(program, role, epoch, args, Stdio::piped())?;
+    let stdout = stdout.ok_or_else(|| anyhow::anyhow!("no stdout pipe"))?;
+    Ok((child, stdout))
+}
+
+fn start(
+    program: &Program,
+    role: Role,
+    epoch: u32,
+    args: &[String],
+    stdout: Stdio,
+) -> Result<(Child, Option<std::process::ChildStdout>)> {
     use std::os::unix::process::CommandExt;
     let path = program.path.clone();
     let mut command = program.command();
     command
         .args(args)
         .stdin(Stdio::null())
-        .stdout(Stdio::null())
+        .stdout(stdout)
         .stderr(Stdio::inherit())
         // Its own group: a terminal's Ctrl-C or hang-up reaches the supervisor alone, which
         // stops the run in order, and the group can be ended whole.
@@ -305,12 +328,13 @@ pub fn spawn_program(program: &Program, role: Role, epoch: u32, args: &[String])
             Ok(())
         });
     }
-    let child = command
+    let mut child = command
         .spawn()
         .with_context(|| format!("starting {}", path.display()))?;
     let pid = child.id() as i32;
     crate::reaper::watch(pid);
-    Ok(Child {
+    let out = child.stdout.take();
+    let child = Child {
         role,
         epoch,
         pid,
@@ -319,5 +343,6 @@ pub fn spawn_program(program: &Program, role: Role, epoch: u32, args: &[String])
         involuntary_switches: 0,
         cpu_ns: 0,
         scheduling: None,
-    })
+    };
+    Ok((child, out))
 }

@@ -7,6 +7,7 @@ pub mod compare;
 pub mod export;
 pub mod host;
 pub mod input;
+pub mod join;
 pub mod metrics;
 pub mod output;
 pub mod reaper;

@@ -620,7 +620,13 @@ impl RunOutput {
             finish_mcap_as(&dir, RUN_MCAP, m)?;
         }
         if let Some(mut info) = info {
-            let events = timing.map(|t| (t.swaps.as_slice(), t.restarts.as_slice()));
+            let events = timing.map(|t| {
+                (
+                    t.swaps.as_slice(),
+                    t.restarts.as_slice(),
+                    t.failovers.as_slice(),
+                )
+            });
             info.controller_timeline = timeline(&stretches, events);
             write_json(&dir.join(RUN_JSON), &info)?;
         }

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::host::{Machine, Scheduling};
 use crate::record::ControllerLabel;
-use crate::run::{RestartRecord, SwapRecord};
+use crate::run::{FailoverRecord, RestartRecord, SwapRecord};
 
 /// The file's name in a run folder.
 pub const RUN_JSON: &str = "run.json";
@@ -185,9 +185,11 @@ pub struct TimelineEntry {
     pub last_tick: u64,
     /// The instance, e.g. `fuzzy-pid#2`.
     pub controller: String,
-    /// `start`, `swap` or `restart`.
+    /// `start`, `swap`, `restart` or `failover` (a remote controller went quiet and the
+    /// local fallback took over).
     pub cause: String,
-    /// For a restart: what happened to the instance before.
+    /// For a restart: what happened to the instance before; for a failover: which remote
+    /// controller was lost, and why.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
 }
@@ -232,13 +234,17 @@ impl RunInfo {
     }
 }
 
+/// What a run's `timing.json` says about its controller changes: swaps, restarts and
+/// failovers to the local fallback.
+pub type Events<'a> = (&'a [SwapRecord], &'a [RestartRecord], &'a [FailoverRecord]);
+
 /// The timeline of a run from its stretches ([`crate::metrics::Accumulator::stretches`]):
 /// each change named a swap when `swaps` lists it (or when there is no such list: in-process
 /// runs have no restarts), else a restart, with the reason of the last controller restart at
 /// or before it.
 pub fn timeline(
     stretches: &[(u64, u64, ControllerLabel)],
-    events: Option<(&[SwapRecord], &[RestartRecord])>,
+    events: Option<Events<'_>>,
 ) -> Vec<TimelineEntry> {
     stretches
         .iter()
@@ -248,8 +254,13 @@ pub fn timeline(
             let (cause, reason) = match (i, events) {
                 (0, _) => ("start", None),
                 (_, None) => ("swap", None),
-                (_, Some((swaps, restarts))) => {
-                    if swaps.iter().any(|s| s.tick == first && s.to == controller) {
+                (_, Some((swaps, restarts, failovers))) => {
+                    if let Some(f) = failovers.iter().find(|f| {
+                        f.to == controller
+                            && swaps.iter().any(|s| s.tick == first && s.to == controller)
+                    }) {
+                        ("failover", Some(format!("{}: {}", f.from, f.cause)))
+                    } else if swaps.iter().any(|s| s.tick == first && s.to == controller) {
                         ("swap", None)
                     } else {
                         let reason = restarts
@@ -324,13 +335,14 @@ mod tests {
             from: "pid#2".into(),
             to: "fuzzy-pid#3".into(),
             command_jump: 0.0,
+            largest_change_before: 0.0,
         }];
         let restarts = [RestartRecord {
             tick: 9,
             process: "controller".into(),
             reason: "exited with signal 9".into(),
         }];
-        let e = timeline(&b, Some((&swaps, &restarts)));
+        let e = timeline(&b, Some((&swaps, &restarts, &[])));
         let summary: Vec<_> = e
             .iter()
             .map(|e| {

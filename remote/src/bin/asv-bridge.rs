@@ -2,7 +2,7 @@
 //! zenoh. `asv-bridge vessel` runs beside the plant, `asv-bridge shore` beside the
 //! controllers. See `docs/remote.md`.
 
-use std::io::{Read, Write};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::mpsc::SyncSender;
@@ -156,15 +156,13 @@ fn write_stats(path: Option<&PathBuf>, counts: &Counts) -> Result<()> {
     Ok(())
 }
 
-/// Prints `ready` (one line, flushed: a caller waits on it) once both forwarding threads
-/// said their ports are open; nothing if one failed first.
+/// Prints `ready` (one line, flushed: a caller waits on it) once the three threads (up,
+/// down, swap) said their ports are open; nothing if one failed first.
 fn announce_ready() -> (SyncSender<()>, std::thread::JoinHandle<()>) {
-    let (tx, rx) = std::sync::mpsc::sync_channel(2);
+    let (tx, rx) = std::sync::mpsc::sync_channel(3);
     let printer = std::thread::spawn(move || {
-        if rx.recv().is_ok() && rx.recv().is_ok() {
-            let mut out = std::io::stdout().lock();
-            let _ = writeln!(out, "ready");
-            let _ = out.flush();
+        if (0..3).all(|_| rx.recv().is_ok()) {
+            asv_remote::say("ready");
         }
     });
     (tx, printer)

@@ -178,3 +178,66 @@ pub fn stats(dir: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("vessel-stats.json")).expect("stats written");
     serde_json::from_str(&text).expect("stats JSON")
 }
+
+/// A stand-in for the vessel's supervisor: answers every JOIN on `prefix`'s swap services
+/// with epoch `grant` (others are refused) until `stop` is set; returns how many it served.
+pub fn fake_supervisor(
+    prefix: &str,
+    grant: u32,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<u32> {
+    use asv_ipc::samples::{SwapReply, SwapRequest};
+    let prefix = prefix.to_string();
+    std::thread::spawn(move || {
+        let s = asv_ipc::Session::open(&prefix, "supervisor").expect("supervisor session");
+        let requests = s.poller::<SwapRequest>(16).expect("requests");
+        let replies = s.sender::<SwapReply>().expect("replies");
+        let mut served = 0;
+        let end = Instant::now() + Duration::from_secs(60);
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) && Instant::now() < end {
+            let mut got = Vec::new();
+            requests.drain(&mut |r| got.push(r)).expect("drain");
+            for r in got {
+                let ok = r.mode == SwapRequest::JOIN;
+                let reply = SwapReply {
+                    id: r.id,
+                    status: u32::from(!ok),
+                    epoch: if ok { grant } else { 0 },
+                    ..SwapReply::default()
+                };
+                replies.send(reply).expect("reply");
+                served += 1;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        served
+    })
+}
+
+/// A JOIN sent on `prefix`'s swap services, as `asv join` sends it to the shore bridge;
+/// the reply.
+pub fn join_through(prefix: &str, name: &str) -> asv_ipc::samples::SwapReply {
+    use asv_ipc::samples::{SwapReply, SwapRequest};
+    let s = asv_ipc::Session::open(prefix, "join").expect("join session");
+    let replies = s.receiver::<SwapReply>().expect("replies");
+    let requests = s.sender::<SwapRequest>().expect("requests");
+    let mut req = SwapRequest {
+        id: 42,
+        mode: SwapRequest::JOIN,
+        ..SwapRequest::default()
+    };
+    req.bin[..name.len()].copy_from_slice(name.as_bytes());
+    req.bin_len = name.len() as u32;
+    let end = Instant::now() + Duration::from_secs(30);
+    // The shore's subscriber may not be connected yet: repeat until answered.
+    loop {
+        requests.send(req).expect("request");
+        if let Some(r) = replies
+            .recv_blocking(Duration::from_millis(500))
+            .expect("reply")
+        {
+            return r;
+        }
+        assert!(Instant::now() < end, "no answer to the join");
+    }
+}

@@ -23,6 +23,7 @@ mod clean;
 mod compare;
 mod completions;
 mod export;
+mod join;
 mod man;
 mod replay;
 mod report;
@@ -81,6 +82,8 @@ enum Command {
     Compare(compare::Args),
     /// Hot-swap the controller of a running `asv run` session.
     Swap(swap::Args),
+    /// Run a controller on this host for a run on another, over Zenoh (docs/remote.md).
+    Join(join::Args),
     /// List running `asv run` sessions and their active controllers.
     Status(status::Args),
     /// Remove the shared memory of runs whose processes all died (asv run and status do too).
@@ -110,6 +113,7 @@ impl Cli {
             Command::Report(a) => report::run(a),
             Command::Compare(a) => compare::run(a),
             Command::Swap(a) => swap::run(a),
+            Command::Join(a) => join::run(a),
             Command::Status(a) => status::run(a),
             Command::Clean(a) => clean::run(a),
             Command::Bench(a) => bench::run(a),

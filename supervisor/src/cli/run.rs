@@ -45,6 +45,11 @@ pub struct Args {
     /// the scenario's `[remote] credentials`.
     #[arg(long, value_name = "FILE", requires = "remote")]
     credentials: Option<std::path::PathBuf>,
+    /// With --remote: the first controller is the first one that joins from another host
+    /// (`asv join`); tick 0 waits for it, at most 120 s. The local fallback
+    /// (`[remote] fallback`) shadows it from tick 0.
+    #[arg(long, requires = "remote", conflicts_with = "controller_bin")]
+    wait_for_join: bool,
     /// Folder of asv-plant, asv-controller and asv-reference (default: beside asv).
     #[arg(long, hide = true)]
     bin_dir: Option<std::path::PathBuf>,
@@ -102,13 +107,15 @@ pub fn run(args: Args) -> Result<()> {
                 .credentials
                 .clone()
                 .or_else(|| scenario.remote.credentials.clone());
-            let r = asv::run::remote::RemoteOptions::new(spec, credentials, &bin_dir)
+            let mut r = asv::run::remote::RemoteOptions::new(spec, credentials, &bin_dir)
                 .map_err(|e| BadInput(format!("--remote: {e}")))?;
+            r.first = args.wait_for_join;
             Some(r)
         }
         None => None,
     };
     let folder_name = kind
+        .filter(|_| !args.wait_for_join)
         .map(|k| k.name().to_string())
         .or_else(|| {
             controller_bin
@@ -116,7 +123,10 @@ pub fn run(args: Args) -> Result<()> {
                 .and_then(|b| b.file_name())
                 .map(|n| n.to_string_lossy().into_owned())
         })
-        .unwrap_or_else(|| "external".into());
+        .unwrap_or_else(|| match args.wait_for_join {
+            true => "remote".into(),
+            false => "external".into(),
+        });
     let mode = match args.lockstep {
         true => "lockstep",
         false => "realtime",

@@ -15,7 +15,7 @@ const SWAP_TIMEOUT: Duration = Duration::from_secs(15);
 pub struct Args {
     /// The new controller's kind (pid or fuzzy-pid); optional with a `--bin` that names its
     /// own law.
-    #[arg(value_parser = KindParser, required_unless_present = "bin")]
+    #[arg(value_parser = KindParser, required_unless_present_any = ["bin", "remote"])]
     kind: Option<ControllerKind>,
     /// The session (its run id, from `asv status`); default: the only running one.
     #[arg(long)]
@@ -27,12 +27,18 @@ pub struct Args {
     /// Take the new controller's settings from this scenario file.
     #[arg(long)]
     scenario: Option<PathBuf>,
+    /// Hand the loop to the controller NAME that joined from another host (`asv join`).
+    #[arg(long, value_name = "NAME", conflicts_with_all = ["kind", "bin", "scenario"])]
+    remote: Option<String>,
 }
 
 /// Asks the session to swap and prints its answer. The caller's own input (the binary, the
 /// scenario) is checked before the session is looked for.
 pub fn run(args: Args) -> Result<()> {
-    let req = asv::swap::swap_request(args.kind, args.bin.as_deref(), args.scenario.as_deref())?;
+    let req = match &args.remote {
+        Some(name) => asv::join::remote_swap_request(name)?,
+        None => asv::swap::swap_request(args.kind, args.bin.as_deref(), args.scenario.as_deref())?,
+    };
     let session = asv::swap::find_session(args.run.as_deref())?;
     let done = asv::swap::request_swap(&session, req, SWAP_TIMEOUT)?;
     outln!("{}: {}", session.run, done.message);

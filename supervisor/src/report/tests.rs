@@ -33,7 +33,9 @@ pub(super) fn timing(wake: LatencyStats, lat: LatencyStats) -> Timing {
             from: "pid#1".into(),
             to: "fuzzy-pid#2".into(),
             command_jump: 0.1 + 0.2,
+            largest_change_before: 0.0,
         }],
+        failovers: Vec::new(),
         restarts: vec![RestartRecord {
             tick: 400,
             process: "controller".into(),
@@ -708,6 +710,7 @@ fn write_run_with_events(root: &Path, s: &Scenario, run_json: bool) -> PathBuf {
             tick: 100,
             from: "pid#1".into(),
             to: "fuzzy-pid#2".into(),
+            largest_change_before: 0.0,
             command_jump: 0.0,
         };
         let restart = RestartRecord {
@@ -716,7 +719,7 @@ fn write_run_with_events(root: &Path, s: &Scenario, run_json: bool) -> PathBuf {
             reason: "killed by signal 9".into(),
         };
         let info = RunInfo {
-            controller_timeline: timeline(acc.stretches(), Some((&[swap], &[restart]))),
+            controller_timeline: timeline(acc.stretches(), Some((&[swap], &[restart], &[]))),
             ..RunInfo::new("simulate", Stamp::now(), &dir)
         };
         write_json(&dir.join("run.json"), &info).expect("writing run.json");

@@ -50,7 +50,7 @@ impl Liveness {
     }
 
     /// How long controller `epoch` has been silent at `now`.
-    fn controller_silent_ns(&self, epoch: u32, now: u64) -> u64 {
+    pub(super) fn controller_silent_ns(&self, epoch: u32, now: u64) -> u64 {
         now.saturating_sub(self.controllers.get(&epoch).copied().unwrap_or(0))
     }
 

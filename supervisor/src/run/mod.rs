@@ -5,6 +5,7 @@
 //!
 //! This file is the supervision loop; each concern it polls lives in its own module.
 
+mod ashore;
 mod liveness;
 mod processes;
 mod progress;
@@ -25,6 +26,7 @@ use asv_ipc::{monotonic_ns, termination_requested, Session};
 
 use crate::record::{ControllerLabel, TickRecord};
 use crate::scenario::Scenario;
+pub use ashore::{FailoverRecord, JOIN_WAIT, MAX_JOINS};
 use liveness::{Health, Liveness};
 pub use processes::{wait_name, CpuPins, CpuPinsError, Tuning};
 use processes::{Epoch, RunGuard};
@@ -161,6 +163,11 @@ struct Supervisor<'a> {
     states_at_last_check: u64,
     restarts: Vec<RestartRecord>,
     policy: Restarts,
+    /// Remote controllers granted an epoch (`asv join`).
+    joined: Vec<ashore::Joined>,
+    /// The local fallback shadowing a remote controller in command, if started.
+    fallback: Option<u32>,
+    failovers: Vec<FailoverRecord>,
     ready: Vec<ReadySample>,
     /// When each process last showed it is alive (a command, a tick or a heartbeat).
     alive: Liveness,
@@ -203,6 +210,9 @@ impl<'a> Supervisor<'a> {
             states_seen: 0,
             states_at_last_check: 0,
             restarts: Vec::new(),
+            joined: Vec::new(),
+            fallback: None,
+            failovers: Vec::new(),
             policy: Restarts::new(rt.max_restarts, Duration::from_secs_f64(rt.restart_window)),
             ready: Vec::new(),
             alive: Liveness::default(),
@@ -279,14 +289,22 @@ impl<'a> Supervisor<'a> {
             // Heartbeats too: read before the active controller is judged below.
             or_stop!(self.collect_ready());
             or_stop!(self.advance_pending(&rec, health.active_epoch()));
-            or_stop!(self.serve_swap_requests(tick));
+            or_stop!(self.serve_swap_requests(tick, health.active_epoch()));
             if let Some(f) = or_stop!(self.check_children(tick, health.active_epoch())) {
                 std::thread::sleep(IN_FLIGHT_GRACE);
                 or_stop!(inputs.drain_into(&mut rec));
                 break (!rec.complete()).then_some(f);
             }
             // A live controller that no longer commands: hung, or emitting garbage.
-            if self.pending.is_none() {
+            let active = health.active_epoch();
+            if self.pending.is_none() && self.is_remote(active) {
+                // A remote controller is never restarted from here: the fallback takes over.
+                let failing = health.failing(&self.alive, monotonic_ns());
+                or_stop!(self.watch_remote(active, tick, failing));
+                if self.pending.is_some() {
+                    health.replaced();
+                }
+            } else if self.pending.is_none() {
                 if let Some(reason) = health.failing(&self.alive, monotonic_ns()) {
                     let epoch = health.active_epoch();
                     if let Some(f) = or_stop!(self.replace_controller(epoch, tick, &reason, true)) {
@@ -418,6 +436,7 @@ impl<'a> Supervisor<'a> {
             startup: self.startup,
         };
         let mut timing = timing::assemble(rec.tally(), &summary);
+        timing.failovers = std::mem::take(&mut self.failovers);
         if self.opts.remote.is_some() {
             timing.remote = remote::read_stats(self.prefix);
         }

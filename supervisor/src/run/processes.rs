@@ -140,6 +140,10 @@ pub(super) enum Origin {
     Swap,
     /// A restart after the previous instance failed.
     Restart,
+    /// A controller on another host (`asv join`): no child of this supervisor.
+    Remote,
+    /// The local fallback that shadows a remote controller in command.
+    Fallback,
 }
 
 /// One controller epoch of the run.
@@ -332,7 +336,16 @@ impl Supervisor<'_> {
             bin: opts.controller_bin.clone(),
             scenario: None,
         };
-        self.spawn_controller(opts.controller, Origin::Initial, &fault, first)?;
+        match opts.remote.as_ref().is_some_and(|r| r.first) {
+            // Epoch 1 is the first controller that joins; the fallback shadows it.
+            true => {
+                self.reserve_first_remote();
+                self.ensure_fallback(1)?;
+            }
+            false => {
+                self.spawn_controller(opts.controller, Origin::Initial, &fault, first)?;
+            }
+        }
         let mut plant_args = vec!["--epoch".to_string(), "1".into()];
         for sw in &opts.scenario.swaps_in_run() {
             let e = self.spawn_standby(Some(sw.kind), sw.tick, Launch::default())?;
@@ -442,9 +455,15 @@ impl Supervisor<'_> {
 
     /// Waits until plant, reference and every controller started so far have said "ready".
     fn wait_ready(&mut self) -> Result<()> {
-        let give_up = monotonic_ns() + READY_TIMEOUT.as_nanos() as u64;
+        let patience = match self.opts.remote.as_ref().is_some_and(|r| r.first) {
+            true => super::ashore::JOIN_WAIT,
+            false => READY_TIMEOUT,
+        };
+        let give_up = monotonic_ns() + patience.as_nanos() as u64;
         loop {
             self.collect_ready()?;
+            // The first remote controller joins before tick 0.
+            self.serve_swap_requests(0, 1)?;
             let has = |p: u32, e: u32| self.ready.iter().any(|r| r.process == p && r.epoch == e);
             if has(ReadySample::PLANT, 0)
                 && has(ReadySample::REFERENCE, 0)
@@ -464,8 +483,12 @@ impl Supervisor<'_> {
             }
             if monotonic_ns() > give_up {
                 return Err(anyhow!(
-                    "the loop processes did not become ready within {} s",
-                    READY_TIMEOUT.as_secs()
+                    "the loop processes did not become ready within {} s{}",
+                    patience.as_secs(),
+                    match self.joined.iter().any(|j| j.name.is_none()) {
+                        true => " (no remote controller joined: asv join)",
+                        false => "",
+                    }
                 ));
             }
             let poll_until = monotonic_ns() + READY_POLL.as_nanos() as u64;
@@ -596,6 +619,9 @@ impl Supervisor<'_> {
         tick: u64,
         active_epoch: u32,
     ) -> Result<Option<String>> {
+        if self.fallback == Some(epoch) && self.pending.as_ref().is_none_or(|p| p.epoch != epoch) {
+            return self.replace_fallback(epoch, exit, tick, active_epoch);
+        }
         if self.pending.as_ref().is_some_and(|p| p.epoch == epoch) {
             let p = self.pending.take();
             if let Some(id) = p.and_then(|p| p.request) {

@@ -24,6 +24,9 @@ pub struct RemoteOptions {
     pub credentials: Option<PathBuf>,
     /// The bridge binary.
     pub bridge: Program,
+    /// Epoch 1 is the first controller that joins (`asv join`), and tick 0 waits for it
+    /// (`asv run --wait-for-join`), at most [`super::JOIN_WAIT`].
+    pub first: bool,
 }
 
 impl RemoteOptions {
@@ -44,6 +47,7 @@ impl RemoteOptions {
             listen: listen.to_string(),
             credentials,
             bridge: find_bridge(bin_dir)?,
+            first: false,
         })
     }
 }
@@ -72,7 +76,7 @@ pub fn is_loopback(ep: &str) -> bool {
 }
 
 /// `asv-bridge` beside `asv`, else on `PATH`.
-fn find_bridge(bin_dir: &Path) -> Result<Program, String> {
+pub fn find_bridge(bin_dir: &Path) -> Result<Program, String> {
     let beside = bin_dir.join(BRIDGE_BINARY);
     if beside.is_file() {
         return Ok(Program::at(&beside));

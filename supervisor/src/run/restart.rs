@@ -191,6 +191,33 @@ impl Supervisor<'_> {
         Ok(None)
     }
 
+    /// Replaces the remote controller's local fallback (`epoch`), which died in standby.
+    /// Counts against the controller's restart limit.
+    pub(super) fn replace_fallback(
+        &mut self,
+        epoch: u32,
+        exit: Exit,
+        tick: u64,
+        active_epoch: u32,
+    ) -> Result<Option<String>> {
+        self.fallback = None;
+        let reason = format!("the remote controller's fallback {epoch} ended with {exit}");
+        self.restarts.push(RestartRecord {
+            tick,
+            process: "controller".into(),
+            reason: reason.clone(),
+        });
+        let backoff = match self.policy.controller.on_failure(monotonic_ns()) {
+            Ok(b) => b,
+            Err(limit) => return Ok(Some(format!("{reason}; not restarted: {limit}"))),
+        };
+        tracing::warn!(tick, epoch, "{reason}; replacing it");
+        std::thread::sleep(backoff);
+        let _ = self.session.cleanup_dead_nodes();
+        self.ensure_fallback(active_epoch)?;
+        Ok(None)
+    }
+
     /// How `epoch` was started: its law and launch settings (epoch 1's if unknown).
     fn launch_of(&self, epoch: u32) -> (Option<asv_controller::ControllerKind>, Launch) {
         self.epochs

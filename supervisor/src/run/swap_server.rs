@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use anyhow::Result;
 use asv_ipc::monotonic_ns;
-use asv_ipc::samples::{ControlSample, ReadySample, SwapReply};
+use asv_ipc::samples::{ControlSample, ReadySample, SwapReply, SwapRequest};
 
 use super::processes::{Launch, Origin};
 use super::recorder::Recorder;
@@ -83,6 +83,9 @@ impl Supervisor<'_> {
                 );
                 self.reply(id, 0, p.epoch, tick, &msg)?;
             }
+            if self.is_remote(p.epoch) {
+                self.ensure_fallback(p.epoch)?;
+            }
             // `asv status` names the instance in command, after swaps and restarts alike.
             if let (Some(path), Some(name)) = (&self.guard.registry, name) {
                 let _ = registry::update_controller(path, &format!("{name}#{}", p.epoch));
@@ -138,49 +141,55 @@ impl Supervisor<'_> {
         Ok(())
     }
 
-    /// Starts a standby controller for each `asv swap` request.
-    pub(super) fn serve_swap_requests(&mut self, tick: u64) -> Result<()> {
+    /// Serves each request: a swap to a controller started here ([`SwapRequest::START`]),
+    /// a remote controller's join or a swap to it (see [`super::ashore`]). Before tick 0
+    /// only joins are served.
+    pub(super) fn serve_swap_requests(&mut self, tick: u64, active_epoch: u32) -> Result<()> {
         let mut requests = Vec::new();
         self.rx_swap.drain(&mut |r| requests.push(r))?;
         for r in requests {
-            // Every request is checked first, whatever else is going on.
-            let (kind, launch) = match crate::swap::check_request(&r) {
-                Ok(c) => (
-                    c.kind,
-                    Launch {
-                        bin: c.bin,
-                        scenario: c.scenario,
-                    },
-                ),
-                Err(why) => {
-                    self.reply(r.id, 1, 0, 0, &why)?;
-                    continue;
-                }
-            };
-            if let Some(file) = &launch.scenario {
-                if let Err(why) = compatible_settings(&self.opts.scenario, Path::new(file)) {
-                    self.reply(r.id, 1, 0, 0, &why)?;
-                    continue;
+            match (r.mode, self.t0.is_some()) {
+                (SwapRequest::JOIN, _) => self.serve_join(&r)?,
+                (_, false) => self.reply(r.id, 1, 0, 0, "the run has not started yet")?,
+                (SwapRequest::START, true) => self.serve_start(r, tick)?,
+                (SwapRequest::REMOTE, true) => self.serve_remote_swap(&r, active_epoch)?,
+                (mode, true) => {
+                    self.reply(r.id, 1, 0, 0, &format!("unknown request mode {mode}"))?
                 }
             }
-            if self.pending.is_some() {
-                self.reply(
-                    r.id,
-                    1,
-                    0,
-                    0,
-                    "another swap or restart is in progress; try again",
-                )?;
-                continue;
+        }
+        Ok(())
+    }
+
+    /// A swap to a controller started on this host.
+    fn serve_start(&mut self, r: SwapRequest, tick: u64) -> Result<()> {
+        // Every request is checked first, whatever else is going on.
+        let (kind, launch) = match crate::swap::check_request(&r) {
+            Ok(c) => (
+                c.kind,
+                Launch {
+                    bin: c.bin,
+                    scenario: c.scenario,
+                },
+            ),
+            Err(why) => return self.reply(r.id, 1, 0, 0, &why),
+        };
+        if let Some(file) = &launch.scenario {
+            if let Err(why) = compatible_settings(&self.opts.scenario, Path::new(file)) {
+                return self.reply(r.id, 1, 0, 0, &why);
             }
-            let spawned = self.spawn_controller(kind, Origin::Swap, &[], launch);
-            match spawned {
-                Ok(epoch) => {
-                    tracing::info!(tick, epoch, ?kind, "swap requested");
-                    self.pending = Some(Pending::new(epoch, Some(r.id)));
-                }
-                Err(e) => self.reply(r.id, 1, 0, 0, &format!("cannot start it: {e:#}"))?,
+        }
+        if self.pending.is_some() {
+            let why = "another swap or restart is in progress; try again";
+            return self.reply(r.id, 1, 0, 0, why);
+        }
+        let spawned = self.spawn_controller(kind, Origin::Swap, &[], launch);
+        match spawned {
+            Ok(epoch) => {
+                tracing::info!(tick, epoch, ?kind, "swap requested");
+                self.pending = Some(Pending::new(epoch, Some(r.id)));
             }
+            Err(e) => self.reply(r.id, 1, 0, 0, &format!("cannot start it: {e:#}"))?,
         }
         Ok(())
     }

@@ -30,8 +30,14 @@ pub(super) struct Tally {
     last_label: ControllerLabel,
     last_gains: [f64; 9],
     last_tau: Option<[f64; 3]>,
+    /// `max_i |τ_k − τ_{k−1}|` of the last [`JUMPS_BEFORE`] ticks, oldest first: what a
+    /// swap's jump is set beside.
+    recent_jumps: std::collections::VecDeque<f64>,
     pub(super) swaps: Vec<SwapRecord>,
 }
+
+/// Ticks before a swap whose largest command change its jump is compared with.
+pub const JUMPS_BEFORE: usize = 100;
 
 /// What turning samples into rows needs from the supervisor.
 pub(super) struct RecordContext<'a> {
@@ -56,6 +62,7 @@ impl Tally {
             last_label: first,
             last_gains: [0.0; 9],
             last_tau: None,
+            recent_jumps: std::collections::VecDeque::with_capacity(JUMPS_BEFORE),
             swaps: Vec::new(),
         }
     }
@@ -124,15 +131,21 @@ impl Tally {
                         .iter()
                         .find(|e| e.epoch == c.epoch)
                         .map(|e| e.origin);
-                    if label.epoch != self.last_label.epoch && origin == Some(Origin::Swap) {
-                        let jump = self.last_tau.map_or(0.0, |p| {
-                            (0..3).map(|i| (a.tau[i] - p[i]).abs()).fold(0.0, f64::max)
-                        });
+                    let handed = matches!(
+                        origin,
+                        Some(Origin::Swap | Origin::Remote | Origin::Fallback)
+                    );
+                    if label.epoch != self.last_label.epoch && handed {
                         self.swaps.push(SwapRecord {
                             tick: k,
                             from: self.last_label.to_string(),
                             to: label.to_string(),
-                            command_jump: jump,
+                            command_jump: jump(self.last_tau, a.tau),
+                            largest_change_before: self
+                                .recent_jumps
+                                .iter()
+                                .copied()
+                                .fold(0.0, f64::max),
                         });
                     }
                     self.last_label = label;
@@ -147,6 +160,12 @@ impl Tally {
             timing.state_to_cmd_ns = Some(a.t_command_ns.saturating_sub(a.t_state_publish_ns));
         }
         self.hist.record(&timing);
+        if self.last_tau.is_some() {
+            if self.recent_jumps.len() == JUMPS_BEFORE {
+                self.recent_jumps.pop_front();
+            }
+            self.recent_jumps.push_back(jump(self.last_tau, a.tau));
+        }
         self.last_tau = Some(a.tau);
         self.rows += 1;
         Some(
@@ -163,6 +182,13 @@ impl Tally {
             .with_timing(timing),
         )
     }
+}
+
+/// `max_i |τ_i − previous_i|` (0 without a previous command).
+fn jump(previous: Option<[f64; 3]>, tau: [f64; 3]) -> f64 {
+    previous.map_or(0.0, |p| {
+        (0..3).map(|i| (tau[i] - p[i]).abs()).fold(0.0, f64::max)
+    })
 }
 
 #[cfg(test)]

@@ -52,6 +52,10 @@ pub struct SwapRecord {
     pub to: String,
     /// `max_i |τ_k − τ_{k−1}|` at the swap tick.
     pub command_jump: f64,
+    /// The largest `max_i |τ_j − τ_{j−1}|` of the 100 ticks before it, to set the jump
+    /// beside (absent from older files: 0).
+    #[serde(default)]
+    pub largest_change_before: f64,
 }
 
 /// A process restart (`timing.json`).
@@ -215,6 +219,10 @@ pub struct Timing {
     pub swaps: Vec<SwapRecord>,
     /// Process restarts.
     pub restarts: Vec<RestartRecord>,
+    /// Hand-overs from a remote controller that went quiet to the local fallback
+    /// (`asv run --remote`; the fallback's first tick and jump are its `swaps` entry).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub failovers: Vec<super::FailoverRecord>,
     /// Where the loop latency goes.
     pub breakdown_us: Breakdown,
     /// Peak memory per process.
@@ -283,6 +291,7 @@ pub(super) fn assemble(tally: &Tally, run: &RunSummary<'_>) -> Timing {
         loop_latency_us: LatencyStats::from_ns(&tally.hist.state_to_cmd),
         swaps: tally.swaps.clone(),
         restarts: run.restarts.to_vec(),
+        failovers: Vec::new(),
         breakdown_us: Breakdown {
             state_to_controller: LatencyStats::from_ns(&tally.hist.state_to_controller),
             controller_compute: LatencyStats::from_ns(&tally.hist.compute),
@@ -455,6 +464,7 @@ mod tests {
             from: "pid#1".into(),
             to: "fuzzy-pid#2".into(),
             command_jump: 0.25,
+            largest_change_before: 1.5,
         });
         let restarts = [RestartRecord {
             tick: 50,
