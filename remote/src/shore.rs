@@ -65,12 +65,36 @@ pub fn connect(config: zenoh::Config, endpoint: &str) -> Result<zenoh::Session, 
     Ok(session)
 }
 
-/// The scenario's text, from the vessel's queryable.
+/// The scenario's text, from the vessel's queryable. Asked again every 100 ms until
+/// [`QUERY_TIMEOUT`]: a shore that connects while the vessel starts may ask before the
+/// queryable is declared, and nobody answers then.
 pub fn fetch_scenario(session: &zenoh::Session, keys: &Keys) -> Result<String, BridgeError> {
+    let give_up = Instant::now() + QUERY_TIMEOUT;
+    loop {
+        let left = give_up.saturating_duration_since(Instant::now());
+        if let Some(text) = ask_scenario(session, keys, left)? {
+            return Ok(text);
+        }
+        if left.is_zero() {
+            return Err(BridgeError::Query {
+                what: format!("fetching {}", keys.scenario),
+                reason: format!("no reply within {} s", QUERY_TIMEOUT.as_secs()),
+            });
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// One query of the scenario; `None` without a reply.
+fn ask_scenario(
+    session: &zenoh::Session,
+    keys: &Keys,
+    within: Duration,
+) -> Result<Option<String>, BridgeError> {
     let what = || format!("fetching {}", keys.scenario);
     let replies = session
         .get(keys.scenario.clone())
-        .timeout(QUERY_TIMEOUT)
+        .timeout(within.max(Duration::from_millis(100)))
         .wait()
         .map_err(|e| BridgeError::zenoh(what(), e))?;
     while let Ok(reply) = replies.recv() {
@@ -82,15 +106,14 @@ pub fn fetch_scenario(session: &zenoh::Session, keys: &Keys) -> Result<String, B
                 reason: format!("larger than {MAX_SCENARIO_LEN} bytes"),
             });
         }
-        return String::from_utf8(bytes.into_owned()).map_err(|_| BridgeError::Query {
-            what: what(),
-            reason: "not UTF-8".into(),
-        });
+        return String::from_utf8(bytes.into_owned())
+            .map(Some)
+            .map_err(|_| BridgeError::Query {
+                what: what(),
+                reason: "not UTF-8".into(),
+            });
     }
-    Err(BridgeError::Query {
-        what: what(),
-        reason: format!("no reply within {} s", QUERY_TIMEOUT.as_secs()),
-    })
+    Ok(None)
 }
 
 /// The references and control samples the vessel holds (replies that do not decode are

@@ -46,7 +46,7 @@ pub struct Args {
     #[arg(long, value_name = "FILE", requires = "remote")]
     credentials: Option<std::path::PathBuf>,
     /// With --remote: the first controller is the first one that joins from another host
-    /// (`asv join`); tick 0 waits for it, at most 120 s. The local fallback
+    /// (`asv join`); tick 0 waits for it, at most 25 s. The local fallback
     /// (`[remote] fallback`) shadows it from tick 0.
     #[arg(long, requires = "remote", conflicts_with = "controller_bin")]
     wait_for_join: bool,

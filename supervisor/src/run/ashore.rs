@@ -22,8 +22,9 @@ use super::Supervisor;
 /// Remote controllers a run grants epochs to over its life (each join is one): a bound on
 /// what an authenticated peer can make the supervisor keep.
 pub const MAX_JOINS: usize = 256;
-/// How long tick 0 waits for the first remote controller (`asv run --wait-for-join`).
-pub const JOIN_WAIT: Duration = Duration::from_secs(120);
+/// How long tick 0 waits for the first remote controller (`asv run --wait-for-join`): less
+/// than the loop processes wait for START (30 s).
+pub const JOIN_WAIT: Duration = Duration::from_secs(25);
 
 /// A remote controller that joined: its name and the epoch it was granted.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -96,7 +97,11 @@ impl Supervisor<'_> {
         let epoch = match self.joined.iter_mut().find(|j| j.name.is_none()) {
             Some(j) => {
                 j.name = Some(name.clone());
-                j.epoch
+                let epoch = j.epoch;
+                // It commands from tick 0: its fallback starts now (and tick 0 waits for
+                // it too), not earlier, since nobody knows when the join comes.
+                self.ensure_fallback(epoch)?;
+                epoch
             }
             None => {
                 let epoch = self.epochs.last().map_or(1, |e| e.epoch + 1);

@@ -337,11 +337,9 @@ impl Supervisor<'_> {
             scenario: None,
         };
         match opts.remote.as_ref().is_some_and(|r| r.first) {
-            // Epoch 1 is the first controller that joins; the fallback shadows it.
-            true => {
-                self.reserve_first_remote();
-                self.ensure_fallback(1)?;
-            }
+            // Epoch 1 is the first controller that joins; the fallback, started when it
+            // joins, shadows it.
+            true => self.reserve_first_remote(),
             false => {
                 self.spawn_controller(opts.controller, Origin::Initial, &fault, first)?;
             }
@@ -364,12 +362,24 @@ impl Supervisor<'_> {
     /// run for `asv status`.
     pub(super) fn await_ready(&mut self) -> Result<()> {
         let opts = self.opts;
-        self.wait_ready()?;
-        let first = self.name_of(1).unwrap_or_else(|| "?".into());
-        self.guard.registry =
-            registry::register(self.prefix, &opts.scenario, &first, opts.lockstep)
+        let register = |s: &mut Self, first: &str| {
+            s.guard.registry = registry::register(s.prefix, &opts.scenario, first, opts.lockstep)
                 .map_err(|e| tracing::warn!("not listed by asv status: {e}"))
                 .ok();
+        };
+        if let Some(r) = opts.remote.as_ref().filter(|r| r.first) {
+            // The joiner needs the run id before tick 0: listed (and said) now.
+            register(self, "remote");
+            eprintln!(
+                "asv run: session {} waits for a controller to join: asv join {} --run {} --controller KIND",
+                self.prefix, r.listen, self.prefix
+            );
+        }
+        self.wait_ready()?;
+        if self.guard.registry.is_none() {
+            let first = self.name_of(1).unwrap_or_else(|| "?".into());
+            register(self, &first);
+        }
         Ok(())
     }
 

@@ -1,0 +1,286 @@
+//! The loop across hosts: `asv join` runs a controller beside `asv-bridge shore` and
+//! `asv swap --remote` hands it the loop of an `asv run --remote`. Here both "hosts" are
+//! this machine (loopback, two iceoryx2 prefixes; `asv join` gives its mirror a prefix of
+//! its own when the run is listed here). Every tick is logged, the hand-overs are bumpless,
+//! a silent remote controller fails over to the local fallback, and a lockstep run with its
+//! controller ashore logs what `asv simulate` logs, byte for byte.
+
+mod support;
+
+use std::path::Path;
+use std::process::{Child, Stdio};
+use std::time::{Duration, Instant};
+
+use support::{asv, asv_command, children_of, read_log, repo, timing, KillOnDrop, Running};
+
+/// A port nobody listens on now.
+fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("a free port");
+    l.local_addr().expect("its address").port()
+}
+
+/// `asv join ENDPOINT --run RUN ARGS`, its stderr to a file of the test's folder (read by
+/// [`stderr_of`]); killed, with its children, when the guard drops.
+fn join(dir: &Path, endpoint: &str, run: &str, args: &[&str]) -> KillOnDrop {
+    let log = std::fs::File::create(dir.join("join.err")).expect("join log");
+    let child: Child = asv_command()
+        .args(["join", endpoint, "--run", run])
+        .args(args)
+        .current_dir(repo())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(log)
+        .spawn()
+        .expect("asv join starts");
+    KillOnDrop(Some(child), Vec::new())
+}
+
+fn stderr_of(dir: &Path) -> String {
+    std::fs::read_to_string(dir.join("join.err")).unwrap_or_default()
+}
+
+/// Waits until `asv join`'s stderr has `what` `n` times.
+fn wait_said(dir: &Path, what: &str, n: usize, within: Duration) {
+    let end = Instant::now() + within;
+    while stderr_of(dir).matches(what).count() < n {
+        assert!(
+            Instant::now() < end,
+            "asv join did not say {what:?} {n} times: {}",
+            stderr_of(dir)
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// `asv swap --run RUN --remote NAME`, retried while the joined controller is not ready or
+/// warm yet; its answer.
+fn swap_remote(run: &str, name: &str) -> String {
+    let end = Instant::now() + Duration::from_secs(30);
+    loop {
+        let o = asv(&["swap", "--run", run, "--remote", name]);
+        let said = String::from_utf8_lossy(&o.stdout).to_string();
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        if o.status.success() {
+            return said;
+        }
+        assert!(
+            err.contains("try again") && Instant::now() < end,
+            "swap --remote {name}: {err}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// The pid of `asv join`'s bridge.
+fn bridge_of(join: &KillOnDrop) -> u32 {
+    let pid = join.0.as_ref().expect("asv join").id();
+    let end = Instant::now() + Duration::from_secs(10);
+    loop {
+        let found = children_of(pid)
+            .into_iter()
+            .find(|(_, cmd)| cmd.contains("shore"));
+        if let Some((p, _)) = found {
+            return p;
+        }
+        assert!(Instant::now() < end, "no bridge under asv join");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn assert_every_tick(out: &Path, ticks: usize) {
+    let log = read_log(&out.join("log.csv"));
+    assert_eq!(log.rows.len(), ticks, "every tick logged");
+    let t = timing(out);
+    assert_eq!(t["lost_samples"], 0, "{t}");
+    assert_eq!(t["complete"], true, "{t}");
+}
+
+/// The jump at a hand-over is no larger than twice the largest change of the 100 ticks
+/// before it (a bump would be orders of magnitude larger: tens of N against hundredths).
+fn assert_bumpless(swap: &serde_json::Value) {
+    let jump = swap["command_jump"].as_f64().expect("jump");
+    let before = swap["largest_change_before"].as_f64().expect("before");
+    assert!(jump <= 2.0 * before + 1e-9, "a bump: {swap}");
+}
+
+/// A joined controller shadows, takes the loop on `asv swap --remote`, and when every
+/// process of its host dies the local fallback takes over within `remote.link_timeout`:
+/// every tick is logged, both hand-overs are bumpless, and timing.json and run.json say so.
+#[test]
+fn a_controller_ashore_takes_the_loop_and_its_loss_fails_over_to_the_fallback() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("run");
+    let port = free_port();
+    let listen = format!("listen=tcp/127.0.0.1:{port}");
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let o = out.to_str().expect("utf-8");
+    let run = Running::start(&[
+        "config/circular.toml",
+        "--duration",
+        "14",
+        "--out",
+        o,
+        "--remote",
+        &listen,
+    ]);
+    let joined = join(
+        dir.path(),
+        &endpoint,
+        &run.prefix,
+        &["--controller", "pid", "--name", "shore"],
+    );
+    wait_said(dir.path(), "joined run", 1, Duration::from_secs(30));
+    let said = swap_remote(&run.prefix, "shore");
+    assert!(said.contains("pid#2 active from tick"), "{said}");
+    std::thread::sleep(Duration::from_secs(2));
+    // Every process of the shore at once: asv join, and with it its bridge and controller.
+    drop(joined);
+    let done = run.finish();
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert_eq!(done.status.code(), Some(0), "{err}");
+    assert_every_tick(&out, 1400);
+    let t = timing(&out);
+    let swaps = t["swaps"].as_array().expect("swaps");
+    assert_eq!(swaps.len(), 2, "{t}");
+    assert_eq!(
+        (swaps[0]["from"].as_str(), swaps[0]["to"].as_str()),
+        (Some("pid#1"), Some("pid#2"))
+    );
+    assert_eq!(swaps[1]["from"], "pid#2");
+    assert_bumpless(&swaps[0]);
+    assert_bumpless(&swaps[1]);
+    let f = &t["failovers"][0];
+    assert_eq!(
+        (f["from"].as_str(), f["to"].as_str()),
+        (Some("pid#2"), swaps[1]["to"].as_str())
+    );
+    assert!(
+        f["cause"]
+            .as_str()
+            .is_some_and(|c| c.contains("link_timeout")),
+        "{f}"
+    );
+    // Within the link timeout (0.5 s) and a few polls of noticing it.
+    let lost_at = f["detected_at_tick"].as_u64().expect("tick");
+    let took = swaps[1]["tick"].as_u64().expect("tick");
+    assert!(took >= lost_at && took - lost_at <= 20, "{t}");
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).expect("run.json"))
+            .expect("JSON");
+    let causes: Vec<&str> = info["controller_timeline"]
+        .as_array()
+        .expect("timeline")
+        .iter()
+        .filter_map(|e| e["cause"].as_str())
+        .collect();
+    assert_eq!(causes, ["start", "swap", "failover"], "{info}");
+    // The join crossed the link; the swap was asked on the vessel's host.
+    assert_eq!(t["remote"]["forwarded"]["swap"], 1, "{t}");
+}
+
+/// The link goes quiet for 1.5 s (the shore's bridge stopped): the fallback takes over;
+/// when the link is back, the remote controller finds itself superseded, `asv join` joins
+/// again with a new epoch, and a second `asv swap --remote` hands it the loop again.
+#[test]
+fn after_a_failover_the_controller_ashore_rejoins_and_takes_the_loop_again() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("run");
+    let port = free_port();
+    let listen = format!("listen=tcp/127.0.0.1:{port}");
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let o = out.to_str().expect("utf-8");
+    let run = Running::start(&[
+        "config/circular.toml",
+        "--duration",
+        "16",
+        "--out",
+        o,
+        "--remote",
+        &listen,
+    ]);
+    let joined = join(
+        dir.path(),
+        &endpoint,
+        &run.prefix,
+        &["--controller", "pid", "--name", "shore"],
+    );
+    wait_said(dir.path(), "joined run", 1, Duration::from_secs(30));
+    swap_remote(&run.prefix, "shore");
+    std::thread::sleep(Duration::from_secs(1));
+    let bridge = bridge_of(&joined);
+    support::kill(bridge, libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(1500));
+    support::kill(bridge, libc::SIGCONT);
+    wait_said(
+        dir.path(),
+        "joining again as a standby",
+        1,
+        Duration::from_secs(20),
+    );
+    wait_said(dir.path(), "joined run", 2, Duration::from_secs(30));
+    let said = swap_remote(&run.prefix, "shore");
+    assert!(said.contains("active from tick"), "{said}");
+    let done = run.finish();
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert_eq!(done.status.code(), Some(0), "{err}");
+    drop(joined);
+    assert_every_tick(&out, 1600);
+    let t = timing(&out);
+    let swaps = t["swaps"].as_array().expect("swaps");
+    let tos: Vec<&str> = swaps.iter().filter_map(|s| s["to"].as_str()).collect();
+    // pid#1 → shore (2) → fallback (3) → shore rejoined (4).
+    assert_eq!(tos, ["pid#2", "pid#3", "pid#4"], "{t}");
+    swaps.iter().for_each(assert_bumpless);
+    assert_eq!(t["failovers"].as_array().map(Vec::len), Some(1), "{t}");
+}
+
+/// In lockstep, with the first controller ashore (`--wait-for-join`), the run logs exactly
+/// what `asv simulate` logs for the same law.
+#[test]
+fn a_lockstep_run_with_its_controller_ashore_logs_what_simulate_logs() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("run");
+    let port = free_port();
+    let listen = format!("listen=tcp/127.0.0.1:{port}");
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let o = out.to_str().expect("utf-8");
+    let run = Running::start(&[
+        "config/circular.toml",
+        "--duration",
+        "30",
+        "--lockstep",
+        "--wait-for-join",
+        "--out",
+        o,
+        "--remote",
+        &listen,
+    ]);
+    let joined = join(dir.path(), &endpoint, &run.prefix, &["--controller", "pid"]);
+    let done = run.finish();
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert_eq!(
+        done.status.code(),
+        Some(0),
+        "{err}\nasv join: {}",
+        stderr_of(dir.path())
+    );
+    drop(joined);
+    let sim = dir.path().join("sim");
+    let s = asv(&[
+        "simulate",
+        "config/circular.toml",
+        "--duration",
+        "30",
+        "-q",
+        "--out",
+        sim.to_str().expect("utf-8"),
+    ]);
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    let remote = std::fs::read(out.join("log.csv")).expect("log.csv");
+    let local = std::fs::read(sim.join("log.csv")).expect("simulate's log.csv");
+    assert_eq!(remote.len(), local.len(), "same length");
+    assert!(remote == local, "log.csv differs from asv simulate's");
+    let t = timing(&out);
+    assert_eq!(t["deadline_misses"], 0, "{t}");
+    assert_eq!(t["remote"]["refused"]["epoch"], 0, "{t}");
+}
