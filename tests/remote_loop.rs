@@ -87,6 +87,23 @@ fn bridge_of(join: &KillOnDrop) -> u32 {
     }
 }
 
+/// A realtime run of `seconds` with `--remote` on a free loopback port, and `asv join
+/// --controller pid --name shore` shadowing it: (test folder, run folder, run, join).
+fn joined_run(seconds: &str) -> (tempfile::TempDir, std::path::PathBuf, Running, KillOnDrop) {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("run");
+    let port = free_port();
+    let listen = format!("listen=tcp/127.0.0.1:{port}");
+    let o = out.to_str().expect("utf-8");
+    let args = ["config/circular.toml", "--duration", seconds, "--out", o];
+    let run = Running::start(&[&args[..], &["--remote", &listen]].concat());
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let name = ["--controller", "pid", "--name", "shore"];
+    let joined = join(dir.path(), &endpoint, &run.prefix, &name);
+    wait_said(dir.path(), "joined run", 1, Duration::from_secs(30));
+    (dir, out, run, joined)
+}
+
 fn assert_every_tick(out: &Path, ticks: usize) {
     let log = read_log(&out.join("log.csv"));
     assert_eq!(log.rows.len(), ticks, "every tick logged");
@@ -108,28 +125,7 @@ fn assert_bumpless(swap: &serde_json::Value) {
 /// every tick is logged, both hand-overs are bumpless, and timing.json and run.json say so.
 #[test]
 fn a_controller_ashore_takes_the_loop_and_its_loss_fails_over_to_the_fallback() {
-    let dir = tempfile::tempdir().expect("temp dir");
-    let out = dir.path().join("run");
-    let port = free_port();
-    let listen = format!("listen=tcp/127.0.0.1:{port}");
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let o = out.to_str().expect("utf-8");
-    let run = Running::start(&[
-        "config/circular.toml",
-        "--duration",
-        "14",
-        "--out",
-        o,
-        "--remote",
-        &listen,
-    ]);
-    let joined = join(
-        dir.path(),
-        &endpoint,
-        &run.prefix,
-        &["--controller", "pid", "--name", "shore"],
-    );
-    wait_said(dir.path(), "joined run", 1, Duration::from_secs(30));
+    let (_dir, out, run, joined) = joined_run("14");
     let said = swap_remote(&run.prefix, "shore");
     assert!(said.contains("pid#2 active from tick"), "{said}");
     std::thread::sleep(Duration::from_secs(2));
@@ -183,28 +179,7 @@ fn a_controller_ashore_takes_the_loop_and_its_loss_fails_over_to_the_fallback() 
 /// again with a new epoch, and a second `asv swap --remote` hands it the loop again.
 #[test]
 fn after_a_failover_the_controller_ashore_rejoins_and_takes_the_loop_again() {
-    let dir = tempfile::tempdir().expect("temp dir");
-    let out = dir.path().join("run");
-    let port = free_port();
-    let listen = format!("listen=tcp/127.0.0.1:{port}");
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let o = out.to_str().expect("utf-8");
-    let run = Running::start(&[
-        "config/circular.toml",
-        "--duration",
-        "16",
-        "--out",
-        o,
-        "--remote",
-        &listen,
-    ]);
-    let joined = join(
-        dir.path(),
-        &endpoint,
-        &run.prefix,
-        &["--controller", "pid", "--name", "shore"],
-    );
-    wait_said(dir.path(), "joined run", 1, Duration::from_secs(30));
+    let (dir, out, run, joined) = joined_run("16");
     swap_remote(&run.prefix, "shore");
     std::thread::sleep(Duration::from_secs(1));
     let bridge = bridge_of(&joined);
