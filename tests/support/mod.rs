@@ -6,6 +6,8 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+pub mod hosts;
+
 pub use asv_testkit::log::{read_log, read_timing, Log, Row};
 pub use asv_testkit::process::{
     alive, child_pid, children_of, kill, repo, repo_file, run_files, spawn_loop, timing,
