@@ -259,3 +259,74 @@ fn a_lockstep_run_with_its_controller_ashore_logs_what_simulate_logs() {
     assert_eq!(t["deadline_misses"], 0, "{t}");
     assert_eq!(t["remote"]["refused"]["epoch"], 0, "{t}");
 }
+
+/// Two hosts (network namespaces with their own `/dev/shm` and `/tmp`, joined by a veth
+/// pair): the run on A with credentials, `asv join` on B. The controller ashore takes the
+/// loop, the link goes down for 3 s, the fallback on A takes over within link_timeout, and
+/// every tick is logged; nothing crosses but the veth.
+#[test]
+fn across_two_hosts_a_dead_link_fails_over_to_the_fallback() {
+    use std::os::unix::fs::PermissionsExt;
+    let hosts = support::hosts::Hosts::new();
+    let scratch = hosts.scratch().to_path_buf();
+    let creds = scratch.join("creds.txt");
+    std::fs::write(&creds, "vessel:correct-horse\n").expect("credentials");
+    std::fs::set_permissions(&creds, std::fs::Permissions::from_mode(0o600)).expect("chmod");
+    let (c, out) = (creds.to_str().expect("utf-8"), scratch.join("run"));
+    let listen = format!("listen=tcp/{}:7447", hosts.a.addr());
+    let o = out.to_str().expect("utf-8");
+    let args = ["config/circular.toml", "--duration", "14", "--out", o];
+    let run = hosts
+        .a
+        .running(&[&args[..], &["--remote", &listen, "--credentials", c]].concat());
+    let log = std::fs::File::create(scratch.join("join.err")).expect("join log");
+    let endpoint = format!("tcp/{}:7447", hosts.a.addr());
+    let mut cmd = asv_command();
+    cmd.args([
+        "join",
+        &endpoint,
+        "--run",
+        &run.prefix,
+        "--controller",
+        "pid",
+    ])
+    .args(["--name", "shore", "--credentials", c])
+    .current_dir(repo())
+    .stdin(Stdio::null())
+    .stdout(Stdio::null())
+    .stderr(log);
+    let _joined = hosts.b.spawn(&mut cmd);
+    wait_said(&scratch, "joined run", 1, Duration::from_secs(30));
+    let end = Instant::now() + Duration::from_secs(30);
+    loop {
+        let o = hosts
+            .a
+            .asv(&["swap", "--run", &run.prefix, "--remote", "shore"]);
+        if o.status.success() {
+            break;
+        }
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("try again") && Instant::now() < end, "{err}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    hosts.set_link(false);
+    std::thread::sleep(Duration::from_secs(3));
+    hosts.set_link(true);
+    let done = run.finish(Duration::from_secs(60));
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert_eq!(done.status.code(), Some(0), "{err}");
+    assert_every_tick(&out, 1400);
+    let t = timing(&out);
+    let swaps = t["swaps"].as_array().expect("swaps");
+    assert!(swaps.len() >= 2, "{t}");
+    swaps.iter().for_each(assert_bumpless);
+    let f = &t["failovers"][0];
+    assert_eq!(f["from"], "pid#2", "{t}");
+    assert!(
+        f["cause"]
+            .as_str()
+            .is_some_and(|c| c.contains("link_timeout")),
+        "{f}"
+    );
+}
