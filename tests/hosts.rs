@@ -144,7 +144,17 @@ fn dev_shm_and_tmp_are_each_hosts_own() {
     assert_eq!(text(&in_a.stdout), "a\na");
     let in_b = hosts.b.sh(&format!("ls /dev/shm /tmp; {look}"));
     assert!(!in_b.status.success(), "B sees A's files");
-    assert_eq!(text(&in_b.stdout), "/dev/shm:\n\n/tmp:", "B's are empty");
+    // B's are empty, but for the path to the repository when it was cloned under /tmp.
+    let repo = support::repo().canonicalize().expect("the repository");
+    let top = match repo.strip_prefix("/tmp") {
+        Ok(rest) => rest
+            .iter()
+            .next()
+            .map(|c| format!("\n{}", c.to_string_lossy())),
+        Err(_) => None,
+    };
+    let expected = format!("/dev/shm:\n\n/tmp:{}", top.unwrap_or_default());
+    assert_eq!(text(&in_b.stdout), expected, "B's are empty");
     for dir in ["/dev/shm", "/tmp"] {
         let real = std::path::Path::new(dir).join(&name);
         assert!(!real.exists(), "{} on the machine", real.display());

@@ -164,7 +164,8 @@ fn bad_specs_are_refused_naming_file_and_key() {
 }
 
 /// The runs are counted from the spec's sizes before any job is built: a spec of 120,000
-/// runs (1000 seeds × 60 random cases × 2 laws) is refused at once, in constant memory.
+/// runs (1000 seeds × 60 random cases × 2 laws) is refused before any is built, in constant
+/// memory.
 #[test]
 fn a_spec_over_the_run_limit_is_refused_at_once() {
     let tmp = tempfile::tempdir().expect("temp dir");
@@ -179,9 +180,26 @@ fn a_spec_over_the_run_limit_is_refused_at_once() {
         ));
     }
     fs::write(tmp.path().join("huge.toml"), &text).expect("the spec");
-    let started = std::time::Instant::now();
-    let o = asv_in(tmp.path(), &["study", "huge.toml", "-q"]);
-    let took = started.elapsed();
+    // In constant memory: under an address-space limit that 120,000 built jobs (a scenario
+    // each) would overflow. (How long it takes is a benchmark's business, not a test's.)
+    let mut cmd = support::asv_command();
+    cmd.args(["study", "huge.toml", "-q"])
+        .current_dir(tmp.path())
+        .env_remove("RUST_LOG");
+    let limit = libc::rlimit {
+        rlim_cur: 256 << 20,
+        rlim_max: 256 << 20,
+    };
+    // SAFETY: setrlimit is async-signal-safe and only reads `limit`, copied into the closure.
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(&mut cmd, move || {
+            match libc::setrlimit(libc::RLIMIT_AS, &limit) {
+                0 => Ok(()),
+                _ => Err(std::io::Error::last_os_error()),
+            }
+        });
+    }
+    let o = cmd.output().expect("asv starts");
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert_eq!(
         stderr(&o),
@@ -190,6 +208,5 @@ fn a_spec_over_the_run_limit_is_refused_at_once() {
             asv::study::MAX_RUNS
         )
     );
-    assert!(took < std::time::Duration::from_secs(5), "took {took:?}");
     assert!(!tmp.path().join("runs").exists(), "nothing written");
 }

@@ -9,7 +9,7 @@
 //! it is passed on: only granted epochs cross the link.
 
 use std::sync::atomic::AtomicBool;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use asv_ipc::samples::{SwapReply, SwapRequest};
 use asv_ipc::IpcError;
@@ -161,30 +161,30 @@ pub fn shore(
     Ok(counts)
 }
 
-/// The vessel's reply to `request`, or a refusal saying why there is none.
+/// How soon a query with no reply counts as one that reached no queryable (zenoh ends such
+/// a query at once): asked again then, never after the vessel may have acted on it.
+const UNROUTED: Duration = Duration::from_millis(500);
+
+/// The vessel's reply to `request`, or a refusal saying why there is none. A query that
+/// found no queryable (the vessel's swap thread not declared yet, or its declaration not
+/// here yet) is asked again every 100 ms within [`QUERY_WITHIN`].
 fn ask(
     session: &zenoh::Session,
     keys: &Keys,
     request: &SwapRequest,
     counts: &mut Counts,
 ) -> SwapReply {
-    let got = session
-        .get(keys.swap.clone())
-        .payload(encode(keys.tag, request))
-        .timeout(QUERY_WITHIN)
-        .wait();
-    let replies = match got {
-        Ok(r) => r,
-        Err(e) => return refusal(request.id, &format!("cannot ask the vessel: {e}")),
-    };
-    while let Ok(reply) = replies.recv() {
-        let Ok(sample) = reply.result() else { continue };
-        counts.received.swap += 1;
-        match decode::<SwapReply>(keys.tag, &sample.payload().to_bytes()) {
-            Ok(r) if r.id == request.id => return r,
-            Ok(_) => counts.refused.count(&Refusal::Forged),
-            Err(why) => counts.refused.count(&why),
+    let give_up = Instant::now() + QUERY_WITHIN;
+    loop {
+        let asked = Instant::now();
+        let left = give_up.saturating_duration_since(asked);
+        if let Some(reply) = ask_once(session, keys, request, left, counts) {
+            return reply;
         }
+        if asked.elapsed() >= UNROUTED || Instant::now() + UNROUTED > give_up {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
     }
     refusal(
         request.id,
@@ -193,4 +193,36 @@ fn ask(
             QUERY_WITHIN.as_secs()
         ),
     )
+}
+
+/// One query, answered within `within`; `None` without a good reply.
+fn ask_once(
+    session: &zenoh::Session,
+    keys: &Keys,
+    request: &SwapRequest,
+    within: Duration,
+    counts: &mut Counts,
+) -> Option<SwapReply> {
+    let got = session
+        .get(keys.swap.clone())
+        .payload(encode(keys.tag, request))
+        .timeout(within)
+        .wait();
+    let replies = match got {
+        Ok(r) => r,
+        Err(e) => {
+            tracing::warn!("cannot ask the vessel: {e}");
+            return None;
+        }
+    };
+    while let Ok(reply) = replies.recv() {
+        let Ok(sample) = reply.result() else { continue };
+        counts.received.swap += 1;
+        match decode::<SwapReply>(keys.tag, &sample.payload().to_bytes()) {
+            Ok(r) if r.id == request.id => return Some(r),
+            Ok(_) => counts.refused.count(&Refusal::Forged),
+            Err(why) => counts.refused.count(&why),
+        }
+    }
+    None
 }

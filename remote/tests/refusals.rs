@@ -120,6 +120,30 @@ fn malformed_payloads_are_refused_counted_and_good_ones_still_pass() {
     );
     let z = raw_session(&creds, port);
     let keys = Keys::new(&a).expect("keys");
+    let states = z
+        .declare_subscriber(keys.state.clone())
+        .wait()
+        .expect("sub");
+    // Until our subscription has reached the vessel, its puts go nowhere: repeat.
+    let state = StateSample {
+        k: 100,
+        active_epoch: 1,
+        ..Default::default()
+    };
+    let end = Instant::now() + WAIT;
+    let seen = loop {
+        tx_state.send(state).expect("state");
+        if let Some(s) = states
+            .recv_timeout(Duration::from_millis(100))
+            .expect("recv")
+        {
+            break s;
+        }
+        assert!(Instant::now() < end, "state 100 never crossed");
+    };
+    let decoded = wire::decode::<StateSample>(keys.tag, &seen.payload().to_bytes());
+    assert_eq!(decoded.map(|s| s.k), Ok(100));
+    // The session is up both ways (a state crossed): the vessel's queryables are known.
     // Commands cross only for an epoch granted to a joined controller: join as one.
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let supervisor = common::fake_supervisor(&a, 1, stop.clone());
@@ -155,29 +179,6 @@ fn malformed_payloads_are_refused_counted_and_good_ones_still_pass() {
         1,
         "only the good one reached it"
     );
-    let states = z
-        .declare_subscriber(keys.state.clone())
-        .wait()
-        .expect("sub");
-    // Until our subscription has reached the vessel, its puts go nowhere: repeat.
-    let state = StateSample {
-        k: 100,
-        active_epoch: 1,
-        ..Default::default()
-    };
-    let end = Instant::now() + WAIT;
-    let seen = loop {
-        tx_state.send(state).expect("state");
-        if let Some(s) = states
-            .recv_timeout(Duration::from_millis(100))
-            .expect("recv")
-        {
-            break s;
-        }
-        assert!(Instant::now() < end, "state 100 never crossed");
-    };
-    let decoded = wire::decode::<StateSample>(keys.tag, &seen.payload().to_bytes());
-    assert_eq!(decoded.map(|s| s.k), Ok(100));
     let put = |key: &str, bytes: Vec<u8>| {
         z.put(key.to_owned(), bytes).wait().expect("put");
     };

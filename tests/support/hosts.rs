@@ -73,13 +73,27 @@ const POLL: Duration = Duration::from_millis(10);
 /// scratch folders.
 static NEXT: AtomicU32 = AtomicU32::new(0);
 
-/// The holder's script (`$1`: the test process's pid). It prints `ready` once its mounts and
-/// loopback are up, then waits for its owner; it is normally killed long before that ends. If
-/// the owner dies without tearing down (killed), it kills every process of its network
-/// namespace and exits, which frees the namespaces.
+/// The holder's script (`$1`: the test process's pid; `$2`: the repository, real path). It
+/// prints `ready` once its mounts and loopback are up, then waits for its owner; it is
+/// normally killed long before that ends. If the owner dies without tearing down (killed),
+/// it kills every process of its network namespace and exits, which frees the namespaces.
+///
+/// A repository cloned under `/tmp` (a `mktemp -d` clone) would vanish under the host's own
+/// `/tmp`: it is bound aside first, then moved back onto the same path in the new `/tmp`, so
+/// the host sees the binaries and the scenarios, and nothing else of the machine's `/tmp`.
 const HOLDER: &str = r#"set -e
 mount -t tmpfs -o mode=1777 tmpfs /dev/shm
-mount -t tmpfs -o mode=1777 tmpfs /tmp
+case "$2" in
+  /tmp/*)
+    mkdir /dev/shm/.repo
+    mount --bind "$2" /dev/shm/.repo
+    mount -t tmpfs -o mode=1777 tmpfs /tmp
+    mkdir -p "$2"
+    mount --move /dev/shm/.repo "$2"
+    rmdir /dev/shm/.repo
+    ;;
+  *) mount -t tmpfs -o mode=1777 tmpfs /tmp ;;
+esac
 ip link set lo up
 echo ready
 exec </dev/null >/dev/null 2>&1
@@ -226,6 +240,7 @@ impl Host {
         cmd.args(["--net", "--mount", "--propagation", "private", "--"])
             .args(["sh", "-c", HOLDER, "asv-test-host"])
             .arg(std::process::id().to_string())
+            .arg(repo_root())
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -759,6 +774,12 @@ pub fn output_within(cmd: &mut Command, limit: Duration) -> Output {
         .wait_within(limit)
 }
 
+/// The repository, as a real path (what the holder keeps visible in a host).
+fn repo_root() -> PathBuf {
+    let r = super::repo();
+    r.canonicalize().unwrap_or(r)
+}
+
 /// `<target>/asv-hosts/<tag>/`, 0700, made afresh; the folders of test processes that are
 /// gone are removed first (their Drop never ran).
 fn make_scratch(tag: &str) -> PathBuf {
@@ -769,10 +790,14 @@ fn make_scratch(tag: &str) -> PathBuf {
     let real = target
         .canonicalize()
         .unwrap_or_else(|_| target.to_path_buf());
+    // Under /tmp only inside the repository, which the holder keeps visible.
+    let hidden = real.starts_with("/dev/shm")
+        || (real.starts_with("/tmp") && !real.starts_with(repo_root()));
     assert!(
-        !(real.starts_with("/tmp") || real.starts_with("/dev/shm")),
-        "Hosts: the target folder {} is under /tmp or /dev/shm, which each host has of its \
-         own: the hosts would see neither the binaries nor the scratch folder",
+        !hidden,
+        "Hosts: the target folder {} is under /dev/shm, or under /tmp outside the \
+         repository, which each host has of its own: the hosts would see neither the \
+         binaries nor the scratch folder",
         real.display()
     );
     let root = target.join("asv-hosts");
