@@ -100,6 +100,7 @@ fn bench_measures_the_loop_and_its_baselines() {
         "1",
         "--command-ticks",
         "1000",
+        "--remote",
         "--json",
         file.to_str().expect("utf-8"),
     ]);
@@ -139,8 +140,28 @@ fn bench_measures_the_loop_and_its_baselines() {
             "loop lockstep (spin-then-block) ticks/s / 200,000",
             "loop lockstep (blocking) ticks/s / iceoryx2 blocking ping-pong round trips/s",
             "asv run --lockstep (1000 ticks, spawn to exit) ticks/s / 150,000",
+            "loop realtime ashore state→cmd p99 / Zenoh ping-pong every 10000 µs p99",
+            "loop lockstep ashore ticks/s / Zenoh back-to-back ping-pong round trips/s",
         ],
     );
+    // --remote: the loop with its controller ashore over Zenoh, beside Zenoh ping-pongs.
+    assert_has_all(
+        &names,
+        &[
+            "loop realtime, ashore over Zenoh: state→cmd",
+            "loop lockstep, ashore over Zenoh: state→cmd",
+            "Zenoh ping-pong, every 10000 µs: RTT",
+            "Zenoh ping-pong: RTT",
+        ],
+    );
+    for name in [
+        "loop realtime, ashore over Zenoh: state→cmd",
+        "Zenoh ping-pong: RTT",
+    ] {
+        assert!(row(name)["samples"].as_u64() > Some(0), "{name}");
+    }
+    let ashore = row("loop lockstep, ashore over Zenoh: state→cmd");
+    assert!(ashore["rate_per_s"].as_f64() > Some(0.0), "{ashore}");
     // The whole command ran its 1000 ticks: it has a rate.
     let command = row("asv run --lockstep, whole command, 1000 ticks");
     assert!(command["rate_per_s"].as_f64().expect("a rate") > 0.0);

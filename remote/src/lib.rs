@@ -14,6 +14,7 @@ pub mod files;
 pub mod guard;
 pub mod keys;
 pub mod link;
+pub mod pingpong;
 pub mod shore;
 pub mod swaps;
 pub mod vessel;

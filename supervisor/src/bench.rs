@@ -37,6 +37,9 @@ pub struct BenchOptions {
     /// A controller binary to measure in the loop beside the built-in PID (e.g. the Python
     /// example): its realtime runs interleave with the built-in's under SCHED_OTHER.
     pub controller_bin: Option<PathBuf>,
+    /// Also the loop with its controller ashore over Zenoh, beside Zenoh ping-pongs
+    /// (`asv bench --remote`, [`crate::bench_remote`]).
+    pub remote: bool,
 }
 
 /// One controller in the loop, realtime under SCHED_OTHER (median of the runs) and lockstep.
@@ -154,13 +157,20 @@ fn pingpong(
             String::from_utf8_lossy(&out.stderr)
         ));
     }
-    let text = String::from_utf8_lossy(&out.stdout);
+    pingpong_row(&out.stdout, "asv-pingpong")
+}
+
+/// The row of a ping-pong's `--json` line (`asv-pingpong`, `asv-bridge pingpong`: the last
+/// line of `stdout` that is JSON).
+pub(crate) fn pingpong_row(stdout: &[u8], program: &str) -> Result<BenchRow> {
+    let text = String::from_utf8_lossy(stdout);
     let line = text
         .lines()
         .rev()
         .find(|l| l.trim_start().starts_with('{'))
-        .ok_or_else(|| anyhow!("asv-pingpong printed no JSON"))?;
-    let j: PingPongJson = serde_json::from_str(line).context("parsing asv-pingpong --json")?;
+        .ok_or_else(|| anyhow!("{program} printed no JSON"))?;
+    let j: PingPongJson =
+        serde_json::from_str(line).with_context(|| format!("parsing {program} --json"))?;
     Ok(BenchRow {
         name: String::new(),
         latency: LatencyStats {
@@ -290,12 +300,18 @@ fn controller_row(name: &str, runs: &[run::Timing], lockstep: &[f64]) -> Control
     }
 }
 
-fn row(name: &str, mut r: BenchRow) -> BenchRow {
+pub(crate) fn row(name: &str, mut r: BenchRow) -> BenchRow {
     r.name = name.to_string();
     r
 }
 
-fn ratio(name: &str, ours: f64, base: f64, goal: &str, met: impl Fn(f64) -> bool) -> BenchRatio {
+pub(crate) fn ratio(
+    name: &str,
+    ours: f64,
+    base: f64,
+    goal: &str,
+    met: impl Fn(f64) -> bool,
+) -> BenchRatio {
     let r = if base > 0.0 { ours / base } else { f64::NAN };
     BenchRatio {
         name: name.to_string(),
@@ -793,6 +809,13 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
     ratios.extend(startup_ratio(
         &startups.iter().map(|p| p.total).collect::<Vec<_>>(),
     ));
+    if opts.remote {
+        progress("the loop with its controller ashore over Zenoh, and Zenoh ping-pongs");
+        let r = crate::bench_remote::measure(opts, period_us, paced_n)?;
+        rows.extend(r.rows);
+        ratios.extend(r.ratios);
+        notes.extend(r.notes);
+    }
     let policy = match opts.rt_priority {
         Some(p) => format!(
             "SCHED_FIFO {p} (where permitted) for the paced measurements; lockstep and back-to-back runs use SCHED_OTHER"

@@ -40,6 +40,31 @@ enum Mode {
     Vessel(VesselArgs),
     /// Beside the controllers: the vessel's samples mirrored into this host's run.
     Shore(ShoreArgs),
+    /// The Zenoh baseline of `asv bench --remote`: a ping-pong over the bridge's link
+    /// settings, with a state's and a command's message, against a pong of its own.
+    Pingpong(PingArgs),
+    /// The pong side of `pingpong` (started by it).
+    Pong(PongArgs),
+}
+
+#[derive(Debug, Args)]
+struct PingArgs {
+    /// Round trips timed (after 100 untimed ones).
+    #[arg(long, default_value_t = 10_000)]
+    round_trips: u64,
+    /// One round trip every PERIOD µs (the loop's tick); default: back to back.
+    #[arg(long, value_name = "PERIOD")]
+    period_us: Option<u64>,
+    /// Print one JSON line (what `asv bench` reads) instead of a sentence.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
+struct PongArgs {
+    /// Loopback endpoint to listen on, tcp/127.0.0.1:PORT.
+    #[arg(long)]
+    listen: String,
 }
 
 #[derive(Debug, Args)]
@@ -90,6 +115,8 @@ fn main() -> ExitCode {
     let result = match &cli.mode {
         Mode::Vessel(a) => run_vessel(a),
         Mode::Shore(a) => run_shore(a),
+        Mode::Pingpong(a) => run_pingpong(a),
+        Mode::Pong(a) => run_pong(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -204,4 +231,69 @@ fn run_shore(a: &ShoreArgs) -> Result<()> {
     let counts = shore::run(session, &opts, ready);
     let _ = printer.join();
     write_stats(a.common.stats.as_ref(), &counts?)
+}
+
+/// The pong of `asv-bridge pingpong`: loopback only (no credentials), until SIGTERM.
+fn run_pong(a: &PongArgs) -> Result<()> {
+    let listen = parse_endpoint("--listen", &a.listen).map_err(|e| BadInput(e.to_string()))?;
+    if !listen.ip().is_loopback() {
+        return Err(BadInput(format!(
+            "--listen {}: the pong listens on loopback only",
+            a.listen
+        ))
+        .into());
+    }
+    asv_remote::pingpong::pong(listen, || asv_remote::say("ready"))?;
+    Ok(())
+}
+
+/// Starts `asv-bridge pong` on a free loopback port, times the round trips, stops it.
+fn run_pingpong(a: &PingArgs) -> Result<()> {
+    use std::io::BufRead;
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .context("finding a free loopback port")?
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut pong = std::process::Command::new(std::env::current_exe()?)
+        .args(["pong", "--listen", &endpoint])
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .context("starting the pong")?;
+    let stdout = pong.stdout.take().context("the pong's stdout")?;
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+            .take(4)
+        {
+            let _ = tx.send(line);
+        }
+    });
+    let ready = rx.recv_timeout(std::time::Duration::from_secs(10));
+    let result = match ready {
+        Ok(l) if l == "ready" => {
+            let connect =
+                parse_endpoint("--connect", &endpoint).map_err(|e| BadInput(e.to_string()))?;
+            let period = a.period_us.map(std::time::Duration::from_micros);
+            asv_remote::pingpong::ping(connect, a.round_trips, period).map_err(anyhow::Error::from)
+        }
+        _ => Err(anyhow::anyhow!("the pong did not start")),
+    };
+    // SAFETY: kill has no memory preconditions; the pid is our unreaped child's.
+    unsafe { libc::kill(pong.id() as i32, libc::SIGTERM) };
+    let _ = pong.wait();
+    let report = result?;
+    if a.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        let r = &report.rtt_us;
+        println!(
+            "zenoh over tcp loopback, {} round trips of {}+{} bytes: p50 {:.1} us, p99 {:.1} us, max {:.1} us, {:.0} round trips/s",
+            report.round_trips, report.payload_bytes[0], report.payload_bytes[1], r.p50, r.p99, r.max, report.round_trips_per_s
+        );
+    }
+    Ok(())
 }

@@ -44,6 +44,11 @@ pub struct Args {
     /// under SCHED_OTHER, interleaved, and lockstep), e.g. examples/python/pid_controller.py.
     #[arg(long, value_name = "PATH")]
     controller_bin: Option<PathBuf>,
+    /// Also measure the loop with its controller ashore (asv join over Zenoh on loopback,
+    /// realtime and lockstep) beside Zenoh ping-pongs with the loop's payloads, paced and
+    /// back to back (needs asv-bridge: docs/remote.md).
+    #[arg(long)]
+    remote: bool,
     /// Also write the report as JSON to this file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -91,6 +96,7 @@ pub fn run(args: Args) -> Result<()> {
         repetitions: args.repetitions,
         command_ticks,
         controller_bin,
+        remote: args.remote,
         tuning: asv::run::Tuning {
             cpu: super::run::cpu_pins(args.cpu.as_deref())?,
             controller_wait: args.controller_wait,

@@ -370,10 +370,12 @@ impl Supervisor<'_> {
         if let Some(r) = opts.remote.as_ref().filter(|r| r.first) {
             // The joiner needs the run id before tick 0: listed (and said) now.
             register(self, "remote");
-            eprintln!(
+            if opts.progress {
+                eprintln!(
                 "asv run: session {} waits for a controller to join: asv join {} --run {} --controller KIND",
-                self.prefix, r.listen, self.prefix
-            );
+                    self.prefix, r.listen, self.prefix
+                );
+            }
         }
         self.wait_ready()?;
         if self.guard.registry.is_none() {
