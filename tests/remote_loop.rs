@@ -330,3 +330,39 @@ fn across_two_hosts_a_dead_link_fails_over_to_the_fallback() {
         "{f}"
     );
 }
+
+/// A partition in the middle of a swap is refused, not half-done: with the shore's bridge
+/// stopped (the link silent), `asv swap --remote` is refused at once and the loop stays
+/// with the vessel's controller (no failover, no failsafe); once the link is back the same
+/// standby takes the loop on the next request.
+#[test]
+fn a_swap_asked_while_the_link_is_down_is_refused_and_the_loop_stays() {
+    let (_dir, out, run, joined) = joined_run("10");
+    // The standby has shadowed for a while: it is ready and warm.
+    std::thread::sleep(Duration::from_millis(500));
+    let bridge = bridge_of(&joined);
+    support::kill(bridge, libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(800));
+    let o = asv(&["swap", "--run", &run.prefix, "--remote", "shore"]);
+    support::kill(bridge, libc::SIGCONT);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("is the link up?"), "{err}");
+    // Back: the same standby (never activated, so not superseded) takes the loop.
+    let said = swap_remote(&run.prefix, "shore");
+    assert!(said.contains("pid#2 active from tick"), "{said}");
+    let done = run.finish();
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert_eq!(done.status.code(), Some(0), "{err}");
+    drop(joined);
+    assert_every_tick(&out, 1000);
+    let t = timing(&out);
+    let tos: Vec<&str> = t["swaps"]
+        .as_array()
+        .expect("swaps")
+        .iter()
+        .filter_map(|s| s["to"].as_str())
+        .collect();
+    assert_eq!(tos, ["pid#2"], "{t}");
+    assert!(t["failovers"].is_null(), "no failover: {t}");
+}

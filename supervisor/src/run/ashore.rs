@@ -147,8 +147,13 @@ impl Supervisor<'_> {
             .ready
             .iter()
             .any(|x| x.process == ReadySample::CONTROLLER && x.epoch == epoch);
+        let silent_ms = self.remote_silent_ns(epoch) / 1_000_000;
         let why = if epoch == active_epoch {
             Some(format!("{name}#{epoch} is in command already"))
+        } else if self.remote_silent(epoch) {
+            Some(format!(
+                "{name}#{epoch} has sent nothing for {silent_ms} ms (is the link up?); the loop stays where it is"
+            ))
         } else if !ready {
             Some(format!("{name}#{epoch} has not said ready yet; try again"))
         } else if epoch < active_epoch {
@@ -165,6 +170,40 @@ impl Supervisor<'_> {
         }
         tracing::info!(epoch, name = %name, "swap to a remote controller requested");
         self.pending = Some(Pending::new(epoch, Some(r.id)));
+        Ok(())
+    }
+
+    /// How long remote controller `epoch` has been silent (no command, no heartbeat).
+    fn remote_silent_ns(&self, epoch: u32) -> u64 {
+        self.alive.controller_silent_ns(epoch, monotonic_ns())
+    }
+
+    /// Whether remote controller `epoch` has been silent for `[remote] link_timeout`.
+    pub(super) fn remote_silent(&self, epoch: u32) -> bool {
+        self.remote_silent_ns(epoch) as f64 > self.opts.scenario.remote.link_timeout * 1e9
+    }
+
+    /// A swap to remote controller `epoch` under way went quiet: before its activation the
+    /// request is refused and the loop stays where it is; after it (the plant already
+    /// waits for that epoch, the previous controller has left) the fallback takes over.
+    pub(super) fn hand_over_went_quiet(
+        &mut self,
+        epoch: u32,
+        activated: bool,
+        request: Option<u64>,
+        tick: u64,
+    ) -> Result<()> {
+        let why = format!(
+            "the remote controller went quiet during the hand-over ({} ms without a command)",
+            self.remote_silent_ns(epoch) / 1_000_000
+        );
+        if let Some(id) = request {
+            self.reply(id, 1, epoch, 0, &why)?;
+        }
+        self.pending = None;
+        if activated {
+            self.fail_over(epoch, tick, why)?;
+        }
         Ok(())
     }
 

@@ -59,6 +59,14 @@ impl Supervisor<'_> {
             .ready
             .iter()
             .any(|r| r.process == ReadySample::CONTROLLER && r.epoch == p.epoch);
+        // A controller ashore must be heard from now, not only once: the link may be down.
+        let applied = active_epoch >= p.epoch || rec.has_applied(p.epoch);
+        // (A standby in lockstep sends nothing: there it is activated at once.)
+        if !self.opts.lockstep && self.is_remote(p.epoch) && !applied && self.remote_silent(p.epoch)
+        {
+            let tick = rec.applied_done();
+            return self.hand_over_went_quiet(p.epoch, p.activated, p.request, tick);
+        }
         // A swapped-in controller shadows the active one first (realtime): activate it once
         // its commands have been arriving for a while, so every connection to it is up and
         // warm when it takes over. A restart (nobody is commanding) goes at once.
@@ -72,7 +80,7 @@ impl Supervisor<'_> {
                 pp.activated = true;
             }
         }
-        if active_epoch >= p.epoch || rec.has_applied(p.epoch) {
+        if applied {
             let tick = rec.epoch_since(p.epoch);
             let name = self.name_of(p.epoch);
             if let Some(id) = p.request {
