@@ -29,6 +29,9 @@ use crate::{stopping, BridgeError, POLL};
 pub const QUERY_TIMEOUT: Duration = Duration::from_secs(5);
 /// Largest scenario text accepted from the vessel.
 pub const MAX_SCENARIO_LEN: usize = 1 << 20;
+/// How long the shore waits without any sample from the vessel before it gives up (a run
+/// sends a state every tick; the vessel's fallback took over long before).
+pub const VESSEL_SILENCE: Duration = Duration::from_secs(60);
 /// Inbound queue: references come in batches of up to 512 ahead of the plant.
 pub const INBOX: usize = 8192;
 
@@ -403,6 +406,7 @@ fn down(
     let _ = ready.send(());
     let mut final_at: Option<Instant> = None;
     let mut last_refresh = Instant::now();
+    let mut last_heard = Instant::now();
     while crate::keep_going(stop, final_at) {
         if last_refresh.elapsed() >= POLL {
             mirror.refresh()?;
@@ -410,9 +414,19 @@ fn down(
         }
         let msg = match rx.recv_timeout(POLL) {
             Ok(msg) => msg,
+            Err(RecvTimeoutError::Timeout) if last_heard.elapsed() > VESSEL_SILENCE => {
+                return Err(BridgeError::Query {
+                    what: "the vessel".into(),
+                    reason: format!(
+                        "nothing from it for {} s: the link is down or the run is gone",
+                        VESSEL_SILENCE.as_secs()
+                    ),
+                });
+            }
             Err(RecvTimeoutError::Timeout) => continue,
             Err(RecvTimeoutError::Disconnected) => break,
         };
+        last_heard = msg.at;
         match mirror.forward(opts.keys.tag, &msg, &mut counts)? {
             Ok(Some(s)) if s.is_final() => {
                 if final_at.is_none() {

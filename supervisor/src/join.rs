@@ -130,10 +130,14 @@ pub fn join(opts: &JoinOptions, say: &mut dyn FnMut(&str)) -> Result<()> {
         if let Some(r) = &j.registry {
             let _ = registry::update_controller(r, &format!("{}#{epoch}", opts.name));
         }
-        say(&format!(
-            "{}#{epoch} joined run {} and shadows it; hand it the loop with: asv swap --run {} --remote {}",
-            opts.name, opts.run, opts.run, opts.name
-        ));
+        // Epoch 1 is the first controller of a run that waited for it (--wait-for-join).
+        say(&match epoch {
+            1 => format!("{}#1 joined run {} and commands it from tick 0", opts.name, opts.run),
+            _ => format!(
+                "{}#{epoch} joined run {} and shadows it; hand it the loop with: asv swap --run {} --remote {}",
+                opts.name, opts.run, opts.run, opts.name
+            ),
+        });
         match j.watch(&mut final_seen)? {
             Watched::RunOver => return Ok(()),
             Watched::ControllerEnded(exit) => {
