@@ -104,6 +104,56 @@ fn joined_run(seconds: &str) -> (tempfile::TempDir, std::path::PathBuf, Running,
     (dir, out, run, joined)
 }
 
+/// `asv simulate` of the same law and duration into `sim`: its log.csv is `out`'s, byte for
+/// byte.
+fn assert_logs_what_simulate_logs(out: &Path, sim: &Path, seconds: &str) {
+    let o = sim.to_str().expect("utf-8");
+    let s = asv(&[
+        "simulate",
+        "config/circular.toml",
+        "--duration",
+        seconds,
+        "-q",
+        "--out",
+        o,
+    ]);
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    let remote = std::fs::read(out.join("log.csv")).expect("log.csv");
+    let local = std::fs::read(sim.join("log.csv")).expect("simulate's log.csv");
+    assert_eq!(remote.len(), local.len(), "same length");
+    assert!(remote == local, "log.csv differs from asv simulate's");
+}
+
+/// Two hosts, their shared scratch folder and a credentials file in it (0600): the path.
+fn two_hosts() -> (support::hosts::Hosts, std::path::PathBuf, String) {
+    use std::os::unix::fs::PermissionsExt;
+    let hosts = support::hosts::Hosts::new();
+    let scratch = hosts.scratch().to_path_buf();
+    let creds = scratch.join("creds.txt");
+    std::fs::write(&creds, "vessel:correct-horse\n").expect("credentials");
+    std::fs::set_permissions(&creds, std::fs::Permissions::from_mode(0o600)).expect("chmod");
+    let c = creds.to_str().expect("utf-8").to_string();
+    (hosts, scratch, c)
+}
+
+/// `asv join tcp/A:7447 --run RUN --controller pid ARGS` in host B, stderr to `stderr`.
+fn join_in(
+    hosts: &support::hosts::Hosts,
+    run: &str,
+    args: &[&str],
+    stderr: impl Into<Stdio>,
+) -> support::hosts::HostChild {
+    let endpoint = format!("tcp/{}:7447", hosts.a.addr());
+    let mut cmd = asv_command();
+    cmd.args(["join", &endpoint, "--run", run, "--controller", "pid"])
+        .args(args)
+        .current_dir(repo())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(stderr);
+    hosts.b.spawn(&mut cmd)
+}
+
 fn assert_every_tick(out: &Path, ticks: usize) {
     let log = read_log(&out.join("log.csv"));
     assert_eq!(log.rows.len(), ticks, "every tick logged");
@@ -207,6 +257,11 @@ fn after_a_failover_the_controller_ashore_rejoins_and_takes_the_loop_again() {
     assert_eq!(tos, ["pid#2", "pid#3", "pid#4"], "{t}");
     swaps.iter().for_each(assert_bumpless);
     assert_eq!(t["failovers"].as_array().map(Vec::len), Some(1), "{t}");
+    // Never two writers: the superseded pid#2 came back with its stale commands, fenced by
+    // its epoch; every tick has one controller, and pid#2 none after the failover.
+    let log = read_log(&out.join("log.csv"));
+    let failover = swaps[1]["tick"].as_u64().expect("tick") as usize;
+    assert!(log.rows[failover..].iter().all(|r| r.controller != "pid#2"));
 }
 
 /// In lockstep, with the first controller ashore (`--wait-for-join`), the run logs exactly
@@ -240,21 +295,7 @@ fn a_lockstep_run_with_its_controller_ashore_logs_what_simulate_logs() {
         stderr_of(dir.path())
     );
     drop(joined);
-    let sim = dir.path().join("sim");
-    let s = asv(&[
-        "simulate",
-        "config/circular.toml",
-        "--duration",
-        "30",
-        "-q",
-        "--out",
-        sim.to_str().expect("utf-8"),
-    ]);
-    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
-    let remote = std::fs::read(out.join("log.csv")).expect("log.csv");
-    let local = std::fs::read(sim.join("log.csv")).expect("simulate's log.csv");
-    assert_eq!(remote.len(), local.len(), "same length");
-    assert!(remote == local, "log.csv differs from asv simulate's");
+    assert_logs_what_simulate_logs(&out, &dir.path().join("sim"), "30");
     let t = timing(&out);
     assert_eq!(t["deadline_misses"], 0, "{t}");
     assert_eq!(t["remote"]["refused"]["epoch"], 0, "{t}");
@@ -266,13 +307,8 @@ fn a_lockstep_run_with_its_controller_ashore_logs_what_simulate_logs() {
 /// every tick is logged; nothing crosses but the veth.
 #[test]
 fn across_two_hosts_a_dead_link_fails_over_to_the_fallback() {
-    use std::os::unix::fs::PermissionsExt;
-    let hosts = support::hosts::Hosts::new();
-    let scratch = hosts.scratch().to_path_buf();
-    let creds = scratch.join("creds.txt");
-    std::fs::write(&creds, "vessel:correct-horse\n").expect("credentials");
-    std::fs::set_permissions(&creds, std::fs::Permissions::from_mode(0o600)).expect("chmod");
-    let (c, out) = (creds.to_str().expect("utf-8"), scratch.join("run"));
+    let (hosts, scratch, creds) = two_hosts();
+    let (c, out) = (creds.as_str(), scratch.join("run"));
     let listen = format!("listen=tcp/{}:7447", hosts.a.addr());
     let o = out.to_str().expect("utf-8");
     let args = ["config/circular.toml", "--duration", "14", "--out", o];
@@ -280,22 +316,13 @@ fn across_two_hosts_a_dead_link_fails_over_to_the_fallback() {
         .a
         .running(&[&args[..], &["--remote", &listen, "--credentials", c]].concat());
     let log = std::fs::File::create(scratch.join("join.err")).expect("join log");
-    let endpoint = format!("tcp/{}:7447", hosts.a.addr());
-    let mut cmd = asv_command();
-    cmd.args([
-        "join",
-        &endpoint,
-        "--run",
+    let name = ["--name", "shore"];
+    let _joined = join_in(
+        &hosts,
         &run.prefix,
-        "--controller",
-        "pid",
-    ])
-    .args(["--name", "shore", "--credentials", c])
-    .current_dir(repo())
-    .stdin(Stdio::null())
-    .stdout(Stdio::null())
-    .stderr(log);
-    let _joined = hosts.b.spawn(&mut cmd);
+        &[&name[..], &["--credentials", c]].concat(),
+        log,
+    );
     wait_said(&scratch, "joined run", 1, Duration::from_secs(30));
     let end = Instant::now() + Duration::from_secs(30);
     loop {
@@ -365,4 +392,29 @@ fn a_swap_asked_while_the_link_is_down_is_refused_and_the_loop_stays() {
         .collect();
     assert_eq!(tos, ["pid#2"], "{t}");
     assert!(t["failovers"].is_null(), "no failover: {t}");
+}
+
+/// In lockstep across the two hosts (namespaces, veth, credentials), with its controller in
+/// B from tick 0, the run logs exactly what `asv simulate` logs.
+#[test]
+fn across_two_hosts_a_lockstep_run_logs_what_simulate_logs() {
+    let (hosts, scratch, creds) = two_hosts();
+    let (c, out) = (creds.as_str(), scratch.join("run"));
+    let listen = format!("listen=tcp/{}:7447", hosts.a.addr());
+    let o = out.to_str().expect("utf-8");
+    let args = [
+        "config/circular.toml",
+        "--duration",
+        "20",
+        "--lockstep",
+        "--out",
+        o,
+    ];
+    let remote = ["--wait-for-join", "--remote", &listen, "--credentials", c];
+    let run = hosts.a.running(&[&args[..], &remote[..]].concat());
+    let _joined = join_in(&hosts, &run.prefix, &["--credentials", c], Stdio::null());
+    let done = run.finish(Duration::from_secs(120));
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert_eq!(done.status.code(), Some(0), "{err}");
+    assert_logs_what_simulate_logs(&out, &scratch.join("sim"), "20");
 }
