@@ -171,7 +171,11 @@ fn malformed_payloads_are_refused_counted_and_good_ones_still_pass() {
         ..SwapRequest::default()
     };
     assert!(ask(&unsafe_swap, keys.tag, Duration::from_secs(1)).is_none());
-    let granted = ask(&join, keys.tag, WAIT).expect("the join is answered");
+    let Some(granted) = ask(&join, keys.tag, WAIT) else {
+        vessel.terminate();
+        let _ = vessel.wait_exit(WAIT);
+        panic!("the join is not answered: {}", vessel.stderr());
+    };
     assert_eq!((granted.id, granted.status, granted.epoch), (7, 0, 1));
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     assert_eq!(

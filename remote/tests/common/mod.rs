@@ -181,6 +181,7 @@ pub fn stats(dir: &Path) -> serde_json::Value {
 
 /// A stand-in for the vessel's supervisor: answers every JOIN on `prefix`'s swap services
 /// with epoch `grant` (others are refused) until `stop` is set; returns how many it served.
+/// It returns once subscribed.
 pub fn fake_supervisor(
     prefix: &str,
     grant: u32,
@@ -188,10 +189,12 @@ pub fn fake_supervisor(
 ) -> std::thread::JoinHandle<u32> {
     use asv_ipc::samples::{SwapReply, SwapRequest};
     let prefix = prefix.to_string();
-    std::thread::spawn(move || {
+    let (ready, subscribed) = std::sync::mpsc::sync_channel(1);
+    let thread = std::thread::spawn(move || {
         let s = asv_ipc::Session::open(&prefix, "supervisor").expect("supervisor session");
         let requests = s.poller::<SwapRequest>(16).expect("requests");
         let replies = s.sender::<SwapReply>().expect("replies");
+        let _ = ready.send(());
         let mut served = 0;
         let end = Instant::now() + Duration::from_secs(60);
         while !stop.load(std::sync::atomic::Ordering::Relaxed) && Instant::now() < end {
@@ -211,7 +214,12 @@ pub fn fake_supervisor(
             std::thread::sleep(Duration::from_millis(5));
         }
         served
-    })
+    });
+    // A request sent before the subscription exists reaches nobody (no history): wait.
+    subscribed
+        .recv_timeout(Duration::from_secs(10))
+        .expect("the stand-in supervisor subscribes");
+    thread
 }
 
 /// A JOIN sent on `prefix`'s swap services, as `asv join` sends it to the shore bridge;
