@@ -356,6 +356,41 @@ fn across_two_hosts_a_dead_link_fails_over_to_the_fallback() {
             .is_some_and(|c| c.contains("link_timeout")),
         "{f}"
     );
+    print_timeline(&out, &t);
+}
+
+/// The failover's timeline, for the figures (`--nocapture`): the first tick of the stretch
+/// the plant held its failsafe before the fallback's first command (the link's last good
+/// tick + 1), the tick the supervisor saw the silence, and the fallback's first command
+/// with its jump.
+fn print_timeline(out: &Path, t: &serde_json::Value) {
+    let f = &t["failovers"][0];
+    let swaps = t["swaps"].as_array().map_or(&[][..], |s| &s[..]);
+    let fallback = swaps.iter().find(|s| s["to"] == f["to"]).unwrap_or(f);
+    let first_command = fallback["tick"].as_u64().unwrap_or(0);
+    let timing = std::fs::read_to_string(out.join("timing.csv")).expect("timing.csv");
+    let missed: std::collections::HashSet<u64> = timing
+        .lines()
+        .skip(1)
+        .filter_map(|row| {
+            let cols: Vec<&str> = row.split(',').collect();
+            let tick = cols.first()?.parse().ok()?;
+            (cols.get(6) != Some(&"applied")).then_some(tick)
+        })
+        .collect();
+    let mut dropped = first_command;
+    while dropped > 0 && missed.contains(&(dropped - 1)) {
+        dropped -= 1;
+    }
+    eprintln!(
+        "timeline: failsafe held from tick {dropped}; failover detected at tick {}; \
+         fallback's first command at tick {first_command}, jump {} (largest change of the \
+         100 ticks before {}); deadline misses {}",
+        f["detected_at_tick"],
+        fallback["command_jump"],
+        fallback["largest_change_before"],
+        t["deadline_misses"]
+    );
 }
 
 /// A partition in the middle of a swap is refused, not half-done: with the shore's bridge
