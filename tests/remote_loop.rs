@@ -303,8 +303,8 @@ fn a_lockstep_run_with_its_controller_ashore_logs_what_simulate_logs() {
 
 /// Two hosts (network namespaces with their own `/dev/shm` and `/tmp`, joined by a veth
 /// pair): the run on A with credentials, `asv join` on B. The controller ashore takes the
-/// loop, the link goes down for 3 s, the fallback on A takes over within link_timeout, and
-/// every tick is logged; nothing crosses but the veth.
+/// loop on `asv swap --remote` asked on B, the link goes down for 3 s, the fallback on A
+/// takes over within link_timeout, and every tick is logged; nothing crosses but the veth.
 #[test]
 fn across_two_hosts_a_dead_link_fails_over_to_the_fallback() {
     let (hosts, scratch, creds) = two_hosts();
@@ -325,9 +325,11 @@ fn across_two_hosts_a_dead_link_fails_over_to_the_fallback() {
     );
     wait_said(&scratch, "joined run", 1, Duration::from_secs(30));
     let end = Instant::now() + Duration::from_secs(30);
+    // From the shore's host: its asv join listed the run there, and its bridge carries the
+    // request to the vessel.
     loop {
         let o = hosts
-            .a
+            .b
             .asv(&["swap", "--run", &run.prefix, "--remote", "shore"]);
         if o.status.success() {
             break;
@@ -429,27 +431,46 @@ fn a_swap_asked_while_the_link_is_down_is_refused_and_the_loop_stays() {
     assert!(t["failovers"].is_null(), "no failover: {t}");
 }
 
-/// In lockstep across the two hosts (namespaces, veth, credentials), with its controller in
-/// B from tick 0, the run logs exactly what `asv simulate` logs.
-#[test]
-fn across_two_hosts_a_lockstep_run_logs_what_simulate_logs() {
+/// A run on A of `seconds` (and `extra` flags) commanded from tick 0 by `asv join` on B,
+/// over the veth with credentials, to its end: the hosts (their scratch folder holds the
+/// run folder `run`).
+fn commanded_from_b(seconds: &str, extra: &[&str]) -> support::hosts::Hosts {
     let (hosts, scratch, creds) = two_hosts();
     let (c, out) = (creds.as_str(), scratch.join("run"));
     let listen = format!("listen=tcp/{}:7447", hosts.a.addr());
     let o = out.to_str().expect("utf-8");
-    let args = [
-        "config/circular.toml",
-        "--duration",
-        "20",
-        "--lockstep",
-        "--out",
-        o,
-    ];
+    let args = ["config/circular.toml", "--duration", seconds, "--out", o];
     let remote = ["--wait-for-join", "--remote", &listen, "--credentials", c];
-    let run = hosts.a.running(&[&args[..], &remote[..]].concat());
+    let run = hosts.a.running(&[&args[..], extra, &remote[..]].concat());
     let _joined = join_in(&hosts, &run.prefix, &["--credentials", c], Stdio::null());
     let done = run.finish(Duration::from_secs(120));
     let err = String::from_utf8_lossy(&done.stderr);
     assert_eq!(done.status.code(), Some(0), "{err}");
-    assert_logs_what_simulate_logs(&out, &scratch.join("sim"), "20");
+    hosts
+}
+
+/// In lockstep across the two hosts (namespaces, veth, credentials), with its controller in
+/// B from tick 0, the run logs exactly what `asv simulate` logs.
+#[test]
+fn across_two_hosts_a_lockstep_run_logs_what_simulate_logs() {
+    let hosts = commanded_from_b("20", &["--lockstep"]);
+    let scratch = hosts.scratch();
+    assert_logs_what_simulate_logs(&scratch.join("run"), &scratch.join("sim"), "20");
+}
+
+/// A measurement, not a check of timing (`cargo test --release -p asv --test remote_loop
+/// a_quiet_minute -- --ignored --nocapture`): a realtime minute across the two hosts with
+/// its controller in B from tick 0. Every tick is logged; the misses and the loop's
+/// latency are printed.
+#[test]
+#[ignore = "a 60 s measurement: run it on a quiet machine, in release"]
+fn a_quiet_minute_across_two_hosts() {
+    let hosts = commanded_from_b("60", &[]);
+    let out = hosts.scratch().join("run");
+    assert_every_tick(&out, 6000);
+    let t = timing(&out);
+    eprintln!(
+        "a minute across two hosts: {} ticks, deadline misses {}, state→cmd {}, host {}",
+        t["ticks"], t["deadline_misses"], t["loop_latency_us"], t["host"]
+    );
 }

@@ -134,8 +134,9 @@ const EXIT_INTERRUPTED: u8 = 130;
 /// Exit code after SIGHUP (128 + 1), which stops a run as SIGINT does.
 const EXIT_HANGUP: u8 = 129;
 
-/// Exit code for input the user must fix; clap's usage errors exit with it too.
-const EXIT_BAD_INPUT: u8 = 2;
+// Exit code for input the user must fix; clap's usage errors exit with it too. One
+// definition for `asv` and the loop's processes.
+use asv_node::args::EXIT_BAD_INPUT;
 
 /// Prints a subcommand's error and gives its exit code: 2 for bad input, 130 after a
 /// signal, 1 for anything else.
