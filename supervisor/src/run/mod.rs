@@ -367,6 +367,7 @@ impl<'a> Supervisor<'a> {
         })?;
         inputs.reference.drain(&mut |v| rec.reference(v))?;
         let now = monotonic_ns();
+        rec.expect(self.pending.as_ref().map(|p| p.epoch), self.fallback);
         let alive = &mut self.alive;
         inputs.command.drain(&mut |v| {
             alive.controller(v.epoch, now);

@@ -31,6 +31,11 @@ const WINDOW: u64 = 4 * RECORDER_BUFFER as u64;
 /// delivering to its subscribers may reach the recorder late; in realtime this is 10 s.
 const SETTLE_TICKS: u64 = 1024;
 
+/// Commands one tick keeps: the active controller's, the one a swap or a failover hands the
+/// loop to, and two more (a second controller ashore, a restarted one). Any further standby's
+/// shadow command replaces an unprotected one: it is counted, but never applied.
+pub(super) const COMMANDS_PER_TICK: usize = 4;
+
 /// What has been received of one tick.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Slot {
@@ -39,7 +44,7 @@ pub(super) struct Slot {
     pub(super) state: Option<StateSample>,
     pub(super) reference: Option<ReferenceSample>,
     pub(super) applied: Option<AppliedSample>,
-    pub(super) commands: [Option<CommandSlot>; 2],
+    pub(super) commands: [Option<CommandSlot>; COMMANDS_PER_TICK],
 }
 
 impl Slot {
@@ -49,7 +54,7 @@ impl Slot {
             state: None,
             reference: None,
             applied: None,
-            commands: [None, None],
+            commands: [None; COMMANDS_PER_TICK],
         }
     }
 }
@@ -70,6 +75,9 @@ pub(super) struct Recorder {
     commands_by_epoch: HashMap<u32, u64>,
     /// `(first tick, epoch)` at every change of the applied command's epoch.
     applied_epochs: Vec<(u64, u32)>,
+    /// Epochs the plant may apply next (a pending swap's, the fallback's): their commands
+    /// are never replaced by a standby's.
+    expected: [Option<u32>; 2],
     /// What the written ticks add up to.
     tally: Tally,
 }
@@ -85,6 +93,7 @@ impl Recorder {
             applied_done: 0,
             commands_by_epoch: HashMap::new(),
             applied_epochs: Vec::new(),
+            expected: [None; 2],
             tally: Tally::new(first),
         }
     }
@@ -97,6 +106,12 @@ impl Recorder {
     /// Commands received from `epoch` so far (a standby's shadow commands count too).
     pub(super) fn commands_from(&self, epoch: u32) -> u64 {
         self.commands_by_epoch.get(&epoch).copied().unwrap_or(0)
+    }
+
+    /// Names the epochs the plant may apply next, besides the active one: a pending swap's
+    /// and the remote controller's fallback.
+    pub(super) fn expect(&mut self, pending: Option<u32>, fallback: Option<u32>) {
+        self.expected = [pending, fallback];
     }
 
     /// What the written ticks add up to.
@@ -183,6 +198,9 @@ impl Recorder {
 
     pub(super) fn command(&mut self, c: CommandSample) {
         *self.commands_by_epoch.entry(c.epoch).or_insert(0) += 1;
+        let active = self.applied_epochs.last().map(|(_, e)| *e);
+        let expected = self.expected;
+        let protected = |e: u32| active == Some(e) || expected.contains(&Some(e));
         let Some(slot) = self.slot_mut(c.k) else {
             return;
         };
@@ -194,13 +212,19 @@ impl Recorder {
             t_receive_ns: c.t_receive_ns,
             t_publish_ns: c.t_publish_ns,
         };
-        // Two instances may command the same tick around a swap; keep both.
-        match slots
+        // Several instances command the same tick (standbys shadow the active one); keep
+        // the ones the plant may apply.
+        if let Some(s) = slots
             .iter_mut()
             .find(|s| s.is_none_or(|s| s.epoch == c.epoch))
         {
-            Some(s) => *s = Some(cmd),
-            None => slots[1] = Some(cmd),
+            *s = Some(cmd);
+        } else if let Some(s) = slots
+            .iter_mut()
+            .rev()
+            .find(|s| s.is_some_and(|s| !protected(s.epoch)))
+        {
+            *s = Some(cmd);
         }
     }
 
@@ -439,6 +463,60 @@ mod tests {
         feed(&mut rec, 4..6);
         assert_eq!(write(&mut rec, &s, 6), (0..6).collect::<Vec<_>>());
         assert_eq!(rec.tally.lost, 1);
+    }
+
+    /// Six standbys shadow the active controller; the plant applies the active one's
+    /// command, then the swapped-in one's: neither is pushed out, whatever the order.
+    #[test]
+    fn the_applied_and_the_expected_commands_outlast_any_number_of_standbys() {
+        let s = scenario(20.0);
+        let mut rec = Recorder::new(
+            s.ticks(),
+            ControllerLabel::builtin(asv_controller::ControllerKind::Pid, 1),
+        );
+        feed(&mut rec, 0..3);
+        rec.expect(Some(7), None);
+        for k in 3..6 {
+            rec.state(StateSample {
+                k,
+                ..StateSample::default()
+            });
+            rec.reference(ReferenceSample {
+                k,
+                ..ReferenceSample::default()
+            });
+            // Shadow commands arrive in any order (local and bridged publishers interleave).
+            for epoch in [3, 5, 2, 1, 4, 6, 7] {
+                rec.command(CommandSample {
+                    k,
+                    epoch,
+                    gains: [epoch as f64; 9],
+                    ..CommandSample::default()
+                });
+            }
+            let epoch = if k < 5 { 1 } else { 7 };
+            rec.applied(AppliedSample {
+                k,
+                epoch,
+                status: AppliedSample::STATUS_APPLIED,
+                ..AppliedSample::default()
+            });
+        }
+        let mut gains = Vec::new();
+        let ctx = RecordContext {
+            scenario: &s,
+            epochs: &[],
+            lockstep: true,
+            t0: 0,
+        };
+        rec.write_until(6, &ctx, &mut |r: &TickRecord| {
+            gains.push(r.gains[0]);
+            Ok(())
+        })
+        .expect("rows are written");
+        assert_eq!(rec.tally.lost, 0);
+        assert_eq!(gains, [0.0, 1.0, 2.0, 1.0, 1.0, 7.0]);
+        assert_eq!(rec.commands_from(4), 3, "every shadow command is counted");
     }
 
     #[test]

@@ -233,6 +233,8 @@ mod tests {
                     t_publish_ns: t_k + 3_100,
                 }),
                 None,
+                None,
+                None,
             ],
         }
     }
