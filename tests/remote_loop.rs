@@ -2,8 +2,9 @@
 //! `asv swap --remote` hands it the loop of an `asv run --remote`. Here both "hosts" are
 //! this machine (loopback, two iceoryx2 prefixes; `asv join` gives its mirror a prefix of
 //! its own when the run is listed here). Every tick is logged, the hand-overs are bumpless,
-//! a silent remote controller fails over to the local fallback, and a lockstep run with its
-//! controller ashore logs what `asv simulate` logs, byte for byte.
+//! a silent remote controller fails over to the local fallback, two controllers ashore never
+//! both command a tick, and a lockstep run with its controller ashore logs what `asv
+//! simulate` logs, byte for byte. The tests across two network namespaces are at the end.
 
 mod support;
 
@@ -222,6 +223,60 @@ fn a_controller_ashore_takes_the_loop_and_its_loss_fails_over_to_the_fallback() 
     assert_eq!(causes, ["start", "swap", "failover"], "{info}");
     // The join crossed the link; the swap was asked on the vessel's host.
     assert_eq!(t["remote"]["forwarded"]["swap"], 1, "{t}");
+}
+
+/// Two controllers ashore, each beside its own `asv join` and bridge: the loop goes to the
+/// first, then to the second. Never two writers: every tick has one controller, the first
+/// commands no tick once the second took over, and both hand-overs are bumpless.
+#[test]
+fn between_two_controllers_ashore_each_tick_has_one_writer() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("run");
+    let port = free_port();
+    let listen = format!("listen=tcp/127.0.0.1:{port}");
+    let o = out.to_str().expect("utf-8");
+    let args = ["config/circular.toml", "--duration", "12", "--out", o];
+    let run = Running::start(&[&args[..], &["--remote", &listen]].concat());
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut joins = Vec::new();
+    for (name, kind) in [("one", "fuzzy-pid"), ("two", "pid")] {
+        let d = dir.path().join(name);
+        std::fs::create_dir(&d).expect("a folder per join");
+        let args = ["--controller", kind, "--name", name];
+        joins.push(join(&d, &endpoint, &run.prefix, &args));
+        wait_said(&d, "joined run", 1, Duration::from_secs(30));
+    }
+    let said = swap_remote(&run.prefix, "one");
+    assert!(said.contains("fuzzy-pid#"), "{said}");
+    std::thread::sleep(Duration::from_secs(2));
+    let said = swap_remote(&run.prefix, "two");
+    assert!(said.contains("active from tick"), "{said}");
+    let done = run.finish();
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert_eq!(done.status.code(), Some(0), "{err}");
+    drop(joins);
+    assert_every_tick(&out, 1200);
+    let t = timing(&out);
+    let swaps = t["swaps"].as_array().expect("swaps");
+    assert_eq!(swaps.len(), 2, "{t}");
+    swaps.iter().for_each(assert_bumpless);
+    assert!(t["failovers"].is_null(), "no failover: {t}");
+    let name = |i: usize| swaps[i]["to"].as_str().expect("to").to_string();
+    let (first, second) = (name(0), name(1));
+    assert!(
+        first.starts_with("fuzzy-pid#") && second.starts_with("pid#"),
+        "{t}"
+    );
+    let tick = |i: usize| swaps[i]["tick"].as_u64().expect("tick") as usize;
+    let log = read_log(&out.join("log.csv"));
+    fn writers(rows: &[support::Row]) -> Vec<&str> {
+        let mut names: Vec<&str> = rows.iter().map(|r| r.controller.as_str()).collect();
+        names.dedup();
+        names
+    }
+    assert_eq!(writers(&log.rows[..tick(0)]), ["pid#1"]);
+    assert_eq!(writers(&log.rows[tick(0)..tick(1)]), [first.as_str()]);
+    assert_eq!(writers(&log.rows[tick(1)..]), [second.as_str()]);
 }
 
 /// The link goes quiet for 1.5 s (the shore's bridge stopped): the fallback takes over;
