@@ -491,17 +491,19 @@ fn every_truncation_of_a_scenario_is_refused_in_words_without_panicking() {
 fn a_process_refusing_its_input_before_the_start_ends_the_run_with_exit_2() {
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path().join("run");
-    let o = asv_within(
+    let mut cmd = support::asv_command();
+    support::inject(&mut cmd, "bogus=1");
+    let o = support::asv_within_cmd(
+        cmd,
         &[
             "run",
             "config/circular.toml",
             "--lockstep",
-            "--inject-fault",
-            "bogus=1",
             "-q",
             "--out",
             utf8(&out),
         ],
+        &repo(),
         Duration::from_secs(60),
     );
     let err = String::from_utf8_lossy(&o.stderr);

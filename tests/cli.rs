@@ -79,6 +79,33 @@ fn help_states_the_environment_and_the_exit_codes() {
 /// Logs to a pipe carry no ANSI escapes, from asv and from the processes it starts; nor on a
 /// terminal with NO_COLOR set (not testable here without a terminal: the same function
 /// decides both).
+/// Fault injection is the tests' build of the controllers ([`support::inject`]): `asv`
+/// itself has no flag for it, hidden or not, and a controller has no `--fault`.
+#[test]
+fn asv_has_no_fault_flag_and_the_controller_no_fault_argument() {
+    let o = asv(&[
+        "run",
+        "config/circular.toml",
+        "--inject-fault",
+        "crash-at=1",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("unexpected argument '--inject-fault'"),
+        "{err}"
+    );
+    let controller = support::process_binaries().join("asv-controller");
+    let o = std::process::Command::new(controller)
+        .args(["--prefix", "p", "--scenario", "s.toml", "--kind", "pid"])
+        .args(["--fault", "crash-at=1"])
+        .output()
+        .expect("asv-controller starts");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("unexpected argument '--fault'"), "{err}");
+}
+
 #[test]
 fn logs_to_a_pipe_have_no_colour_escapes() {
     let out = tempfile::tempdir().expect("temp dir");

@@ -161,9 +161,10 @@ fn a_simulated_run_replays_to_the_bit_and_another_controller_does_not() {
 #[test]
 fn a_multiprocess_run_with_a_restart_and_a_swap_replays_to_the_bit() {
     let tmp = tempfile::tempdir().expect("temp dir");
-    let run = support::record_in(
+    let run = support::record_in_with(
         tmp.path(),
-        "run config/circular.toml --lockstep --duration 10 --swap-at 6=fuzzy-pid --inject-fault crash-at=200",
+        "run config/circular.toml --lockstep --duration 10 --swap-at 6=fuzzy-pid",
+        Some("crash-at=200"),
     );
     let (o, own) = replay(tmp.path(), &run, "own", &["--tolerance", "0"]);
     assert!(o.status.success(), "{}", stderr(&o));

@@ -118,13 +118,10 @@ fn check_run_folder(dir: &Path, ticks: u64) -> Vec<TickTiming> {
 fn a_lockstep_runs_timing_agrees_with_its_log_and_timing_json_tick_by_tick() {
     // A rejected command at tick 150 and a restarted controller: a failsafe verdict and a
     // second epoch, with the restart's failsafe ticks between.
-    let out = run(&[
-        "--lockstep",
-        "--duration",
-        "20",
-        "--inject-fault",
-        "nan-at=150",
-    ]);
+    let out = support::run_to_end_with(
+        &["config/circular.toml", "--lockstep", "--duration", "20"],
+        Some("nan-at=150"),
+    );
     let rows = check_run_folder(out.path(), 2000);
     assert!(
         rows.iter().all(|r| r.wake_lateness_ns.is_none()),

@@ -17,7 +17,12 @@ fn stderr(o: &Output) -> String {
 
 /// `asv ARGS` from `cwd`.
 fn asv_in(cwd: &Path, args: &[&str]) -> Output {
-    let o = asv_command()
+    asv_in_with(asv_command(), cwd, args)
+}
+
+/// [`asv_in`] with a command of the caller's (its environment, say).
+fn asv_in_with(mut cmd: std::process::Command, cwd: &Path, args: &[&str]) -> Output {
+    let o = cmd
         .args(args)
         .current_dir(cwd)
         .stdin(std::process::Stdio::null())
@@ -226,7 +231,10 @@ fn run_json_says_what_produced_a_simulated_run() {
 fn run_json_of_a_multiprocess_run_has_its_session_and_its_restart() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let out = tmp.path().join("out");
-    let o = asv_in(
+    let mut cmd = asv_command();
+    support::inject(&mut cmd, "crash-at=150");
+    let o = asv_in_with(
+        cmd,
         &repo(),
         &[
             "run",
@@ -236,8 +244,6 @@ fn run_json_of_a_multiprocess_run_has_its_session_and_its_restart() {
             "6",
             "--swap-at",
             "4=fuzzy-pid",
-            "--inject-fault",
-            "crash-at=150",
             "-q",
             "--out",
             out.to_str().expect("utf-8 path"),

@@ -149,13 +149,11 @@ fn fault_run(fault: &str, lockstep: bool) -> (tempfile::TempDir, serde_json::Val
         // Long enough that a restart on a busy host (seconds, in a debug build beside a
         // compiler) still leaves the new instance commanding at the end.
         "20",
-        "--inject-fault",
-        fault,
     ];
     if lockstep {
         args.push("--lockstep");
     }
-    let out = run_to_end(&args);
+    let out = support::run_to_end_with(&args, Some(fault));
     let t = timing(out.path());
     assert_eq!(t["ticks"], 2000, "{fault}: {t}");
     assert_eq!(t["lost_samples"], 0, "{fault}: {t}");
@@ -445,14 +443,10 @@ fn children_of_controller(sup: u32, epoch: u32) -> Option<u32> {
 /// same bytes), and the restarted instance's first command is the held one, to the bit.
 #[test]
 fn lockstep_crash_restart_is_deterministic_and_resumes_from_the_held_command() {
-    let args = [
-        "config/circular.toml",
-        "--lockstep",
-        "--inject-fault",
-        "crash-at=150",
-    ];
-    let a = run_to_end(&args);
-    let b = run_to_end(&args);
+    let args = ["config/circular.toml", "--lockstep"];
+    let crash = Some("crash-at=150");
+    let a = support::run_to_end_with(&args, crash);
+    let b = support::run_to_end_with(&args, crash);
     assert_same_file(&a.path().join("log.csv"), &b.path().join("log.csv"));
     let t = timing(a.path());
     assert_eq!(t["restarts"].as_array().expect("restarts").len(), 1, "{t}");
@@ -491,11 +485,10 @@ fn a_crash_before_a_scheduled_swap_leaves_the_swap_in_place() {
         "10",
         "--swap-at",
         "6=fuzzy-pid",
-        "--inject-fault",
-        "crash-at=200",
     ];
-    let a = run_to_end(&args);
-    let b = run_to_end(&args);
+    let crash = Some("crash-at=200");
+    let a = support::run_to_end_with(&args, crash);
+    let b = support::run_to_end_with(&args, crash);
     assert_same_file(&a.path().join("log.csv"), &b.path().join("log.csv"));
     let log = read_log(&a.path().join("log.csv"));
     assert_eq!(log.rows.len(), 1000);
@@ -659,16 +652,15 @@ fn restart_limit_zero_ends_the_run_at_the_first_failure() {
         &[("max_restarts = 5", "max_restarts = 0")],
     );
     let out = dir.path().join("out");
-    let o = asv_run(&[
+    let mut cmd = asv_run(&[
         scenario.to_str().expect("utf-8"),
         "--lockstep",
-        "--inject-fault",
-        "crash-at=150",
         "--out",
         out.to_str().expect("utf-8"),
-    ])
-    .output()
-    .expect("asv run starts");
+    ]);
+    let o = support::inject(&mut cmd, "crash-at=150")
+        .output()
+        .expect("asv run starts");
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("realtime.max_restarts"), "{stderr}");

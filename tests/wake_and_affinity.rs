@@ -11,7 +11,15 @@ use support::{repo, timing};
 
 /// `asv run …` from the repository root with `RUST_LOG`, stderr captured.
 fn run(args: &[&str], rust_log: Option<&str>) -> Output {
+    run_with(args, rust_log, None)
+}
+
+/// [`run`], the first controller failing as `fault` says.
+fn run_with(args: &[&str], rust_log: Option<&str>, fault: Option<&str>) -> Output {
     let mut c = support::asv_command();
+    if let Some(f) = fault {
+        support::inject(&mut c, f);
+    }
     c.arg("run").args(args).current_dir(repo());
     match rust_log {
         Some(l) => c.env("RUST_LOG", l),
@@ -76,18 +84,18 @@ fn a_pinned_run_puts_every_process_and_every_controller_on_its_cpu() {
     let pins = format!("plant={plant},controller={controller}");
     // A swap brings a second controller at 3 s (tick 300); a crash of epoch 1 at tick 200
     // brings its replacement.
-    for (extra, swaps, restarts) in [
-        (["--swap-at", "3=fuzzy-pid"], 1, 0),
-        (["--inject-fault", "crash-at=200"], 0, 1),
+    for (extra, fault, swaps, restarts) in [
+        (&["--swap-at", "3=fuzzy-pid"][..], None, 1, 0),
+        (&[][..], Some("crash-at=200"), 0, 1),
     ] {
         let out = tempfile::tempdir().expect("temp dir");
         let mut args = vec!["config/circular.toml", "--lockstep", "--duration", "10"];
         args.extend(extra);
         args.extend(["--cpu", &pins, "-q", "--out"]);
         args.push(out.path().to_str().expect("utf-8 path"));
-        let o = run(&args, Some("warn,asv_node=info"));
+        let o = run_with(&args, Some("warn,asv_node=info"), fault);
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(o.status.success(), "{extra:?}: {err}");
+        assert!(o.status.success(), "{extra:?} {fault:?}: {err}");
         let count = |needle: &str| err.lines().filter(|l| l.contains(needle)).count();
         assert_eq!(
             count(&format!("plant: pinned to CPUs [{plant}]")),

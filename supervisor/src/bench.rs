@@ -505,7 +505,6 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
             bin_dir: opts.bin_dir.clone(),
             progress: false,
             no_spin,
-            fault: None,
             tuning: opts.tuning.clone(),
             remote: None,
             out_dir: Default::default(),

@@ -140,7 +140,6 @@ fn remote_run(opts: &BenchOptions, bridge: &Program, lockstep: bool) -> Result<T
         bin_dir: opts.bin_dir.clone(),
         progress: false,
         no_spin: false,
-        fault: None,
         tuning: opts.tuning.clone(),
         remote: Some(RemoteOptions {
             listen: endpoint.clone(),

@@ -50,12 +50,27 @@ pub fn asv_run(args: &[&str]) -> Command {
     c
 }
 
+/// Makes the first controller of the run `cmd` starts fail as `fault` says (`crash-at=N`,
+/// `hang-at=N`, `nan-at=N`); `asv` itself has no flag for it.
+pub fn inject<'a>(cmd: &'a mut Command, fault: &str) -> &'a mut Command {
+    cmd.env(asv_testkit::process::FAULT_ENV, fault)
+}
+
 /// Runs `asv run ARGS --out <temp>` to its end, which must succeed; returns the folder.
 pub fn run_to_end(args: &[&str]) -> tempfile::TempDir {
+    run_to_end_with(args, None)
+}
+
+/// [`run_to_end`], the first controller failing as `fault` says ([`inject`]).
+pub fn run_to_end_with(args: &[&str], fault: Option<&str>) -> tempfile::TempDir {
     let out = tempfile::tempdir().expect("temp dir");
     let mut all = args.to_vec();
     all.extend(["--out", out.path().to_str().expect("utf-8 temp path")]);
-    let o = asv_run(&all).output().expect("asv run starts");
+    let mut cmd = asv_run(&all);
+    if let Some(f) = fault {
+        inject(&mut cmd, f);
+    }
+    let o = cmd.output().expect("asv run starts");
     assert!(
         o.status.success(),
         "{args:?}: {}",
@@ -115,10 +130,19 @@ pub fn wait_until_listed(prefix: &str, within: std::time::Duration) {
 /// Runs `asv ARGS -q --out DIR/run` from the repository root (ARGS split at spaces), which
 /// must succeed; returns the folder.
 pub fn record_in(dir: &Path, args: &str) -> std::path::PathBuf {
+    record_in_with(dir, args, None)
+}
+
+/// [`record_in`], the first controller failing as `fault` says ([`inject`]).
+pub fn record_in_with(dir: &Path, args: &str, fault: Option<&str>) -> std::path::PathBuf {
     let out = dir.join("run");
     let mut all: Vec<&str> = args.split_whitespace().collect();
     all.extend(["-q", "--out", out.to_str().expect("utf-8 path")]);
-    let o = asv_command()
+    let mut cmd = asv_command();
+    if let Some(f) = fault {
+        inject(&mut cmd, f);
+    }
+    let o = cmd
         .args(&all)
         .current_dir(repo())
         .stdin(std::process::Stdio::null())
@@ -171,7 +195,17 @@ impl Running {
 /// A regression that blocks or reads forever must fail the test, not hang it: `asv ARGS` in
 /// `cwd` with a time-out, killed when it passes.
 pub fn asv_within(args: &[&str], cwd: &Path, limit: std::time::Duration) -> Output {
-    let mut child = asv_command()
+    asv_within_cmd(asv_command(), args, cwd, limit)
+}
+
+/// [`asv_within`] with a command of the caller's (its environment, say).
+pub fn asv_within_cmd(
+    mut cmd: Command,
+    args: &[&str],
+    cwd: &Path,
+    limit: std::time::Duration,
+) -> Output {
+    let mut child = cmd
         .args(args)
         .current_dir(cwd)
         .env_remove("RUST_LOG")

@@ -1,5 +1,11 @@
-//! Deliberate failures for the fault tests (`--fault`), compiled only with the
-//! `fault-injection` feature: a shipped controller has no such argument.
+//! Deliberate failures for the fault tests, compiled only with the `fault-injection`
+//! feature, which only the tests' build of the process binaries turns on: a shipped
+//! controller has no such argument and reads no such variable, and `asv` has no flag for it.
+//! A test sets [`ENV`] in the environment of `asv run`; the first controller (epoch 1) of
+//! the run reads it, and its replacements, which inherit it, do not fail again.
+
+/// The environment variable a test build's first controller takes its fault from.
+pub const ENV: &str = "ASV_TEST_FAULT";
 
 /// A failure at tick N.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -23,6 +29,17 @@ pub fn parse_fault(s: &str) -> Result<Fault, String> {
         "hang-at" => Ok(Fault::Hang(n)),
         "nan-at" => Ok(Fault::Nan(n)),
         _ => Err(format!("unknown fault {what}")),
+    }
+}
+
+/// The fault [`ENV`] names for the controller of `epoch`: only the run's first (epoch 1).
+pub fn from_env(epoch: u32) -> Result<Option<Fault>, String> {
+    match std::env::var(ENV) {
+        Ok(spec) if epoch == 1 => parse_fault(&spec)
+            .map(Some)
+            .map_err(|e| format!("{ENV}: {e}")),
+        Ok(_) | Err(std::env::VarError::NotPresent) => Ok(None),
+        Err(std::env::VarError::NotUnicode(_)) => Err(format!("{ENV}: not UTF-8")),
     }
 }
 

@@ -62,10 +62,6 @@ pub struct ControllerArgs {
     /// with commands on stdout ([`crate::replay`]) instead of joining a run.
     #[arg(long, hide = true)]
     pub replay: bool,
-    /// Test-only misbehaviour: `crash-at=N`, `hang-at=N` or `nan-at=N` (tick N).
-    #[cfg(feature = "fault-injection")]
-    #[arg(long, hide = true, value_parser = fault::parse_fault)]
-    pub fault: Option<fault::Fault>,
 }
 
 /// No arguments beyond the protocol's (for [`run_controller`]).
@@ -138,6 +134,8 @@ where
         return Ok(());
     }
     let epoch = args.controller.epoch;
+    #[cfg(feature = "fault-injection")]
+    let fault = fault::from_env(epoch).map_err(BadInput)?;
     let ports = IpcPorts::open(&args.node.prefix, epoch, wire_name)?;
     crate::apply_rt_priority(args.node.rt_priority, "controller");
     let opts = InstanceOptions {
@@ -152,7 +150,7 @@ where
         dt: scenario.dt,
         command_deadline: scenario.realtime.command_deadline,
         #[cfg(feature = "fault-injection")]
-        fault: args.controller.fault,
+        fault,
     };
     let clock = MonotonicClock;
     Instance::new(law, wire_name, ports, &clock, opts).run()?;

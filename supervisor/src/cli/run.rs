@@ -30,9 +30,6 @@ pub struct Args {
     /// `hybrid` (docs/realtime.md compares them).
     #[arg(long, value_enum, value_name = "HOW")]
     controller_wait: Option<asv_node::controller::StateWait>,
-    /// Test-only: make the first controller fail (`crash-at=N`, `hang-at=N`, `nan-at=N`).
-    #[arg(long, hide = true)]
-    inject_fault: Option<String>,
     /// Start the run with this controller binary: your own over asv-node
     /// (docs/controller-protocol.md), or a build of asv-controller (then give --controller).
     #[arg(long, value_name = "PATH")]
@@ -143,7 +140,6 @@ pub fn run(args: Args) -> Result<()> {
         bin_dir,
         progress: !args.quiet,
         no_spin: args.no_spin,
-        fault: args.inject_fault,
         tuning: Tuning {
             cpu,
             controller_wait: args.controller_wait,

@@ -80,9 +80,6 @@ pub struct RunOptions {
     pub progress: bool,
     /// Never busy-poll (the blocking baseline).
     pub no_spin: bool,
-    /// Test-only: a deliberate failure of the first controller (`crash-at=N`, `hang-at=N`,
-    /// `nan-at=N`).
-    pub fault: Option<String>,
     /// CPU pins and the controller's wait (`--cpu`, `--controller-wait`).
     pub tuning: Tuning,
     /// `--remote`: the run's services over Zenoh, for a controller on another host.

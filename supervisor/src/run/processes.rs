@@ -327,11 +327,6 @@ impl Supervisor<'_> {
             self.guard.unpin_to = Some(pins.allowed.clone());
             tracing::info!("supervisor: pinned to CPUs {on:?}");
         }
-        let fault: Vec<String> = opts
-            .fault
-            .iter()
-            .flat_map(|f| ["--fault".to_string(), f.clone()])
-            .collect();
         let first = Launch {
             bin: opts.controller_bin.clone(),
             scenario: None,
@@ -341,7 +336,7 @@ impl Supervisor<'_> {
             // joins, shadows it.
             true => self.reserve_first_remote(),
             false => {
-                self.spawn_controller(opts.controller, Origin::Initial, &fault, first)?;
+                self.spawn_controller(opts.controller, Origin::Initial, &[], first)?;
             }
         }
         let mut plant_args = vec!["--epoch".to_string(), "1".into()];

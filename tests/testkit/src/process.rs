@@ -19,6 +19,11 @@ const PROC_POLL: Duration = Duration::from_millis(20);
 /// How often a wait asks `asv status` again (each asking starts a process).
 const STATUS_POLL: Duration = Duration::from_millis(50);
 
+/// The variable that makes a run's first controller fail (`crash-at=N`, `hang-at=N`,
+/// `nan-at=N`), set on `asv run`: only the tests' build of the controllers reads it.
+#[cfg(feature = "test-build")]
+pub use asv_node::controller::fault::ENV as FAULT_ENV;
+
 /// The repository root.
 pub fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
