@@ -177,6 +177,21 @@ pub fn init_tracing() {
         .init();
 }
 
+/// `--out`, `--force` and `-q` of the offline tools that write what they made (replay, study,
+/// tune), declared once; a tool words its own help with `mut_arg`.
+#[derive(Debug, clap::Args)]
+struct OutputArgs {
+    /// Output folder (default: a new folder under runs/). It must be missing or empty.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Reuse a non-empty --out that holds only this command's files: they are deleted first.
+    #[arg(long)]
+    force: bool,
+    /// Print only the output folder.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
 /// What `asv simulate` and `asv run` both take: the scenario, the controller, the run
 /// length, the output folder and scheduled swaps.
 #[derive(Debug, clap::Args)]

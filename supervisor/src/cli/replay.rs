@@ -17,6 +17,9 @@ use asv_controller::ControllerKind;
 use super::KindParser;
 
 #[derive(Debug, clap::Args)]
+#[command(mut_arg("out", |a| a.help(
+    "Output folder (default: runs/<UTC time>_replay_<scenario>_<controller>)"
+)))]
 pub struct Args {
     /// A run folder (with log.csv, and scenario.toml unless --scenario is given).
     dir: PathBuf,
@@ -33,15 +36,8 @@ pub struct Args {
     /// axis (N, N, N·m); 0 asks for the same commands to the bit.
     #[arg(long, value_name = "ABS", allow_negative_numbers = true)]
     tolerance: Option<f64>,
-    /// Output folder (default: runs/<UTC time>_replay_<scenario>_<controller>).
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Reuse a non-empty --out that holds only a replay's files.
-    #[arg(long)]
-    force: bool,
-    /// Print only the output folder.
-    #[arg(long, short)]
-    quiet: bool,
+    #[command(flatten)]
+    output: super::OutputArgs,
 }
 
 /// `replay.json`: the summary, what was replayed, and against what.
@@ -125,8 +121,8 @@ pub fn run(args: Args) -> Result<()> {
         (None, None) => "recorded".into(),
     };
     let plan = OutPlan::check(
-        args.out.clone(),
-        args.force,
+        args.output.out.clone(),
+        args.output.force,
         &["replay", &scenario.name, &who],
     )?;
     let dir = plan.create()?;
@@ -182,7 +178,7 @@ pub fn run(args: Args) -> Result<()> {
         },
     )?;
     output::commit(&dir, REPLAY_CSV)?;
-    match args.quiet {
+    match args.output.quiet {
         true => outln!("{}", dir.display()),
         false => {
             out!("{}", table(&args.dir, &s));

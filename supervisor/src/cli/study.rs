@@ -13,18 +13,12 @@ use asv::table::{Align, Table};
 const MAX_SPEC_BYTES: u64 = 1 << 20;
 
 #[derive(Debug, clap::Args)]
+#[command(mut_arg("out", |a| a.help("Output folder (default: runs/<UTC time>_study_<name>)")))]
 pub struct Args {
     /// The study spec (TOML), e.g. studies/paper.toml.
     spec: PathBuf,
-    /// Output folder (default: runs/<UTC time>_study_<name>).
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Reuse a non-empty --out that holds only a run's files.
-    #[arg(long)]
-    force: bool,
-    /// Print only the output folder.
-    #[arg(long, short)]
-    quiet: bool,
+    #[command(flatten)]
+    output: super::OutputArgs,
 }
 
 /// `summary.json`.
@@ -41,10 +35,14 @@ struct SummaryJson<'a> {
 pub fn run(args: Args) -> Result<()> {
     let text = read_spec(&args.spec)?;
     let study = asv::study::parse(&args.spec, &text).map_err(|e| BadInput(e.to_string()))?;
-    let plan = output::OutPlan::check(args.out.clone(), args.force, &["study", &study.name])?;
+    let plan = output::OutPlan::check(
+        args.output.out.clone(),
+        args.output.force,
+        &["study", &study.name],
+    )?;
     let started = Instant::now();
     let bar = super::tune::progress_bar(
-        args.quiet,
+        args.output.quiet,
         study.jobs.len() as u64,
         "study [{bar:30}] {pos}/{len} runs, {per_sec}, {eta} left",
     );
@@ -84,7 +82,7 @@ pub fn run(args: Args) -> Result<()> {
     )?;
     asv::report::study_plot(&rows, &summary, &dir)?;
     output::write_file(&dir, "study.csv", csv.as_bytes())?;
-    if args.quiet {
+    if args.output.quiet {
         outln!("{}", dir.display());
         return Ok(());
     }

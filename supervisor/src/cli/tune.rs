@@ -15,6 +15,13 @@ use asv_controller::ControllerKind;
 use super::{load_scenario, KindParser};
 
 #[derive(Debug, clap::Args)]
+#[command(
+    mut_arg("out", |a| a.value_name("FILE").help(
+        "Write the tuned scenario to this file (default: tuned.toml in a new folder under runs/)"
+    )),
+    mut_arg("force", |a| a.help("Replace --out if it exists")),
+    mut_arg("quiet", |a| a.help("Print only where the tuned scenario went")),
+)]
 pub struct Args {
     /// Scenario to tune on; the tuned file is a copy of it with the tuned values.
     scenario: PathBuf,
@@ -34,15 +41,8 @@ pub struct Args {
     /// Length of every trajectory in seconds (default: each scenario's).
     #[arg(long, allow_negative_numbers = true)]
     duration: Option<f64>,
-    /// Write the tuned scenario to this file (default: tuned.toml in a new folder under runs/).
-    #[arg(long, value_name = "FILE")]
-    out: Option<PathBuf>,
-    /// Replace --out if it exists.
-    #[arg(long)]
-    force: bool,
-    /// Print only where the tuned scenario went.
-    #[arg(long, short)]
-    quiet: bool,
+    #[command(flatten)]
+    output: super::OutputArgs,
 }
 
 /// `tune.json`: the result, and how long it took.
@@ -75,8 +75,8 @@ pub fn run(args: Args) -> Result<()> {
     for p in &args.also {
         scenarios.push(load_scenario(p, args.duration, &[])?);
     }
-    if let Some(out) = &args.out {
-        if out.exists() && !args.force {
+    if let Some(out) = &args.output.out {
+        if out.exists() && !args.output.force {
             return Err(BadInput(format!(
                 "--out: {}: exists (pass --force to replace it)",
                 out.display()
@@ -90,7 +90,7 @@ pub fn run(args: Args) -> Result<()> {
         seed,
     };
     let bar = progress_bar(
-        args.quiet,
+        args.output.quiet,
         opts.budget as u64,
         "tune {msg} [{bar:30}] {pos}/{len} evaluations, {per_sec}",
     );
@@ -146,7 +146,7 @@ pub fn run(args: Args) -> Result<()> {
         evaluations_per_s: result.evaluations as f64 / wall.max(1e-9),
         threads: rayon::current_num_threads(),
     };
-    let written = match &args.out {
+    let written = match &args.output.out {
         Some(out) => {
             let (dir, name) = split(out)?;
             output::write_file(&dir, &name, text.as_bytes())?;
@@ -167,7 +167,7 @@ pub fn run(args: Args) -> Result<()> {
             dir.join("tuned.toml")
         }
     };
-    if args.quiet {
+    if args.output.quiet {
         outln!("{}", written.display());
         return Ok(());
     }
