@@ -26,6 +26,7 @@ pub mod reference;
 pub mod replay;
 pub mod scenario;
 pub mod spin;
+pub mod testing;
 pub mod tick;
 pub mod wire;
 

@@ -2,7 +2,7 @@
 //! `asv-ipc`, in one place so every process encodes and decodes identically.
 
 use asv_controller::{Command, PidState};
-use asv_ipc::samples::{CommandSample, ControllerName, HandoverState};
+use asv_ipc::samples::{AppliedSample, CommandSample, ControllerName, HandoverState};
 
 use crate::tick::IncomingCommand;
 
@@ -55,6 +55,17 @@ pub fn command_to_wire(
         handover: handover_to_wire(state),
         t_receive_ns,
         t_publish_ns: 0,
+    }
+}
+
+/// The applied sample's `status` for the plant's verdict.
+pub fn status_to_wire(verdict: crate::tick::Verdict) -> u32 {
+    use crate::tick::Verdict;
+    match verdict {
+        Verdict::Applied => AppliedSample::STATUS_APPLIED,
+        Verdict::DeadlineMiss => AppliedSample::STATUS_FAILSAFE_DEADLINE_MISS,
+        Verdict::Rejected => AppliedSample::STATUS_FAILSAFE_REJECTED,
+        Verdict::Skipped => AppliedSample::STATUS_SKIPPED,
     }
 }
 

@@ -178,12 +178,7 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
             self.ports.publish_applied(AppliedSample {
                 k,
                 epoch: a.epoch,
-                status: match a.verdict {
-                    Verdict::Applied => AppliedSample::STATUS_APPLIED,
-                    Verdict::DeadlineMiss => AppliedSample::STATUS_FAILSAFE_DEADLINE_MISS,
-                    Verdict::Rejected => AppliedSample::STATUS_FAILSAFE_REJECTED,
-                    Verdict::Skipped => AppliedSample::STATUS_SKIPPED,
-                },
+                status: crate::wire::status_to_wire(a.verdict),
                 tau: a.tau,
                 t_wake_ns: t_wake,
                 t_state_publish_ns: state.t_publish_ns,

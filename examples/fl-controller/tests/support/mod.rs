@@ -68,20 +68,19 @@ pub struct Rmse {
     pub psi: f64,
 }
 
-/// Runs `case` under `controller` in process, in the loop's order (state, reference,
-/// command, one plant step), and returns its RMSE.
-pub fn run(case: &Case, controller: &mut dyn Controller) -> Rmse {
-    let mut plant = case.scenario.plant();
+/// Runs `case` under the law `make` gives through the controller runtime, in process
+/// ([`asv_node::testing`]: the loop's order, the plant's gate), and returns its RMSE.
+pub fn run<C: Controller>(case: &Case, make: impl FnMut() -> C) -> Rmse {
+    let run =
+        asv_node::testing::run(&case.scenario, &Default::default(), make).expect("the law runs");
+    assert_eq!(run.ticks.len() as u64, case.scenario.ticks());
     let (mut sq_pos, mut sq_psi) = (0.0, 0.0);
-    let ticks = case.scenario.ticks();
-    for k in 0..ticks {
-        let cmd = controller.step(&case.input(k, &plant));
-        let planar = cmd.error[0].hypot(cmd.error[1]);
+    for t in &run.ticks {
+        let planar = t.error[0].hypot(t.error[1]);
         sq_pos += planar * planar;
-        sq_psi += cmd.error[2] * cmd.error[2];
-        plant.step(cmd.tau);
+        sq_psi += t.error[2] * t.error[2];
     }
-    let n = ticks as f64;
+    let n = run.ticks.len() as f64;
     Rmse {
         position: (sq_pos / n).sqrt(),
         psi: (sq_psi / n).sqrt(),
