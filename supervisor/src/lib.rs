@@ -2,7 +2,6 @@
 //! and the metrics. The binaries in `src/bin` and `src/main.rs` are thin layers over it.
 
 pub mod bench;
-pub mod bench_remote;
 pub mod children;
 pub mod compare;
 pub mod export;

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Context, Result};
 use asv_controller::ControllerKind;
 
-use crate::bench::{pingpong_row, ratio, row, BenchOptions, BenchRatio, BenchRow};
+use super::{pingpong_row, ratio, row, BenchOptions, BenchRatio, BenchRow};
 use crate::children::Program;
 use crate::run::{self, remote::RemoteOptions, RunOptions, Timing};
 
