@@ -19,6 +19,7 @@
 
 pub mod args;
 pub mod controller;
+pub mod gate;
 pub mod handshake;
 pub mod plant;
 pub mod process;

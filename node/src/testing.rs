@@ -35,11 +35,12 @@ use asv_ipc::samples::{AppliedSample, CommandSample, ReferenceSample, StateSampl
 use crate::controller::{
     heartbeat_ns, ControllerPorts, Exit, Instance, InstanceOptions, StateWait,
 };
+use crate::gate::CommandGate;
 use crate::scenario::Scenario;
-use crate::tick::{Clock, CommandGate, ManualClock};
+use crate::tick::{Clock, ManualClock};
 use crate::wire::{command_from_wire, handover_to_wire, law_name, status_to_wire};
 
-pub use crate::tick::Verdict;
+pub use crate::gate::Verdict;
 
 /// What happens to the law under test during the run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

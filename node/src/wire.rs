@@ -4,7 +4,7 @@
 use asv_controller::{Command, PidState};
 use asv_ipc::samples::{AppliedSample, CommandSample, ControllerName, HandoverState};
 
-use crate::tick::IncomingCommand;
+use crate::gate::IncomingCommand;
 
 /// The controller's hand-over state on the wire.
 pub fn handover_to_wire(s: &PidState) -> HandoverState {
@@ -59,8 +59,8 @@ pub fn command_to_wire(
 }
 
 /// The applied sample's `status` for the plant's verdict.
-pub fn status_to_wire(verdict: crate::tick::Verdict) -> u32 {
-    use crate::tick::Verdict;
+pub fn status_to_wire(verdict: crate::gate::Verdict) -> u32 {
+    use crate::gate::Verdict;
     match verdict {
         Verdict::Applied => AppliedSample::STATUS_APPLIED,
         Verdict::DeadlineMiss => AppliedSample::STATUS_FAILSAFE_DEADLINE_MISS,

@@ -13,7 +13,8 @@ pub mod tick_loop;
 use anyhow::Result;
 use clap::Parser;
 
-use crate::tick::{CommandGate, MonotonicClock};
+use crate::gate::CommandGate;
+use crate::tick::MonotonicClock;
 use crate::{apply_rt_priority, die_with_parent, NodeArgs};
 pub use ports::{IpcPlantPorts, PlantPorts};
 pub use tick_loop::{PlantLoop, PlantLoopOptions};

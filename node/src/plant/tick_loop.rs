@@ -7,8 +7,9 @@ use asv_ipc::samples::{AppliedSample, ControlSample, StateSample};
 use asv_plant::Plant;
 
 use super::ports::PlantPorts;
+use crate::gate::{CommandGate, IncomingCommand, Verdict};
 use crate::spin::SpinGovernor;
-use crate::tick::{Clock, CommandGate, IncomingCommand, Pacer, TickSchedule, Verdict, WakeMargin};
+use crate::tick::{Clock, Pacer, TickSchedule, WakeMargin};
 use crate::wire::{command_from_wire, handover_to_wire};
 
 /// Lockstep: run control is looked at every this many ticks (a port access the tick path can

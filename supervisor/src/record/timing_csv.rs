@@ -6,7 +6,7 @@
 use std::io::{self, BufRead, Write};
 
 use asv_ipc::samples::AppliedSample;
-pub use asv_node::tick::Verdict;
+pub use asv_node::gate::Verdict;
 
 use super::number::write_u64;
 use super::{LogReadError, RowFormat, RowWriter};
