@@ -7,6 +7,7 @@
 
 mod ashore;
 mod liveness;
+mod pins;
 mod processes;
 mod progress;
 mod recorder;
@@ -28,7 +29,7 @@ use crate::record::{ControllerLabel, TickRecord};
 use crate::scenario::Scenario;
 pub use ashore::{FailoverRecord, JOIN_WAIT, MAX_JOINS};
 use liveness::{Health, Liveness};
-pub use processes::{wait_name, CpuPins, CpuPinsError, Tuning};
+pub use pins::{wait_name, CpuPins, CpuPinsError, Tuning};
 use processes::{Epoch, RunGuard};
 use progress::Progress;
 use recorder::{Inputs, Recorder};
