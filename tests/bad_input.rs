@@ -79,7 +79,7 @@ fn a_fifo_as_scenario_is_refused_without_blocking() {
     assert_refused(
         &o,
         &format!(
-            "{}: (file): is a named pipe (FIFO), not a regular file",
+            "{}: (file): not a regular file (a named pipe)",
             fifo.display()
         ),
     );
@@ -90,7 +90,7 @@ fn a_fifo_as_scenario_is_refused_without_blocking() {
     assert_refused(
         &o,
         &format!(
-            "{}: (file): is a named pipe (FIFO), not a regular file",
+            "{}: (file): not a regular file (a named pipe)",
             link.display()
         ),
     );
@@ -98,7 +98,7 @@ fn a_fifo_as_scenario_is_refused_without_blocking() {
 
 #[test]
 fn dev_zero_as_scenario_is_refused_without_reading_it() {
-    let message = "/dev/zero: (file): is a character device, not a regular file";
+    let message = "/dev/zero: (file): not a regular file (a character device)";
     assert_refused(&simulate_file(Path::new("/dev/zero")), message);
     // The loop processes load the scenario the same way; `asv run` refuses before starting
     // any of them.
@@ -116,7 +116,7 @@ fn a_folder_as_scenario_is_refused() {
     assert_refused(
         &o,
         &format!(
-            "{}: (file): is a folder, not a regular file",
+            "{}: (file): not a regular file (a folder)",
             dir.path().display()
         ),
     );

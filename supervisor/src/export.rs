@@ -6,10 +6,10 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter};
 use std::path::Path;
 
-use crate::input::{open_regular, Links};
 use crate::output::{create_partial, BadInput, WriteError};
 use crate::record::mcap_log::{McapError, McapLog};
 use crate::record::{count_rows, read_rows, TimingReader, LOG_HEADER};
+use asv_node::input::{open_regular, Links};
 
 /// Why an export failed.
 #[derive(Debug, thiserror::Error)]

@@ -6,7 +6,6 @@ pub mod children;
 pub mod compare;
 pub mod export;
 pub mod host;
-pub mod input;
 pub mod join;
 pub mod metrics;
 pub mod output;

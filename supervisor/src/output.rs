@@ -308,12 +308,6 @@ pub fn finish_mcap_as(
     commit(dir, name)
 }
 
-/// Reads a small text file the user names: a regular file (opened without waiting, so a FIFO
-/// is refused, not waited on) of at most `max` bytes; the error is the reason alone.
-pub fn read_limited(path: &Path, max: u64) -> Result<String, String> {
-    crate::input::read_text(path, max, crate::input::Links::Follow)
-}
-
 /// Writes `dir/run.json` and, when there is a scenario, `dir/scenario.toml` (its text as
 /// read): what every command's folder says about what produced it.
 pub fn describe_dir(dir: &Path, info: &RunInfo, scenario_text: Option<&str>) -> Result<()> {

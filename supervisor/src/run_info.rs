@@ -228,8 +228,9 @@ impl RunInfo {
     pub fn read(dir: &Path) -> Result<Self, String> {
         let path = dir.join(RUN_JSON);
         let err = |why: String| format!("{}: {why}", path.display());
-        let text = crate::input::read_text(&path, MAX_RUN_JSON_BYTES, crate::input::Links::Refuse)
-            .map_err(err)?;
+        let text =
+            asv_node::input::read_text(&path, MAX_RUN_JSON_BYTES, asv_node::input::Links::Refuse)
+                .map_err(err)?;
         serde_json::from_str(&text).map_err(|e| err(e.to_string()))
     }
 }

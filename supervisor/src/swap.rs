@@ -112,25 +112,9 @@ pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
 /// file (a FIFO or device is refused without waiting on it) of at most
 /// [`MAX_SCENARIO_BYTES`]. `Err` is the reason, for the user or the reply.
 pub fn check_scenario(path: &Path) -> Result<(), String> {
-    use std::io::Read;
-    use std::os::unix::fs::OpenOptionsExt;
-    let what = format!("--scenario {}", path.display());
-    let file = std::fs::OpenOptions::new()
-        .read(true)
-        .custom_flags(libc::O_NONBLOCK)
-        .open(path)
-        .map_err(|e| format!("{what}: {e}"))?;
-    let meta = file.metadata().map_err(|e| format!("{what}: {e}"))?;
-    if !meta.is_file() {
-        return Err(format!("{what}: not a regular file"));
-    }
-    if meta.len() > MAX_SCENARIO_BYTES {
-        return Err(format!("{what}: larger than {MAX_SCENARIO_BYTES} bytes"));
-    }
-    let mut text = String::new();
-    file.take(MAX_SCENARIO_BYTES)
-        .read_to_string(&mut text)
-        .map_err(|e| format!("{what}: {e}"))?;
+    use asv_node::input::{read_text, Links};
+    let text = read_text(path, MAX_SCENARIO_BYTES, Links::Follow)
+        .map_err(|e| format!("--scenario {}: {e}", path.display()))?;
     crate::scenario::Scenario::parse(path, &text).map_err(|e| e.to_string())?;
     Ok(())
 }
@@ -384,7 +368,7 @@ mod tests {
         // Neither waited on nor read without bound.
         assert_eq!(
             refused("", "/dev/zero"),
-            "--scenario /dev/zero: not a regular file"
+            "--scenario /dev/zero: not a regular file (a character device)"
         );
         let dir = tempfile::tempdir().expect("temp dir");
         let fifo = dir.path().join("fifo");
@@ -394,7 +378,7 @@ mod tests {
         let fifo = fifo.to_str().expect("UTF-8");
         assert_eq!(
             refused("", fifo),
-            format!("--scenario {fifo}: not a regular file")
+            format!("--scenario {fifo}: not a regular file (a named pipe)")
         );
         let big = dir.path().join("big.toml");
         let f = std::fs::File::create(&big).expect("create");

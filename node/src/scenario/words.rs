@@ -1,7 +1,6 @@
 //! Turning serde's and the file system's complaints into the words a scenario's author reads:
 //! `file: key: reason` with the key as written in the file.
 
-use std::io::Read;
 use std::path::Path;
 
 use super::file::{DisturbanceFile, ScenarioFile, TrajectoryFile, TAGGED_TABLES};
@@ -31,56 +30,26 @@ pub(super) fn quoted(s: &str) -> String {
 }
 
 /// The text of a scenario file: only a regular file (a FIFO, device, socket or folder could
-/// block or never end) of at most [`MAX_FILE_BYTES`], in UTF-8.
+/// block or never end) of at most [`MAX_FILE_BYTES`], in UTF-8, read by [`crate::input`].
 pub(super) fn read_limited(path: &Path) -> Result<String, String> {
-    use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
+    use crate::input::{open_regular, read_bounded, Links};
+    use std::io::ErrorKind;
     let too_big = |len: String| {
         format!("is {len} bytes; a scenario file may have at most {MAX_FILE_BYTES} bytes (1 MiB)")
     };
-    // O_NONBLOCK: opening a FIFO nobody writes to would otherwise wait forever. Reads of a
-    // regular file ignore it.
-    let file = std::fs::OpenOptions::new()
-        .read(true)
-        .custom_flags(libc::O_NONBLOCK)
-        .open(path)
-        .map_err(|e| format!("cannot open: {}", io_words(&e)))?;
-    // fstat of what was opened, not of the path: nothing can be swapped in between.
-    let meta = file
-        .metadata()
-        .map_err(|e| format!("cannot read: {}", io_words(&e)))?;
-    let kind = meta.file_type();
-    if !kind.is_file() {
-        let what = if kind.is_dir() {
-            "a folder"
-        } else if kind.is_fifo() {
-            "a named pipe (FIFO)"
-        } else if kind.is_char_device() {
-            "a character device"
-        } else if kind.is_block_device() {
-            "a block device"
-        } else if kind.is_socket() {
-            "a socket"
-        } else {
-            "something else"
-        };
-        return Err(format!("is {what}, not a regular file"));
+    let file = open_regular(path, Links::Follow).map_err(|e| match e.kind() {
+        ErrorKind::InvalidInput => e.to_string(),
+        _ => format!("cannot open: {}", io_words(&e)),
+    })?;
+    let len = file.metadata().map_or(0, |m| m.len());
+    if len > MAX_FILE_BYTES {
+        return Err(too_big(len.to_string()));
     }
-    if meta.len() > MAX_FILE_BYTES {
-        return Err(too_big(meta.len().to_string()));
-    }
-    // At most one byte more than allowed, whatever the size said (it may be growing).
-    let mut bytes = Vec::new();
-    file.take(MAX_FILE_BYTES + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| format!("cannot read: {}", io_words(&e)))?;
-    if bytes.len() as u64 > MAX_FILE_BYTES {
-        return Err(too_big(format!("more than {MAX_FILE_BYTES}")));
-    }
-    String::from_utf8(bytes).map_err(|e| {
-        format!(
-            "is not UTF-8 text (invalid byte at offset {})",
-            e.utf8_error().valid_up_to()
-        )
+    // The size may have grown since: the read stops one byte past the limit.
+    read_bounded(file, MAX_FILE_BYTES).map_err(|e| match e.kind() {
+        ErrorKind::FileTooLarge => too_big(format!("more than {MAX_FILE_BYTES}")),
+        ErrorKind::InvalidData => format!("is {e}"),
+        _ => format!("cannot read: {}", io_words(&e)),
     })
 }
 

@@ -5,7 +5,6 @@ use std::io::{BufReader, BufWriter};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use asv::input::{open_regular, Links};
 use asv::output::{self, BadInput, OutPlan, REPLAY_CSV, REPLAY_JSON};
 use asv::record::{read_rows, LogReadError, RowWriter};
 use asv::replay::{replay_into, ExternalLaw, Law, ReplayError, ReplayFormat, Summarizer};
@@ -13,6 +12,7 @@ use asv::run_info::{RunInfo, ScenarioRef, SCENARIO_COPY};
 use asv::scenario::Scenario;
 use asv::table::{Align, Table};
 use asv_controller::ControllerKind;
+use asv_node::input::{open_regular, Links};
 
 use super::KindParser;
 

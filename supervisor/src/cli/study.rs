@@ -97,7 +97,7 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 fn read_spec(path: &std::path::Path) -> Result<String> {
-    output::read_limited(path, MAX_SPEC_BYTES)
+    asv_node::input::read_text(path, MAX_SPEC_BYTES, asv_node::input::Links::Follow)
         .map_err(|why| BadInput(format!("{}: (file): {why}", path.display())).into())
 }
 

@@ -194,7 +194,7 @@ pub(super) fn label_runs(runs: &mut [Run], dirs: &[PathBuf]) {
 }
 
 /// Opens `path`, or `None` when it does not exist (an optional file of a run folder); a
-/// FIFO, folder or link is refused ([`crate::input::open_regular`]).
+/// FIFO, folder or link is refused ([`asv_node::input::open_regular`]).
 pub(super) fn open_optional(path: &Path) -> Result<Option<fs::File>, ReportError> {
     match open_run_file(path) {
         Ok(f) => Ok(Some(f)),
@@ -207,7 +207,7 @@ pub(super) fn open_optional(path: &Path) -> Result<Option<fs::File>, ReportError
 }
 
 fn open_run_file(path: &Path) -> io::Result<fs::File> {
-    crate::input::open_regular(path, crate::input::Links::Refuse)
+    asv_node::input::open_regular(path, asv_node::input::Links::Refuse)
 }
 
 /// Reads `path` (at most [`MAX_RUN_JSON_BYTES`]) as `T`, or `None` when it does not exist.
@@ -217,7 +217,7 @@ pub(super) fn read_optional_json<T: DeserializeOwned>(
     let Some(file) = open_optional(path)? else {
         return Ok(None);
     };
-    let text = crate::input::read_bounded(file, MAX_RUN_JSON_BYTES).map_err(|source| {
+    let text = asv_node::input::read_bounded(file, MAX_RUN_JSON_BYTES).map_err(|source| {
         ReportError::Read {
             path: path.to_path_buf(),
             source,

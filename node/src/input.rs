@@ -1,5 +1,6 @@
-//! Opening the files the offline commands read (a run folder's `log.csv`, `timing.csv` and
-//! JSON files, a study spec) in one way, so that no input can block or exhaust `asv`: opened
+//! Opening the files a user or a run folder hands us (a scenario, a study spec, a run folder's
+//! `log.csv`, `timing.csv` and JSON files) in one way, so that no input can block or exhaust
+//! a process: opened
 //! without waiting (a FIFO nobody writes to would block `open` for good), examined with fstat
 //! (what was opened, not the name) and taken only if it is a regular file; a run folder's
 //! files also never through a symbolic link, since a run never writes one.
@@ -45,8 +46,10 @@ pub fn open_regular(path: &Path, links: Links) -> io::Result<File> {
         "a folder"
     } else if kind.is_fifo() {
         "a named pipe"
-    } else if kind.is_char_device() || kind.is_block_device() {
-        "a device"
+    } else if kind.is_char_device() {
+        "a character device"
+    } else if kind.is_block_device() {
+        "a block device"
     } else if kind.is_socket() {
         "a socket"
     } else {
@@ -65,14 +68,27 @@ pub fn read_text(path: &Path, max: u64, links: Links) -> Result<String, String> 
     read_bounded(file, max).map_err(|e| e.to_string())
 }
 
-/// The whole of `file` as text, if it has at most `max` bytes (never more is read).
+/// The whole of `file` as UTF-8 text, if it has at most `max` bytes (never more is read).
+/// Too long is `FileTooLarge` (`larger than N bytes`), not text is `InvalidData` (`not UTF-8
+/// text (invalid byte at offset N)`).
 pub fn read_bounded(file: File, max: u64) -> io::Result<String> {
-    let mut text = String::new();
-    file.take(max + 1).read_to_string(&mut text)?;
-    if text.len() as u64 > max {
-        return Err(io::Error::other(format!("larger than {max} bytes")));
+    let mut bytes = Vec::new();
+    file.take(max + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > max {
+        return Err(io::Error::new(
+            io::ErrorKind::FileTooLarge,
+            format!("larger than {max} bytes"),
+        ));
     }
-    Ok(text)
+    String::from_utf8(bytes).map_err(|e| {
+        io::Error::new(
+            io::ErrorKind::InvalidData,
+            format!(
+                "not UTF-8 text (invalid byte at offset {})",
+                e.utf8_error().valid_up_to()
+            ),
+        )
+    })
 }
 
 #[cfg(test)]
@@ -112,6 +128,11 @@ mod tests {
         assert_eq!(
             read_text(&file, 1, Links::Refuse),
             Err("larger than 1 bytes".into())
+        );
+        std::fs::write(&file, b"ab\xffc").expect("writing");
+        assert_eq!(
+            read_text(&file, 10, Links::Refuse),
+            Err("not UTF-8 text (invalid byte at offset 2)".into())
         );
         let missing = open_regular(&tmp.path().join("none"), Links::Refuse).expect_err("none");
         assert_eq!(missing.kind(), io::ErrorKind::NotFound);
