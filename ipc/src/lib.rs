@@ -68,15 +68,10 @@ pub use prefix::{
     MAX_PREFIX_LEN,
 };
 pub use receiver::{wait_any, Poller, Receiver, ReceiverOptions, Waitable, MAX_WAIT_ANY};
+pub use samples::PAYLOAD_VERSION;
 pub use sender::Sender;
 pub use session::{cleanup_dead_nodes, list_nodes, NodeInfo, NodeStatus, Session, VERSION_KEY};
 pub use signals::{hangup_received, termination_requested, SIGNAL_LATENCY};
 pub use spec::{Payload, ServiceSpec, Topic, RECORDER_BUFFER, RECORDER_LEAD};
 pub use stale::{remove_stale_runs, StaleRun};
 pub use time::{instant_to_monotonic_ns, monotonic_ns, next_mid_tick_ns, sleep_until_ns};
-
-/// Version of the sample layouts in [`samples`]. Every service is created with it as an
-/// attribute and opened only by peers with the same value, so a binary built against other
-/// layouts fails at `Session::sender`/`receiver` instead of misreading shared memory.
-/// Bump it with every layout change.
-pub const PAYLOAD_VERSION: u32 = 6;

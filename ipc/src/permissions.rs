@@ -155,7 +155,7 @@ pub(crate) fn precreate_global_mgmt(prefix: &str) -> Result<()> {
 /// `…global_mgmt` segment (0666 → 0600; refused if another user owns it) and the per-node
 /// folders under `nodes/` (0750 → 0700).
 pub(crate) fn tighten_after_node_creation(prefix: &str, root: &Path) -> Result<()> {
-    for path in crate::prefix::read_dir_or_empty(Path::new(SHM_DIR))? {
+    for path in read_dir_or_empty(Path::new(SHM_DIR))? {
         let ours = path
             .file_name()
             .and_then(|n| n.to_str())
@@ -164,7 +164,7 @@ pub(crate) fn tighten_after_node_creation(prefix: &str, root: &Path) -> Result<(
             restrict_file(&path, 0o600)?;
         }
     }
-    for dir in crate::prefix::read_dir_or_empty(&root.join("nodes"))? {
+    for dir in read_dir_or_empty(&root.join("nodes"))? {
         // Node folders are created by our processes inside our private root; a folder that
         // vanished meanwhile (its node was dropped) is fine.
         if let Ok(meta) = std::fs::symlink_metadata(&dir) {
@@ -216,6 +216,19 @@ fn restrict_file(path: &Path, mode: u32) -> Result<()> {
             .map_err(io("chmod"))?;
     }
     Ok(())
+}
+
+/// The entries of `dir`; none if it does not exist.
+pub(crate) fn read_dir_or_empty(dir: &Path) -> Result<Vec<PathBuf>> {
+    match std::fs::read_dir(dir) {
+        Ok(entries) => Ok(entries.filter_map(|e| e.ok()).map(|e| e.path()).collect()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Vec::new()),
+        Err(source) => Err(IpcError::Io {
+            op: "read dir",
+            path: dir.to_owned(),
+            source,
+        }),
+    }
 }
 
 #[cfg(test)]

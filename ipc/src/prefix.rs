@@ -26,7 +26,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::error::{IpcError, Result};
-use crate::permissions::{prepare_root, SHM_DIR};
+use crate::permissions::{prepare_root, read_dir_or_empty, SHM_DIR};
 
 /// Longest accepted prefix (including the trailing `_`): listeners are unix sockets at
 /// `<root>/<prefix><39 digits>.event`, socket paths are limited to 107 bytes, and the root
@@ -163,19 +163,6 @@ pub fn remove_prefix_files(prefix: &str) -> Result<usize> {
         }
     }
     Ok(removed)
-}
-
-/// The entries of `dir`; none if it does not exist.
-pub(crate) fn read_dir_or_empty(dir: &Path) -> Result<Vec<PathBuf>> {
-    match std::fs::read_dir(dir) {
-        Ok(entries) => Ok(entries.filter_map(|e| e.ok()).map(|e| e.path()).collect()),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Vec::new()),
-        Err(source) => Err(IpcError::Io {
-            op: "read dir",
-            path: dir.to_owned(),
-            source,
-        }),
-    }
 }
 
 fn collect_prefixed(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) -> Result<()> {

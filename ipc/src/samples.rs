@@ -9,6 +9,12 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
+/// Version of the sample layouts in this module. Every service is created with it as an
+/// attribute and opened only by peers with the same value, so a binary built against other
+/// layouts fails at `Session::sender`/`receiver` instead of misreading shared memory.
+/// Bump it with every layout change.
+pub const PAYLOAD_VERSION: u32 = 6;
+
 /// Plant -> everyone: the vessel state at the start of tick `k` (before `cmd_k` acts).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]

@@ -14,29 +14,14 @@
 
 use asv_controller::{Command, ControlInput, Controller, ControllerKind, Predecessor};
 
+mod error;
 mod external;
+pub use error::ReplayError;
 pub use external::{ExternalLaw, EXIT_WITHIN, HELLO_WITHIN, REPLY_WITHIN};
 
 use crate::record::{write_f64, write_u64, ControllerLabel, RowFormat, TickRecord};
 use crate::run_info::TimelineEntry;
 use crate::scenario::Scenario;
-
-/// Why a replay stopped.
-#[derive(Debug, thiserror::Error)]
-pub enum ReplayError {
-    /// The folder's scenario does not give the recorded run (bad input).
-    #[error("{0}")]
-    Mismatch(String),
-    /// The recorded run names a controller this replay cannot rebuild (bad input).
-    #[error("{0}")]
-    Unsupported(String),
-    /// A line of the log is not what a run writes (bad input).
-    #[error("{0}")]
-    BadLog(String),
-    /// Reading the log, talking to the binary or writing the output failed.
-    #[error("{0}")]
-    Io(String),
-}
 
 /// One replayed tick: the recorded command beside the replayed one.
 #[derive(Debug, Clone, Copy, PartialEq)]

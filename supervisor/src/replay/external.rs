@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use asv_controller::{ControlInput, Controller};
 use asv_node::replay::{HELLO_MAGIC, REPLY_BYTES};
 
-use super::ReplayError;
+use super::error::ReplayError;
 
 /// How long the binary has to write its hello once started (it loads the scenario first).
 pub const HELLO_WITHIN: Duration = Duration::from_secs(5);

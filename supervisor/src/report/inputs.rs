@@ -2,7 +2,6 @@
 //! `timing.json` with the types that write them.
 
 use std::collections::HashSet;
-use std::fs;
 use std::io;
 use std::path::{Path, PathBuf};
 
@@ -10,11 +9,12 @@ use plotters::style::RGBColor;
 use serde::de::DeserializeOwned;
 
 use super::draw::PALETTE;
-use super::timeline::{read_ticks, TickSeries};
+use super::files::{line_error, open_optional, open_run_file};
+use super::ticks::{read_ticks, TickSeries};
 use super::ReportError;
 use crate::metrics::{self, Metrics};
 use crate::output::TIMING_CSV;
-use crate::record::{Column, LogReadError, LogReader};
+use crate::record::{Column, LogReader};
 use crate::run::Timing;
 use crate::run_info::{RunInfo, MAX_RUN_JSON_BYTES, RUN_JSON, SCENARIO_COPY};
 use crate::scenario::Scenario;
@@ -193,23 +193,6 @@ pub(super) fn label_runs(runs: &mut [Run], dirs: &[PathBuf]) {
     }
 }
 
-/// Opens `path`, or `None` when it does not exist (an optional file of a run folder); a
-/// FIFO, folder or link is refused ([`asv_node::input::open_regular`]).
-pub(super) fn open_optional(path: &Path) -> Result<Option<fs::File>, ReportError> {
-    match open_run_file(path) {
-        Ok(f) => Ok(Some(f)),
-        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(None),
-        Err(source) => Err(ReportError::Read {
-            path: path.to_path_buf(),
-            source,
-        }),
-    }
-}
-
-fn open_run_file(path: &Path) -> io::Result<fs::File> {
-    asv_node::input::open_regular(path, asv_node::input::Links::Refuse)
-}
-
 /// Reads `path` (at most [`MAX_RUN_JSON_BYTES`]) as `T`, or `None` when it does not exist.
 pub(super) fn read_optional_json<T: DeserializeOwned>(
     path: &Path,
@@ -237,21 +220,6 @@ fn count_rows(path: &Path) -> Result<u64, ReportError> {
         path: path.to_path_buf(),
         source,
     })
-}
-
-/// A fault reading `path` (`log.csv` or `timing.csv`), naming the file and the line.
-pub(super) fn line_error(path: &Path, e: LogReadError) -> ReportError {
-    match e {
-        LogReadError::Io(source) => ReportError::Read {
-            path: path.to_path_buf(),
-            source,
-        },
-        LogReadError::Line { line, reason } => ReportError::Log {
-            path: path.to_path_buf(),
-            line,
-            reason,
-        },
-    }
 }
 
 /// Each controller instance of a log (`pid#1`) with its first tick.
@@ -292,6 +260,7 @@ mod tests {
     use crate::output::write_json;
     use crate::report::tests::{stats, timing};
     use crate::run::Mode;
+    use std::fs;
 
     #[test]
     fn timing_json_reads_back_as_written() {

@@ -10,7 +10,8 @@ use super::draw::{
     tick_label, Entry, Line, PALETTE,
 };
 use super::inputs::Run;
-use super::timeline::{hist_edge, FAILSAFE, HIST_BINS};
+use super::ticks::{hist_edge, HIST_BINS};
+use super::timeline::FAILSAFE;
 use super::Drawing;
 use crate::bench::{BenchReport, BenchRow};
 use crate::run::{LatencyStats, Mode};

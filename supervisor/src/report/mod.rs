@@ -25,11 +25,13 @@ use plotters::prelude::*;
 
 mod draw;
 mod figures;
+mod files;
 mod inputs;
 mod latency;
 mod study;
 #[cfg(test)]
 mod tests;
+mod ticks;
 mod timeline;
 
 use figures::{Figure, FigureOf};

@@ -663,16 +663,14 @@ fn the_latency_figure_has_the_deadline_and_every_ticks_histogram() {
     }
     // 500 rows, every 50th a miss and every 70th skipped: the bins hold the applied ones,
     // 11.000 to 11.499 µs (two bins of a tenth of a decade: 10^1.0..10^1.1).
-    let series = super::timeline::read_ticks(&dirs[0].join("timing.csv"), 500)
+    let series = super::ticks::read_ticks(&dirs[0].join("timing.csv"), 500)
         .expect("reads")
         .expect("exists");
     let applied = (0..500u64).filter(|k| k % 50 != 49 && k % 70 != 69).count() as u64;
     assert_eq!(series.hist.iter().sum::<u64>(), applied);
-    let bin = super::timeline::hist_bin(11.2);
+    let bin = super::ticks::hist_bin(11.2);
     assert_eq!(series.hist[bin], applied, "all in one bin");
-    assert!(
-        super::timeline::hist_edge(bin) <= 11.0 && 11.499 < super::timeline::hist_edge(bin + 1)
-    );
+    assert!(super::ticks::hist_edge(bin) <= 11.0 && 11.499 < super::ticks::hist_edge(bin + 1));
 }
 
 /// A run of `s` with a swap at tick 100 and another instance of the same law at 300, its
