@@ -12,13 +12,10 @@ import os
 import stat
 import tomllib
 
-#: A scenario file may have at most this many bytes (as `asv_node::scenario::MAX_FILE_BYTES`).
-MAX_FILE_BYTES = 1 << 20
-#: The sampling time's limits, s.
-MIN_DT = 1e-4
-MAX_DT = 1.0
-#: Longest `realtime.hang_timeout`, s.
-HANG_TIMEOUT_LIMIT = 60.0
+from . import limits
+# The limits, defaults and key names come from the Rust definitions (`limits.py` is generated
+# by `asv_node::scenario::python::module`, and a Rust test fails when it differs).
+from .limits import HANG_TIMEOUT_LIMIT, MAX_DT, MAX_FILE_BYTES, MIN_DT
 
 
 class BadInput(Exception):
@@ -91,7 +88,7 @@ class Scenario:
         self.derivative_bandwidth = self._number("controller.derivative_bandwidth")
         if not self.derivative_bandwidth > 0:
             self._bad("controller.derivative_bandwidth", f"must be positive, got {self.derivative_bandwidth}")
-        self.bumpless_time_constant = self._number("controller.bumpless_time_constant", 1.0)
+        self.bumpless_time_constant = self._number("controller.bumpless_time_constant", limits.DEFAULT_BUMPLESS_TIME_CONSTANT)
         if not self.bumpless_time_constant > 0:
             self._bad(
                 "controller.bumpless_time_constant",
@@ -100,13 +97,13 @@ class Scenario:
         self.gains = {
             g: self._vector(f"controller.gains.{g}", positive=False) for g in ("kp", "ki", "kd")
         }
-        self.command_deadline = self._number("realtime.command_deadline", 0.8)
+        self.command_deadline = self._number("realtime.command_deadline", limits.DEFAULT_COMMAND_DEADLINE)
         if not 0.0 < self.command_deadline < 1.0:
             self._bad(
                 "realtime.command_deadline",
                 f"must be a fraction of the tick strictly between 0 and 1, got {self.command_deadline}",
             )
-        self.hang_timeout = self._number("realtime.hang_timeout", 1.0)
+        self.hang_timeout = self._number("realtime.hang_timeout", limits.DEFAULT_HANG_TIMEOUT)
         min_hang = 2.0 * self.dt
         if not min_hang <= self.hang_timeout <= HANG_TIMEOUT_LIMIT:
             self._bad(
@@ -161,12 +158,9 @@ class Scenario:
         return tuple(out)
 
     #: The `[vessel]` keys (Fossen's parameters, docs/model.md), each a finite number.
-    VESSEL_KEYS = ("m", "iz", "xg")
-    ADDED_MASS_KEYS = ("x_udot", "y_vdot", "y_rdot", "n_vdot", "n_rdot")
-    DAMPING_KEYS = (
-        "x_u", "y_v", "y_r", "n_v", "n_r", "x_uu", "y_vv", "y_rv", "y_vr", "y_rr", "n_vv",
-        "n_rv", "n_vr", "n_rr",
-    )
+    VESSEL_KEYS = limits.VESSEL_KEYS
+    ADDED_MASS_KEYS = limits.ADDED_MASS_KEYS
+    DAMPING_KEYS = limits.DAMPING_KEYS
 
     def vessel(self):
         """The `[vessel]` table as a dict of floats, `added_mass` and `damping` as dicts

@@ -13,6 +13,7 @@ use asv_reference::{Reference, Trajectory};
 
 mod checks;
 mod file;
+pub mod python;
 mod remote;
 mod words;
 
