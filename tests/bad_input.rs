@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::Output;
 use std::time::Duration;
 
-use asv::scenario::{Scenario, MAX_FILE_BYTES, MAX_SCHEDULED_SWAPS, MAX_TICKS_PER_RUN};
+use asv_node::scenario::{Scenario, MAX_FILE_BYTES, MAX_SCHEDULED_SWAPS, MAX_TICKS_PER_RUN};
 use support::{asv, read_log, repo, repo_file};
 
 fn asv_within(args: &[&str], limit: Duration) -> Output {

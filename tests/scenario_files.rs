@@ -4,7 +4,7 @@
 
 mod support;
 
-use asv::scenario::Scenario;
+use asv_node::scenario::Scenario;
 use support::{asv, repo_file};
 
 /// Words of serde and Rust that must never reach a user: messages speak of keys, tables,

@@ -6,8 +6,8 @@ mod support;
 
 use asv::metrics::axis_metrics;
 use asv::record::LOG_HEADER;
-use asv::scenario::Scenario;
 use asv_controller::{ssa, ControllerKind};
+use asv_node::scenario::Scenario;
 use asv_plant::{DisturbanceSpec, Plant, PlantOptions, VesselState};
 use support::{asv, read_log, repo_file};
 

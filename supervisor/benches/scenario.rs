@@ -4,9 +4,9 @@
 use std::path::Path;
 
 use asv::record::write_log;
-use asv::scenario::Scenario;
 use asv::sim::{simulate, SimOptions};
 use asv_controller::ControllerKind;
+use asv_node::scenario::Scenario;
 use criterion::{criterion_group, criterion_main, Criterion};
 
 fn scenario(name: &str) -> Scenario {

@@ -14,8 +14,8 @@ use serde::Serialize;
 use crate::metrics::{AxisMetrics, Metrics};
 use crate::output::{write_json, RunOutput};
 use crate::report::{report, ReportError};
-use crate::scenario::Scenario;
 use crate::sim::{simulate_into, SimOptions};
+use asv_node::scenario::Scenario;
 
 /// Why a comparison could not be made.
 #[derive(Debug, thiserror::Error)]

@@ -109,7 +109,7 @@ mod tests {
     /// A run folder of `seconds` of the shipped circle, in `dir`.
     fn run_folder(dir: &Path, seconds: f64) {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/circular.toml");
-        let s = crate::scenario::Scenario::load(&path)
+        let s = asv_node::scenario::Scenario::load(&path)
             .expect("the shipped scenario")
             .with_duration(seconds)
             .expect("a shorter run");

@@ -22,7 +22,7 @@ use crate::children::{self, Child, Exit, Program, Role};
 use crate::output::{BadInput, Interrupted};
 use crate::registry::{self, SessionInfo};
 use crate::run::restart::RestartPolicy;
-use crate::scenario::Scenario;
+use asv_node::scenario::Scenario;
 
 /// How long the bridge has to reach the vessel and say `ready` (it tries for 10 s).
 const BRIDGE_READY_WITHIN: Duration = Duration::from_secs(20);

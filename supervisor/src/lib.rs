@@ -1,5 +1,6 @@
-//! The ASV loop's supervisor library: scenario files, the in-process simulation, the log format
-//! and the metrics. The binaries in `src/bin` and `src/main.rs` are thin layers over it.
+//! The ASV loop's supervisor library: the live run, the in-process simulation, the run folder's
+//! formats, the metrics and the offline tools; the scenario, the tick and the wire are the node
+//! runtime's (`asv_node`). The binaries in `src/bin` and `src/main.rs` are thin layers over it.
 
 pub mod bench;
 pub mod children;
@@ -23,8 +24,3 @@ pub mod swap;
 pub mod table;
 pub mod tune;
 pub mod writeback;
-
-// The scenario, the tick and the wire belong to the node runtime, which the processes share.
-/// The node runtime (`asv_node`), under the name the supervisor's modules use for it.
-pub use asv_node as node;
-pub use asv_node::{scenario, tick, wire};

@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use serde::{Deserialize, Serialize};
 
-use crate::scenario::Scenario;
+use asv_node::scenario::Scenario;
 
 /// The tag of the run ids `asv run` makes (`asv_<16 hex>_`, see [`asv_ipc::unique_prefix`]).
 pub const RUN_TAG: &str = "asv";

@@ -21,7 +21,7 @@ pub use external::{ExternalLaw, EXIT_WITHIN, HELLO_WITHIN, REPLY_WITHIN};
 
 use crate::record::{write_f64, write_u64, ControllerLabel, RowFormat, TickRecord};
 use crate::run_info::TimelineEntry;
-use crate::scenario::Scenario;
+use asv_node::scenario::Scenario;
 
 /// One replayed tick: the recorded command beside the replayed one.
 #[derive(Debug, Clone, Copy, PartialEq)]

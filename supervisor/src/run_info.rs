@@ -157,7 +157,7 @@ pub struct PlannedSwap {
 
 impl ScenarioRef {
     /// The reference to `scenario`, whose copy is [`SCENARIO_COPY`].
-    pub fn of(scenario: &crate::scenario::Scenario) -> Self {
+    pub fn of(scenario: &asv_node::scenario::Scenario) -> Self {
         Self {
             name: scenario.name.clone(),
             source: scenario.source.display().to_string(),

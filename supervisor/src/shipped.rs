@@ -115,6 +115,6 @@ mod tests {
             CIRCULAR,
             std::fs::read_to_string(&shipped).expect("config/circular.toml")
         );
-        crate::scenario::Scenario::parse(&shipped, CIRCULAR).expect("it is valid");
+        asv_node::scenario::Scenario::parse(&shipped, CIRCULAR).expect("it is valid");
     }
 }

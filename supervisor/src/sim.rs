@@ -4,9 +4,9 @@
 use asv_controller::{ControlInput, Controller, ControllerKind, Predecessor};
 
 use crate::record::{ControllerLabel, TickRecord};
-use crate::scenario::Scenario;
+use asv_node::scenario::Scenario;
 
-pub use crate::scenario::ScheduledSwap;
+pub use asv_node::scenario::ScheduledSwap;
 
 /// Options of an in-process run.
 #[derive(Debug, Clone, PartialEq)]

@@ -11,8 +11,8 @@ use serde::{Deserialize, Serialize};
 
 use asv_controller::ControllerKind;
 
-use crate::scenario::Scenario;
 use crate::sim::simulate_metrics;
+use asv_node::scenario::Scenario;
 
 /// The most runs a study may have.
 pub const MAX_RUNS: usize = 100_000;

@@ -115,7 +115,7 @@ pub fn check_scenario(path: &Path) -> Result<(), String> {
     use asv_node::input::{read_text, Links};
     let text = read_text(path, MAX_SCENARIO_BYTES, Links::Follow)
         .map_err(|e| format!("--scenario {}: {e}", path.display()))?;
-    crate::scenario::Scenario::parse(path, &text).map_err(|e| e.to_string())?;
+    asv_node::scenario::Scenario::parse(path, &text).map_err(|e| e.to_string())?;
     Ok(())
 }
 

@@ -31,8 +31,8 @@ use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use crate::metrics::AxisMetrics;
-use crate::scenario::Scenario;
 use crate::sim::simulate_metrics;
+use asv_node::scenario::Scenario;
 
 /// Weight of the actuator total variation in the cost.
 pub const LAMBDA_TV: f64 = 0.1;
@@ -470,7 +470,7 @@ pub fn tuned_scenario(text: &str, result: &TuneResult, header: &str) -> Result<S
         .unwrap_or("scenario")
         .to_string();
     let suffix = format!("-{}-tuned", result.controller);
-    let keep = crate::scenario::MAX_NAME_CHARS.saturating_sub(suffix.len());
+    let keep = asv_node::scenario::MAX_NAME_CHARS.saturating_sub(suffix.len());
     doc["name"] = value(format!("{}{suffix}", &name[..name.len().min(keep)]));
     doc["description"] = value(format!(
         "{name} with {} parameters tuned by asv tune (see the header)",
@@ -492,7 +492,7 @@ pub fn tuned_scenario(text: &str, result: &TuneResult, header: &str) -> Result<S
         item[leaf] = value(group.iter().map(|p| p.tuned).collect::<Array>());
     }
     let out = format!("{header}{doc}");
-    crate::scenario::Scenario::parse(std::path::Path::new("(tuned)"), &out)
+    asv_node::scenario::Scenario::parse(std::path::Path::new("(tuned)"), &out)
         .map_err(|e| bad(format!("{}: {}", e.key, e.reason)))?;
     Ok(out)
 }

@@ -14,7 +14,7 @@ use anyhow::{anyhow, Result};
 use asv_controller::ControllerKind;
 
 use crate::run::{self, LatencyStats, RunOptions};
-use crate::scenario::Scenario;
+use asv_node::scenario::Scenario;
 
 mod baselines;
 mod lockstep;

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use asv::output::{self, BadInput};
 use asv::run_info::{RunInfo, ScenarioRef, Stamp};
-use asv::scenario::Scenario;
+use asv_node::scenario::Scenario;
 
 use super::with_overrides;
 

@@ -42,8 +42,8 @@ use anyhow::Result;
 use asv::output::{BadInput, Interrupted, OutPlan, RunOutput};
 use asv::record::TickRecord;
 use asv::run_info::{RunInfo, ScenarioRef, Stamp};
-use asv::scenario::Scenario;
 use asv_controller::{ControllerKind, UnknownController};
+use asv_node::scenario::Scenario;
 use clap::builder::{PossibleValue, TypedValueParser};
 use clap::{Parser, Subcommand};
 

@@ -9,10 +9,10 @@ use asv::output::{self, BadInput, OutPlan, REPLAY_CSV, REPLAY_JSON};
 use asv::record::{read_rows, LogReadError, RowWriter};
 use asv::replay::{replay_into, ExternalLaw, Law, ReplayError, ReplayFormat, Summarizer};
 use asv::run_info::{RunInfo, ScenarioRef, SCENARIO_COPY};
-use asv::scenario::Scenario;
 use asv::table::{Align, Table};
 use asv_controller::ControllerKind;
 use asv_node::input::{open_regular, Links};
+use asv_node::scenario::Scenario;
 
 use super::KindParser;
 

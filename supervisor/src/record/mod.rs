@@ -41,10 +41,10 @@ impl ControllerLabel {
     }
 
     /// Epoch `epoch` of the law called `name`; `None` unless `name` is a valid controller
-    /// name ([`crate::wire::law_name`]).
+    /// name ([`asv_node::wire::law_name`]).
     pub fn named(name: &str, epoch: u32) -> Option<Self> {
         Some(Self {
-            name: crate::wire::law_name(name)?,
+            name: asv_node::wire::law_name(name)?,
             epoch,
         })
     }

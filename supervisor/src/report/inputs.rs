@@ -17,7 +17,7 @@ use crate::output::TIMING_CSV;
 use crate::record::{Column, LogReader};
 use crate::run::Timing;
 use crate::run_info::{RunInfo, MAX_RUN_JSON_BYTES, RUN_JSON, SCENARIO_COPY};
-use crate::scenario::Scenario;
+use asv_node::scenario::Scenario;
 
 /// One run folder, read.
 #[derive(Debug, Clone)]

@@ -7,9 +7,9 @@ use super::*;
 use crate::metrics;
 use crate::output::{write_json, write_log_file};
 use crate::record::Column;
-use crate::scenario::Scenario;
 use crate::sim::{simulate, SimOptions};
 use asv_controller::ControllerKind;
+use asv_node::scenario::Scenario;
 use std::collections::HashSet;
 
 use crate::run::{Breakdown, LatencyStats, Memory, Mode, RestartRecord, SwapRecord, Timing};

@@ -26,8 +26,8 @@ use asv_ipc::samples::{ControlSample, ReadySample, RecorderProgress, SwapReply, 
 use asv_ipc::{monotonic_ns, termination_requested, Session};
 
 use crate::record::{ControllerLabel, TickRecord};
-use crate::scenario::Scenario;
 pub use ashore::{FailoverRecord, JOIN_WAIT, MAX_JOINS};
+use asv_node::scenario::Scenario;
 use liveness::{Health, Liveness};
 pub use pins::{wait_name, CpuPins, CpuPinsError, Tuning};
 use processes::{Epoch, RunGuard};

@@ -298,7 +298,7 @@ impl Inputs {
 mod tests {
     use super::super::tally::MAX_SKIPPED_RANGES;
     use super::*;
-    use crate::scenario::Scenario;
+    use asv_node::scenario::Scenario;
     use std::path::Path;
 
     fn scenario(seconds: f64) -> Scenario {

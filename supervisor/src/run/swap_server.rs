@@ -13,7 +13,7 @@ use super::recorder::Recorder;
 use super::Supervisor;
 use crate::children::Role;
 use crate::registry;
-use crate::scenario::Scenario;
+use asv_node::scenario::Scenario;
 
 /// Shadow commands a swapped-in controller must have sent before it is activated.
 const SHADOW_TICKS_BEFORE_SWAP: u64 = 20;

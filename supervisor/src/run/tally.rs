@@ -8,7 +8,7 @@ use super::recorder::Slot;
 use super::timing::SwapRecord;
 use crate::record::timing_csv::verdict_of_status;
 use crate::record::{ControllerLabel, TickRecord, TickTiming, TimingHistograms, Verdict};
-use crate::scenario::Scenario;
+use asv_node::scenario::Scenario;
 
 /// At most this many skipped ranges are listed in `timing.json` (a host that stalls all the
 /// time would otherwise grow the list with the run); the count is always exact.
