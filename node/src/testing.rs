@@ -239,6 +239,8 @@ struct Loop<'a> {
     out: Option<StateSample>,
     /// When the state of tick `k` is published (later than now for a late one).
     due_ns: u64,
+    /// The final state has been taken: nothing more will come.
+    final_taken: bool,
     /// References handed out so far.
     next_ref: u64,
     /// What the watch ports of a standby show: commands and applied samples.
@@ -274,6 +276,7 @@ impl<'a> Loop<'a> {
             k: 0,
             out: None,
             due_ns: 0,
+            final_taken: false,
             next_ref: 0,
             watch_commands: Vec::new(),
             watch_applied: Vec::new(),
@@ -380,7 +383,9 @@ impl<'a> Loop<'a> {
         if self.clock.now_ns() < due {
             return None;
         }
-        self.out.take()
+        let s = self.out.take();
+        self.final_taken |= s.is_some_and(|s| s.is_final());
+        s
     }
 
     /// A command reaches the plant: the gate decides; for the tick out, the plant applies
@@ -500,8 +505,8 @@ impl ControllerPorts for Ports<'_, '_> {
         Ok(self.0.stop_at.is_some_and(|t| self.0.k >= t))
     }
     fn terminated(&self) -> bool {
-        // Nothing is left to wait for: no state out, or one that never comes.
-        self.0.out.is_none() && self.0.k > self.0.ticks
+        // Nothing is left to wait for once the final state is out and taken.
+        self.0.out.is_none() && self.0.final_taken
     }
 }
 
