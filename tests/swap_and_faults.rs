@@ -642,6 +642,34 @@ fn scenario_with(dir: &Path, name: &str, replace: &[(&str, &str)]) -> std::path:
     path
 }
 
+/// At a scheduled swap in lockstep the plant waits for the standby's first command; the
+/// superseded instance has exited 0 meanwhile and its command is still the last applied.
+/// Such a pause (forced here: the standby stalls 1.5 s before its first command) is not a
+/// controller that quit: no restart, and the log is `asv simulate`'s. (On a busy host it was
+/// taken for one: the old law was restarted and superseded the swapped-in one.)
+#[test]
+fn a_pause_at_a_scheduled_swap_is_not_a_controller_that_quit() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let scenario = scenario_with(
+        dir.path(),
+        "patient.toml",
+        &[("hang_timeout = 1.0", "hang_timeout = 10.0")],
+    );
+    let scenario = scenario.to_str().expect("utf-8");
+    let sim = dir.path().join("sim");
+    let swap = ["--swap-at", "3=fuzzy-pid", "--duration", "6"];
+    let args = ["simulate", scenario, "-q", "--out", out_arg(&sim)];
+    let o = support::asv(&[&args[..], &swap[..]].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run = support::run_to_end_with(
+        &[&[scenario, "--lockstep"][..], &swap[..]].concat(),
+        Some("2:stall-at=300"),
+    );
+    let t = timing(run.path());
+    assert_eq!(t["restarts"].as_array().map(Vec::len), Some(0), "{t}");
+    assert_same_file(&sim.join("log.csv"), &run.path().join("log.csv"));
+}
+
 /// With `max_restarts = 0` the first failure ends the run, saying which limit it hit.
 #[test]
 fn restart_limit_zero_ends_the_run_at_the_first_failure() {

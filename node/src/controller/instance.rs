@@ -154,6 +154,9 @@ pub struct Instance<'a, C: Controller, P: ControllerPorts, K: Clock> {
     /// Realtime, `poll` and `hybrid`: whether polling pays on this host now (else the tick
     /// blocks, as `block` does).
     spins: SpinGovernor,
+    /// A [`super::fault::Fault::Stall`] has been served.
+    #[cfg(feature = "fault-injection")]
+    stalled: bool,
 }
 
 impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
@@ -179,6 +182,8 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
                 ns => WakeMargin::adaptive(ns),
             },
             spins: SpinGovernor::default(),
+            #[cfg(feature = "fault-injection")]
+            stalled: false,
         }
     }
 
@@ -514,6 +519,12 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
                 bail!("terminated while hanging");
             }
             Some(Fault::Nan(n)) if k >= n => cmd.tau = [f64::NAN; 3],
+            Some(Fault::Stall(n)) if k >= n && !self.stalled => {
+                eprintln!("asv-controller: injected stall at tick {k}");
+                let until = self.clock.now_ns() + super::fault::STALL.as_nanos() as u64;
+                self.clock.sleep_until_ns(until);
+                self.stalled = true;
+            }
             _ => {}
         }
         Ok(())

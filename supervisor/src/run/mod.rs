@@ -159,6 +159,8 @@ struct Supervisor<'a> {
     /// states have caught up (stopped arriving).
     states_seen: u64,
     states_at_last_check: u64,
+    /// `(k, epoch)` of the newest state received: the epoch the plant asks a command of.
+    newest_state: Option<(u64, u32)>,
     restarts: Vec<RestartRecord>,
     policy: Restarts,
     /// Remote controllers granted an epoch (`asv join`).
@@ -207,6 +209,7 @@ impl<'a> Supervisor<'a> {
             final_seen: false,
             states_seen: 0,
             states_at_last_check: 0,
+            newest_state: None,
             restarts: Vec::new(),
             joined: Vec::new(),
             fallback: None,
@@ -357,9 +360,13 @@ impl<'a> Supervisor<'a> {
     fn receive(&mut self, inputs: &Inputs, rec: &mut Recorder, health: &mut Health) -> Result<()> {
         let final_seen = &mut self.final_seen;
         let states_seen = &mut self.states_seen;
+        let newest_state = &mut self.newest_state;
         inputs.state.drain(&mut |v| {
             *final_seen |= v.is_final();
             *states_seen += 1;
+            if !v.is_final() && newest_state.is_none_or(|(k, _)| v.k >= k) {
+                *newest_state = Some((v.k, v.active_epoch));
+            }
             health.state(&v);
             rec.state(v)
         })?;

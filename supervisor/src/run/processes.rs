@@ -503,11 +503,15 @@ impl Supervisor<'_> {
     }
 
     /// Whether controller `epoch`, which exited with code 0, did so while it was needed: it
-    /// commands (the state names it), it is the swap or restart under way, or a standby
-    /// before its tick. Not the newest as such: a restarted instance superseded at a
-    /// scheduled swap is newer than the standby that supersedes it.
+    /// commands (its command was applied last and the newest state still names it), it is
+    /// the swap or restart under way, or a standby before its tick. Not the newest as such:
+    /// a restarted instance superseded at a scheduled swap is newer than the standby that
+    /// supersedes it. Nor the one whose successor's first command the plant is waiting for:
+    /// in lockstep that wait is a pause in the states, and the last applied command is still
+    /// the superseded instance's (it was taken for one that quit, and restarted).
     fn quit_while_needed(&self, epoch: u32, tick: u64, active_epoch: u32) -> bool {
-        epoch == active_epoch
+        let named = self.newest_state.is_none_or(|(_, e)| e == epoch);
+        (epoch == active_epoch && named)
             || self.pending.as_ref().is_some_and(|p| p.epoch == epoch)
             || self.standby_tick(epoch).is_some_and(|t| t > tick)
     }
