@@ -226,8 +226,10 @@ fn a_controller_ashore_takes_the_loop_and_its_loss_fails_over_to_the_fallback() 
 }
 
 /// Two controllers ashore, each beside its own `asv join` and bridge: the loop goes to the
-/// first, then to the second. Never two writers: every tick has one controller, the first
-/// commands no tick once the second took over, and both hand-overs are bumpless.
+/// first, then to the second. Never two writers: every tick has one controller, and the first
+/// commands no tick once the second took over. The hand-over from the vessel's controller is
+/// bumpless; the one between the two ashore resumes from the applied command (a shore does not
+/// receive the other shore's commands: docs/remote.md, Not yet), so it is not judged here.
 #[test]
 fn between_two_controllers_ashore_each_tick_has_one_writer() {
     let dir = tempfile::tempdir().expect("temp dir");
@@ -259,7 +261,7 @@ fn between_two_controllers_ashore_each_tick_has_one_writer() {
     let t = timing(&out);
     let swaps = t["swaps"].as_array().expect("swaps");
     assert_eq!(swaps.len(), 2, "{t}");
-    swaps.iter().for_each(assert_bumpless);
+    assert_bumpless(&swaps[0]);
     assert!(t["failovers"].is_null(), "no failover: {t}");
     let name = |i: usize| swaps[i]["to"].as_str().expect("to").to_string();
     let (first, second) = (name(0), name(1));

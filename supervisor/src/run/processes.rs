@@ -19,6 +19,9 @@ use crate::registry;
 /// How long a child left running when the supervisor leaves has to exit after SIGTERM before
 /// SIGKILL: the run is over by then, so only long enough to let it leave cleanly.
 const LEAVING_GRACE: Duration = Duration::from_millis(200);
+/// How long the bridge has to leave after the stop before SIGTERM (it writes its counters,
+/// `timing.json`'s `remote`, after closing its session).
+const BRIDGE_GRACE: Duration = Duration::from_secs(5);
 /// How long the loop processes have to say "ready" before tick 0: starting a process and
 /// opening its iceoryx2 services takes well under a second; 20 s covers a loaded host.
 const READY_TIMEOUT: Duration = Duration::from_secs(20);
@@ -94,6 +97,12 @@ impl RunGuard {
             c.sample_memory();
         }
         for c in &mut self.children {
+            // The bridge closes its Zenoh session and then writes its counters: on a loaded
+            // host that takes longer than a loop process's exit.
+            let grace = match c.role {
+                Role::Bridge => grace.max(BRIDGE_GRACE),
+                _ => grace,
+            };
             c.stop(grace);
         }
     }
