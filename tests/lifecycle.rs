@@ -335,11 +335,17 @@ fn the_shared_memory_of_a_run_killed_whole_is_removed_by_status_and_clean() {
     );
     kill_whole(&mut b);
     let said = swept("clean", &b.prefix);
-    // Any asv run or status sweeps too (another test's, in parallel): the run is gone
-    // either way, and when clean removed it, it says so.
-    if !said.starts_with("0 dead runs removed") {
-        assert!(said.contains(&format!("removed {}", b.prefix)), "{said}");
-    }
+    // Any asv run, status or clean sweeps too (another test's, or another clone's suite
+    // beside this one, sharing the user's runs): the run is gone either way, and what clean
+    // says names each run it removed and counts them.
+    let removed = said
+        .lines()
+        .filter(|l| l.starts_with("removed asv_"))
+        .count();
+    assert!(
+        said.ends_with(&format!("{removed} dead runs removed\n")),
+        "{said}"
+    );
     assert!(
         !run_files(&live.prefix).is_empty(),
         "a live run is untouched"
