@@ -56,6 +56,12 @@ fn wait_said(dir: &Path, what: &str, n: usize, within: Duration) {
 /// `asv swap --run RUN --remote NAME`, retried while the joined controller is not ready or
 /// warm yet; its answer.
 fn swap_remote(run: &str, name: &str) -> String {
+    swap_remote_retrying(run, name, "try again")
+}
+
+/// `asv swap --run RUN --remote NAME`, retried for up to 30 s while the refusal says
+/// `try again` or `also`; its answer.
+fn swap_remote_retrying(run: &str, name: &str, also: &str) -> String {
     let end = Instant::now() + Duration::from_secs(30);
     loop {
         let o = asv(&["swap", "--run", run, "--remote", name]);
@@ -65,7 +71,7 @@ fn swap_remote(run: &str, name: &str) -> String {
             return said;
         }
         assert!(
-            err.contains("try again") && Instant::now() < end,
+            (err.contains("try again") || err.contains(also)) && Instant::now() < end,
             "swap --remote {name}: {err}"
         );
         std::thread::sleep(Duration::from_millis(100));
@@ -469,8 +475,10 @@ fn a_swap_asked_while_the_link_is_down_is_refused_and_the_loop_stays() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("is the link up?"), "{err}");
-    // Back: the same standby (never activated, so not superseded) takes the loop.
-    let said = swap_remote(&run.prefix, "shore");
+    // Back: the same standby (never activated, so not superseded) takes the loop, once its
+    // bridge has caught up (the first requests right after SIGCONT may still find the link
+    // silent, as a user retrying after a partition would).
+    let said = swap_remote_retrying(&run.prefix, "shore", "is the link up?");
     assert!(said.contains("pid#2 active from tick"), "{said}");
     let done = run.finish();
     let err = String::from_utf8_lossy(&done.stderr);
