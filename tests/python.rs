@@ -280,6 +280,37 @@ fn the_numpy_lqr_example_is_deterministic_and_beats_the_paper_pid() {
     }
 }
 
+/// Ten SIGKILLs of a Python law with integral action (the numpy LQR) in one realtime run: ten
+/// restarts, each starting at the held command and continuing the failed instance's
+/// integral (its own `lqr ` hand-over block), so no jump exceeds the largest per-tick change
+/// of the 100 ticks before it.
+#[test]
+fn ten_sigkilled_python_controllers_with_integral_action_are_each_restarted_bumplessly() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let text = std::fs::read_to_string(repo_file("config/circular.toml"))
+        .expect("circular.toml")
+        .replace("max_restarts = 5", "max_restarts = 20");
+    let scenario = dir.path().join("many-restarts.toml");
+    std::fs::write(&scenario, text).expect("scenario written");
+    let out = dir.path().join("out");
+    let mut cmd = asv_py(&[
+        "run",
+        utf8(&scenario),
+        // Room for eleven Python start-ups on a busy machine; SIGINT ends it after them.
+        "--duration",
+        "120",
+        "--controller-bin",
+        LQR_PY,
+        "-q",
+        "--out",
+        utf8(&out),
+    ]);
+    cmd.stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped());
+    let run = support::Running::spawn(cmd);
+    support::restarts::ten_sigkills(run, &out, "lqr_controller.py", "lqr");
+}
+
 /// A Python controller given a bad scenario (as `asv swap --scenario` could) refuses it with
 /// exit 2 and `file: key: reason`, and a bad weight of the LQR likewise.
 #[test]

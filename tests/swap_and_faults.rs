@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use support::{
     alive, asv_run, child_pid, kill, largest_jump, read_log, rmse, run_files, run_to_end, timing,
-    wait_for_controller, KillOnDrop, Running,
+    wait_for_controller, Running,
 };
 
 fn out_arg(dir: &Path) -> &str {
@@ -339,21 +339,12 @@ fn sigkilled_supervisor_takes_its_children_along() {
     }
 }
 
-/// The jump at each change of controller instance in `log` (a restart or a swap) beside the
-/// largest per-tick change of the 100 ticks before it: `(tick, from, to, jump, largest)`.
-fn instance_changes(log: &support::Log) -> Vec<(usize, String, String, f64, f64)> {
-    (1..log.rows.len())
-        .filter(|&k| log.rows[k].controller != log.rows[k - 1].controller)
-        .map(|k| {
-            (
-                k,
-                log.rows[k - 1].controller.clone(),
-                log.rows[k].controller.clone(),
-                largest_jump(log, k, k + 1),
-                largest_jump(log, k.saturating_sub(100), k),
-            )
-        })
-        .collect()
+/// A copy of `config/circular.toml` in `dir` allowing 20 restarts a minute (ten SIGKILLs
+/// within a minute are more than the default allows), with `replace` applied.
+fn many_restarts(dir: &Path, replace: &[(&str, &str)]) -> std::path::PathBuf {
+    let mut edits = vec![("max_restarts = 5", "max_restarts = 20")];
+    edits.extend_from_slice(replace);
+    scenario_with(dir, "many-restarts.toml", &edits)
 }
 
 /// Ten SIGKILLs of the controller at random ticks of one realtime run: ten restarts, each
@@ -362,100 +353,63 @@ fn instance_changes(log: &support::Log) -> Vec<(usize, String, String, f64, f64)
 #[test]
 fn ten_sigkilled_controllers_are_each_restarted_bumplessly() {
     let dir = tempfile::tempdir().expect("temp dir");
-    // Ten restarts within a minute: more than the default limit allows.
-    let text = std::fs::read_to_string(support::repo_file("config/circular.toml"))
-        .expect("circular.toml")
-        .replace("max_restarts = 5", "max_restarts = 20");
-    let scenario = dir.path().join("many-restarts.toml");
-    std::fs::write(&scenario, text).expect("scenario written");
+    let scenario = many_restarts(dir.path(), &[]);
     let out = dir.path().join("out");
-    let mut run = Running::start(&[
+    let run = Running::start(&[
         scenario.to_str().expect("utf-8"),
         "--duration",
         "60",
         "--out",
         out.to_str().expect("utf-8"),
     ]);
-    let (sup, prefix) = (run.sup, run.prefix.clone());
-    // A pseudo-random tick for each kill: 0.3–1.3 s after the instance became active.
-    let mut seed = 0x2545_f491_4f6c_dd1d_u64 ^ u64::from(std::process::id());
-    // On a failure, end the run and show what the supervisor said.
-    let fail = |guard: &mut KillOnDrop, what: String| -> ! {
-        kill(sup, libc::SIGINT);
-        let o = guard
-            .0
-            .take()
-            .expect("child")
-            .wait_with_output()
-            .expect("run ends");
-        panic!("{what}\n{}", String::from_utf8_lossy(&o.stderr));
-    };
-    for n in 1..=10u32 {
-        if !wait_for_controller(&prefix, &format!("pid#{n}"), Duration::from_secs(30)) {
-            fail(&mut run.guard, format!("pid#{n} never became active"));
-        }
-        seed ^= seed << 13;
-        seed ^= seed >> 7;
-        seed ^= seed << 17;
-        std::thread::sleep(Duration::from_millis(300 + seed % 1000));
-        let pid = children_of_controller(sup, n).unwrap_or_else(|| panic!("no pid#{n} process"));
-        kill(pid, libc::SIGKILL);
-    }
-    if !wait_for_controller(&prefix, "pid#11", Duration::from_secs(30)) {
-        fail(
-            &mut run.guard,
-            "the eleventh instance never became active".into(),
-        );
-    }
-    // End the run early: SIGINT writes the partial log.
-    kill(sup, libc::SIGINT);
-    let o = run.finish();
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    let t = timing(&out);
-    assert_eq!(t["lost_samples"], 0, "{t}");
-    let restarts = t["restarts"].as_array().expect("restarts");
-    assert_eq!(restarts.len(), 10, "{t}\n{stderr}");
-    let log = read_log(&out.join("log.csv"));
-    let changes = instance_changes(&log);
-    eprintln!("restart tick, from → to, jump, largest change of the 100 ticks before:");
-    for (k, from, to, jump, largest) in &changes {
-        eprintln!("{k:>6}  {from} → {to}  {jump:.6}  {largest:.6}");
-    }
-    assert_eq!(changes.len(), 10, "{changes:?}");
-    for (k, from, to, jump, largest) in &changes {
-        assert!(
-            jump <= &(largest + 1e-9),
-            "{from} → {to} at tick {k}: jump {jump} over the largest change before, {largest}"
-        );
-    }
-    assert!(run_files(&prefix).is_empty(), "{:?}", run_files(&prefix));
+    support::restarts::ten_sigkills(run, &out, "asv-controller", "pid");
 }
 
-/// The newest process of controller epoch `epoch` among `sup`'s children.
-fn children_of_controller(sup: u32, epoch: u32) -> Option<u32> {
-    support::children_of(sup)
-        .into_iter()
-        .find(|(_, c)| c.contains("asv-controller") && c.contains(&format!("--epoch {epoch} ")))
-        .map(|(p, _)| p)
-}
+/// The scenario's `[external.feedback-linearization]` with integral action on every axis:
+/// state that a restart must carry.
+const FL_WITH_KI: (&str, &str) = (
+    "ki = [0.0, 0.0, 0.0]   # the model cancels",
+    "ki = [0.5, 0.5, 0.5]   # integral action on: state a restart carries; the model cancels",
+);
 
-/// A crash injected at a fixed tick in lockstep: the run is deterministic (two runs, the
-/// same bytes), and the restarted instance's first command is the held one, to the bit.
+/// The same with a user's law with integral action (`asv-fl-controller`, `ki > 0`): each of
+/// the ten restarts continues the failed instance's integral (the law's own hand-over block,
+/// which the plant's applied samples carry) and starts at the held command.
 #[test]
-fn lockstep_crash_restart_is_deterministic_and_resumes_from_the_held_command() {
-    let args = ["config/circular.toml", "--lockstep"];
+fn ten_sigkilled_fl_controllers_with_integral_action_are_each_restarted_bumplessly() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let scenario = many_restarts(dir.path(), &[FL_WITH_KI]);
+    let out = dir.path().join("out");
+    let fl = fl_controller();
+    let run = Running::start(&[
+        scenario.to_str().expect("utf-8"),
+        "--duration",
+        "60",
+        "--controller-bin",
+        &fl,
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    support::restarts::ten_sigkills(run, &out, "asv-fl-controller", "feedback-linearization");
+}
+
+/// Two lockstep runs of `args` with a crash of the first controller at tick 150: the same
+/// bytes, one restart, `ticks` rows, and the restarted instance `restarted` commands from the
+/// crash tick (lockstep waits for it) with the held command, to the bit, then moves on (it is
+/// a real controller again).
+fn crash_at_150_twice(args: &[&str], ticks: usize, restarted: &str) {
     let crash = Some("crash-at=150");
-    let a = support::run_to_end_with(&args, crash);
-    let b = support::run_to_end_with(&args, crash);
+    let a = support::run_to_end_with(args, crash);
+    let b = support::run_to_end_with(args, crash);
     assert_same_file(&a.path().join("log.csv"), &b.path().join("log.csv"));
     let t = timing(a.path());
     assert_eq!(t["restarts"].as_array().expect("restarts").len(), 1, "{t}");
     let log = read_log(&a.path().join("log.csv"));
-    assert_eq!(log.rows.len(), 10_000);
+    assert_eq!(log.rows.len(), ticks);
     let k = log
         .rows
         .iter()
-        .position(|r| r.controller == "pid#2")
+        .position(|r| r.controller == restarted)
         .expect("the restarted instance commands");
     assert_eq!(
         k, 150,
@@ -468,8 +422,26 @@ fn lockstep_crash_restart_is_deterministic_and_resumes_from_the_held_command() {
             "{c}: first command after the restart is the held one"
         );
     }
-    // And it is a real controller again right after: the command moves on.
     assert_ne!(log.rows[k + 5].get("tau_x"), log.rows[k].get("tau_x"));
+}
+
+/// A crash injected at a fixed tick in lockstep: the run is deterministic (two runs, the
+/// same bytes), and the restarted instance's first command is the held one, to the bit.
+#[test]
+fn lockstep_crash_restart_is_deterministic_and_resumes_from_the_held_command() {
+    crash_at_150_twice(&["config/circular.toml", "--lockstep"], 10_000, "pid#2");
+}
+
+/// The same with a user's law with integral action (`asv-fl-controller`, `ki > 0`), whose
+/// restart continues the failed instance's integral from its own hand-over block.
+#[test]
+fn a_lockstep_crash_of_a_law_with_integral_action_restarts_the_same_way_twice() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let scenario = scenario_with(dir.path(), "fl-ki.toml", &[FL_WITH_KI]);
+    let fl = fl_controller();
+    let s = scenario.to_str().expect("utf-8");
+    let args = [s, "--lockstep", "--duration", "20", "--controller-bin", &fl];
+    crash_at_150_twice(&args, 2000, "feedback-linearization#2");
 }
 
 /// A crash before a scheduled swap: the restart (epoch 3) takes over at the crash tick, the
@@ -526,7 +498,8 @@ fn a_killed_standby_is_replaced_and_the_swap_happens_at_its_tick() {
         out_arg(out.path()),
     ]);
     std::thread::sleep(Duration::from_millis(1000));
-    let standby = children_of_controller(run.sup, 2).expect("the standby of the swap");
+    let standby = support::restarts::controller_process(run.sup, "asv-controller", 2)
+        .expect("the standby of the swap");
     kill(standby, libc::SIGKILL);
     let o = run.finish();
     let stderr = String::from_utf8_lossy(&o.stderr);
@@ -743,7 +716,7 @@ fn restart_limit_is_a_rate_and_restarts_keep_the_instance_settings() {
     assert!(!o.status.success(), "{said}");
     assert!(said.contains("simulation.dt"), "{said}");
     assert!(
-        children_of_controller(sup, 2).is_none(),
+        support::restarts::controller_process(sup, "asv-controller", 2).is_none(),
         "nothing was started"
     );
     let o = support::asv(&[

@@ -2,12 +2,8 @@
 //! user. `asv simulate` and the controller processes (`asv_node::run_controller`) drive a law
 //! only through it, so a law behaves the same in process and across processes.
 
-use crate::pid::{Command, PidState};
-
-/// The hand-over state a controller publishes with every command (SPEC §6): integrators,
-/// derivative filter, previous error and the decaying bumpless offset, per axis x, y, ψ. A
-/// law without some of these leaves them at zero.
-pub type Handover = PidState;
+pub use crate::handover::Handover;
+use crate::pid::Command;
 
 /// Longest controller name, bytes (it travels in every command sample).
 pub const MAX_NAME_LEN: usize = 32;
@@ -68,10 +64,12 @@ pub trait Controller {
     /// One tick: the command `τ_k` (saturated), the gains it used and the tracking error.
     fn step(&mut self, input: &ControlInput) -> Command;
 
-    /// The hand-over state after the last step (export).
+    /// The hand-over state after the last step (export): the law's own state, frozen
+    /// ([`Handover::freeze`] of a [`Freezable`](crate::Freezable) type), or the empty block.
     fn handover(&self) -> Handover;
 
-    /// Continues from a hand-over state of the same law (import).
+    /// Continues from a hand-over state of the same law (import); a block of another layout
+    /// or version is ignored ([`Handover::thaw`] refuses it).
     fn restore(&mut self, handover: &Handover);
 
     /// Takes over the loop from `previous` at the first tick this instance commands, so that

@@ -246,30 +246,38 @@ impl Controller for PaperController {
         self.command(&input.eta_ref, &input.eta)
     }
 
+    /// The [`PidState`], 100 bytes (it always fits).
     fn handover(&self) -> Handover {
-        *self.pid.state()
+        Handover::freeze(self.pid.state()).unwrap_or_default()
     }
 
     fn restore(&mut self, handover: &Handover) {
-        self.pid.restore(*handover);
+        if let Ok(state) = handover.thaw::<PidState>() {
+            self.pid.restore(state);
+        }
     }
 
     /// A predecessor of either built-in kind is rebuilt from its hand-over state, so the first
     /// command is exactly the one it would have given ([`PaperController::take_over_from`]);
-    /// any other law is continued from its last command.
+    /// any other law (or a block that is not a [`PidState`]) is continued from its last
+    /// command.
     fn take_over(&mut self, previous: &Predecessor<'_>, input: &ControlInput) {
-        match ControllerKind::from_name(previous.name) {
-            Some(kind) => {
+        let kind = ControllerKind::from_name(previous.name);
+        match (kind, previous.handover.thaw::<PidState>()) {
+            (Some(kind), Ok(state)) => {
                 let mut old = PaperController::new(kind, &self.config);
-                old.pid.restore(previous.handover);
+                old.pid.restore(state);
                 self.take_over_from(&old, &input.eta_ref, &input.eta);
             }
-            None => self.start_bumpless(&input.eta_ref, &input.eta, &previous.tau),
+            _ => self.start_bumpless(&input.eta_ref, &input.eta, &previous.tau),
         }
     }
 
+    /// Only a [`PidState`] block seeds the observer; another law's is ignored.
     fn seed(&mut self, k: u64, handover: &Handover) {
-        self.observer.seed(k, handover);
+        if let Ok(state) = handover.thaw::<PidState>() {
+            self.observer.seed(k, &state);
+        }
     }
 
     fn observe(&mut self, input: &ControlInput) {
@@ -376,7 +384,7 @@ mod tests {
         for k in 0..50 {
             a.command(&[0.01 * k as f64, 0.0, 0.001 * k as f64], &x);
         }
-        b.restore(a.state());
+        b.restore(&a.handover());
         let r = [0.5, 0.0, 0.05];
         assert_eq!(a.command(&r, &x), b.command(&r, &x));
     }

@@ -33,7 +33,7 @@ import sys
 import numpy as np
 
 import asv_node
-from asv_node import Command, Handover, tracking_error
+from asv_node import Command, Handover, layout_id, tracking_error
 
 #: The table the weights live in, and their defaults (the docstring's values).
 SETTINGS = {
@@ -124,6 +124,7 @@ class LqrLaw(asv_node.Controller):
         self.decay = math.exp(-self.dt / scenario.bumpless_time_constant)
         self.integral = np.zeros(3)
         self.bias = np.zeros(3)
+        self.seeded = None
         # Logged as kp, ki, kd per axis: the LQR's gains on e, ∫e and ė.
         self.log_gains = tuple(
             float(x) for i in range(3) for x in (-self.k[i, 1], -self.k[i, 0], -self.k[i, 2])
@@ -156,15 +157,35 @@ class LqrLaw(asv_node.Controller):
         self.bias *= self.decay
         return Command(tuple(float(x) for x in out), self.log_gains)
 
+    # The hand-over block: layout `lqr ` v1, the integral then the offset (6 doubles).
+    LAYOUT, VERSION, FORMAT = layout_id(b"lqr "), 1, "<6d"
+
     def handover(self):
-        return Handover(integral=self.integral, bias=self.bias)
+        return Handover.pack(self.LAYOUT, self.VERSION, self.FORMAT, *self.integral, *self.bias)
+
+    def thaw(self, handover):
+        """(integral, offset) from a block of this law's layout, else `None`."""
+        v = handover.unpack(self.LAYOUT, self.VERSION, self.FORMAT)
+        return None if v is None else (np.array(v[:3]), np.array(v[3:]))
 
     def restore(self, handover):
-        self.integral = np.array(handover.integral, dtype=float)
-        self.bias = np.array(handover.bias, dtype=float)
+        state = self.thaw(handover)
+        if state is not None:
+            self.integral, self.bias = state
+
+    def seed(self, k, handover):
+        """Keeps the newest of this law's states the plant applied (a failed instance's),
+        so that a restart continues its integral."""
+        state = self.thaw(handover)
+        if state is not None and (self.seeded is None or self.seeded[0] < k):
+            self.seeded = (k, state[0])
 
     def resume(self, input, tau_applied):
-        self.integral = np.zeros(3)
+        """After this law's own failure the integral continues (from `seed`); a foreign
+        predecessor's is not taken over. The first command is `tau_applied`."""
+        seeded, self.seeded = self.seeded, None
+        own = seeded is not None and seeded[0] < input.k
+        self.integral = seeded[1].copy() if own else np.zeros(3)
         self.bias = np.zeros(3)
         tau, _ = self.demand(input)
         self.bias = np.array(tau_applied) - tau

@@ -17,7 +17,7 @@ import math
 import sys
 
 import asv_node
-from asv_node import Command, Handover, ssa, tracking_error
+from asv_node import Command, PidState, ssa, tracking_error
 
 AXES = (0, 1, 2)
 PSI = 2
@@ -37,7 +37,7 @@ class Pid:
             a = dt * derivative_bandwidth
             self.alpha = a / (1.0 + a)
         self.bias_decay = math.exp(-dt / bumpless_time_constant)
-        self.state = Handover()
+        self.state = PidState()
 
     def clone(self):
         p = Pid.__new__(Pid)
@@ -153,10 +153,12 @@ class PidLaw(asv_node.Controller):
         return Command(self.command(input.eta_ref, input.eta), self.log_gains)
 
     def handover(self):
-        return self.pid.state
+        return self.pid.state.freeze()
 
     def restore(self, handover):
-        self.pid.state = handover.copy()
+        state = PidState.thaw(handover)
+        if state is not None:
+            self.pid.state = state
 
     def preview_unsaturated(self, eta_ref, eta):
         probe = self.pid.clone()
@@ -165,8 +167,9 @@ class PidLaw(asv_node.Controller):
         return probe.unsaturated(e, de, eta[2], self.gains)
 
     def take_over(self, previous, input):
-        if previous.name in self.SAME_LAW:
-            self.restore(previous.handover)
+        state = PidState.thaw(previous.handover)
+        if previous.name in self.SAME_LAW and state is not None:
+            self.pid.state = state
         else:
             self.start_bumpless(input.eta_ref, input.eta, previous.tau)
 
@@ -185,7 +188,7 @@ class PidLaw(asv_node.Controller):
 
     def resume_from(self, eta_ref, eta, tau_applied, before, gap_ticks):
         e = tracking_error(eta_ref, eta)
-        self.pid.state = Handover()
+        self.pid.state = PidState()
         self.pid.seed_derivative(before, e, gap_ticks)
         de = self.pid.clone().update_derivative(e)
         self.pid.back_calculate_integrals(e, de, eta[2], self.gains, tau_applied)
@@ -193,8 +196,9 @@ class PidLaw(asv_node.Controller):
         self.pid.state.bias = [tau_applied[i] - have[i] for i in AXES]
 
     def seed(self, k, handover):
-        if self.observed_k is None or self.observed_k < k:
-            self.observer.state = handover.copy()
+        state = PidState.thaw(handover)
+        if state is not None and (self.observed_k is None or self.observed_k < k):
+            self.observer.state = state
             self.observed_k = k
 
     def observe(self, input):

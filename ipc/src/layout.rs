@@ -88,8 +88,8 @@ pub fn layouts() -> Vec<Layout> {
     vec![
         layout!(ControllerName, "asv::ControllerName", { bytes: U8, ControllerName::CAPACITY }),
         layout!(HandoverState, "asv::HandoverState", {
-            integral: F64, 3; derivative_filtered: F64, 3; previous_error: F64, 3;
-            has_previous: U32, 1; _pad: U32, 1; bias: F64, 3
+            layout: U32, 1; version: U32, 1; len: U32, 1; _pad: U32, 1;
+            bytes: U8, HandoverState::CAPACITY
         }),
         layout!(StateSample, "asv::StateSample", {
             k: U64, 1; eta: F64, 3; nu: F64, 3; t_wake_ns: U64, 1; t_publish_ns: U64, 1;

@@ -13,7 +13,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// attribute and opened only by peers with the same value, so a binary built against other
 /// layouts fails at `Session::sender`/`receiver` instead of misreading shared memory.
 /// Bump it with every layout change.
-pub const PAYLOAD_VERSION: u32 = 6;
+pub const PAYLOAD_VERSION: u32 = 7;
 
 /// Plant -> everyone: the vessel state at the start of tick `k` (before `cmd_k` acts).
 #[repr(C)]
@@ -73,25 +73,41 @@ pub struct ReferenceSample {
     pub t_publish_ns: u64,
 }
 
-/// The controller's internal state, sent with every command so that a standby or restarted
-/// controller can take over bumplessly.
+/// The controller's hand-over state, sent with every command so that a standby or restarted
+/// instance of the same law can take over bumplessly: a byte block whose layout the law
+/// defines (`asv_controller::Freezable`), tagged with its layout id and version.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("asv::HandoverState")]
 pub struct HandoverState {
-    /// Integrator state per axis `[x, y, psi]`.
-    pub integral: [f64; 3],
-    /// Low-pass filtered error derivative per axis.
-    pub derivative_filtered: [f64; 3],
-    /// Error of the previous tick per axis (heading wrapped).
-    pub previous_error: [f64; 3],
-    /// 1 when `previous_error` is valid (0 before the first tick); u32 instead of bool for a
-    /// stable layout.
-    pub has_previous: u32,
+    /// The law's layout id (0: no state).
+    pub layout: u32,
+    /// The layout's version.
+    pub version: u32,
+    /// Bytes of `bytes` in use, at most [`HandoverState::CAPACITY`]; a receiver treats a
+    /// larger value as a malformed command.
+    pub len: u32,
     /// Explicit padding so the struct has no uninitialised bytes; always 0.
     pub _pad: u32,
-    /// Bumpless take-over offset on the body-frame command per axis (decaying).
-    pub bias: [f64; 3],
+    /// The state, then zeros.
+    pub bytes: [u8; HandoverState::CAPACITY],
+}
+
+impl HandoverState {
+    /// Bytes a block holds at most (`asv_controller::HANDOVER_CAPACITY`).
+    pub const CAPACITY: usize = 240;
+}
+
+impl Default for HandoverState {
+    fn default() -> Self {
+        Self {
+            layout: 0,
+            version: 0,
+            len: 0,
+            _pad: 0,
+            bytes: [0; Self::CAPACITY],
+        }
+    }
 }
 
 /// The name of a control law (`pid`, `fuzzy-pid`, or a user's, e.g. `feedback-linearization`)
@@ -443,20 +459,20 @@ mod tests {
         );
         assert_eq!(
             (size_of::<HandoverState>(), align_of::<HandoverState>()),
-            (104, 8)
+            (256, 4)
         );
         assert_eq!(
             (size_of::<CommandSample>(), align_of::<CommandSample>()),
-            (264, 8)
+            (416, 8)
         );
         assert_eq!(offset_of!(CommandSample, name), 16);
         assert_eq!(offset_of!(CommandSample, tau), 48);
         assert_eq!(offset_of!(CommandSample, gains), 72);
         assert_eq!(offset_of!(CommandSample, handover), 144);
-        assert_eq!(offset_of!(CommandSample, t_publish_ns), 256);
+        assert_eq!(offset_of!(CommandSample, t_publish_ns), 408);
         assert_eq!(
             (size_of::<AppliedSample>(), align_of::<AppliedSample>()),
-            (176, 8)
+            (328, 8)
         );
         assert_eq!(
             (size_of::<ControlSample>(), align_of::<ControlSample>()),

@@ -65,6 +65,18 @@ fn roundtrip<T: Topic + PartialEq>(run: &Run, value: T) {
     assert_eq!(rx.try_recv().expect("try_recv"), None);
 }
 
+/// A hand-over block of `layout` holding `bytes`.
+fn block(layout: &[u8; 4], bytes: &[u8]) -> HandoverState {
+    let mut h = HandoverState {
+        layout: u32::from_le_bytes(*layout),
+        version: 1,
+        len: bytes.len() as u32,
+        ..Default::default()
+    };
+    h.bytes[..bytes.len()].copy_from_slice(bytes);
+    h
+}
+
 #[test]
 fn every_sample_type_round_trips() {
     let run = Run::new();
@@ -99,14 +111,7 @@ fn every_sample_type_round_trips() {
             name: asv_ipc::samples::ControllerName::new("fuzzy-pid").expect("a valid name"),
             tau: [1.5, -1.5, 0.1],
             gains: [1., 2., 3., 4., 5., 6., 7., 8., 9.],
-            handover: HandoverState {
-                integral: [0.1, 0.2, 0.3],
-                derivative_filtered: [0.4, 0.5, 0.6],
-                previous_error: [0.7, 0.8, 0.9],
-                has_previous: 1,
-                _pad: 0,
-                bias: [1.0, -1.0, 0.5],
-            },
+            handover: block(b"pid ", &[1, 2, 3, 4, 5]),
             t_receive_ns: 14,
             t_publish_ns: 15,
         },
@@ -122,14 +127,7 @@ fn every_sample_type_round_trips() {
             t_state_publish_ns: 17,
             t_command_ns: 18,
             source_k: 9,
-            handover: HandoverState {
-                integral: [0.5, 0.25, 0.125],
-                derivative_filtered: [1.0, 2.0, 3.0],
-                previous_error: [-0.5, 0.5, 0.1],
-                has_previous: 1,
-                _pad: 0,
-                bias: [0.0, 0.0, 0.0],
-            },
+            handover: block(b"fl  ", &[0xff; HandoverState::CAPACITY]),
         },
     );
     roundtrip(&run, ControlSample::activate_epoch(3, 1234));

@@ -1,7 +1,7 @@
 //! The plant's command gate: which command is applied over tick `k` (only the active epoch's,
 //! finite and within `±τ_max`), or which failsafe, and why. Pure logic, no clock.
 
-use asv_controller::PidState;
+use asv_controller::Handover;
 
 use crate::scenario::Failsafe;
 
@@ -17,7 +17,7 @@ pub struct IncomingCommand {
     /// Gains it used, log order.
     pub gains: [f64; 9],
     /// The controller's state after computing it (what a restarted instance resumes from).
-    pub handover: PidState,
+    pub handover: Handover,
 }
 
 /// Why the plant applied what it applied over a tick.
@@ -51,7 +51,7 @@ pub struct AppliedCommand {
     /// Tick of the accepted command whose force this is (`None` before the first one).
     pub source_tick: Option<u64>,
     /// That command's hand-over state.
-    pub handover: PidState,
+    pub handover: Handover,
 }
 
 /// Decides, tick by tick, what the plant applies: only commands of the active epoch for the
@@ -85,7 +85,7 @@ impl CommandGate {
                 gains: [0.0; 9],
                 verdict: Verdict::DeadlineMiss,
                 source_tick: None,
-                handover: PidState::default(),
+                handover: Handover::default(),
             },
             deadline_misses: 0,
             rejected: 0,
@@ -205,7 +205,7 @@ mod tests {
             epoch,
             tau,
             gains: [1.0; 9],
-            handover: PidState::default(),
+            handover: Handover::default(),
         }
     }
 
@@ -238,7 +238,7 @@ mod tests {
         let mut g = CommandGate::new([10.0; 3], Failsafe::Hold, 1);
         assert_eq!(g.decide(0, None).source_tick, None);
         let mut c = cmd(1, 1, [1.0, 2.0, 3.0]);
-        c.handover.integral = [0.5, 0.25, 0.125];
+        c.handover = Handover::from_parts(7, 1, &[5, 2, 1]).expect("fits");
         let a = g.decide(1, Some(&c));
         assert_eq!((a.source_tick, a.handover), (Some(1), c.handover));
         // Held over a miss and a skip: the force, its source tick and state are the accepted

@@ -1,32 +1,28 @@
 //! Conversions between the domain types of the pure libraries and the wire samples of
 //! `asv-ipc`, in one place so every process encodes and decodes identically.
 
-use asv_controller::{Command, PidState};
+use asv_controller::{Command, Handover};
 use asv_ipc::samples::{AppliedSample, CommandSample, ControllerName, HandoverState};
 
 use crate::gate::IncomingCommand;
 
-/// The controller's hand-over state on the wire.
-pub fn handover_to_wire(s: &PidState) -> HandoverState {
-    HandoverState {
-        integral: s.integral,
-        derivative_filtered: s.derivative,
-        previous_error: s.previous_error,
-        has_previous: u32::from(s.has_previous),
-        _pad: 0,
-        bias: s.bias,
-    }
+/// The law's hand-over block on the wire.
+pub fn handover_to_wire(h: &Handover) -> HandoverState {
+    let mut out = HandoverState {
+        layout: h.layout(),
+        version: h.version(),
+        len: h.bytes().len() as u32,
+        ..HandoverState::default()
+    };
+    out.bytes[..h.bytes().len()].copy_from_slice(h.bytes());
+    out
 }
 
-/// The hand-over state back, for a standby controller taking over.
-pub fn handover_from_wire(h: &HandoverState) -> PidState {
-    PidState {
-        integral: h.integral,
-        derivative: h.derivative_filtered,
-        previous_error: h.previous_error,
-        has_previous: h.has_previous != 0,
-        bias: h.bias,
-    }
+/// The hand-over block back; `None` when its length is beyond the block (a malformed
+/// command).
+pub fn handover_from_wire(h: &HandoverState) -> Option<Handover> {
+    let bytes = h.bytes.get(..usize::try_from(h.len).ok()?)?;
+    Handover::from_parts(h.layout, h.version, bytes)
 }
 
 /// `name` as the wire carries a law's name; `None` unless it is a controller name
@@ -42,7 +38,7 @@ pub fn command_to_wire(
     epoch: u32,
     name: ControllerName,
     cmd: &Command,
-    state: &PidState,
+    state: &Handover,
     t_receive_ns: u64,
 ) -> CommandSample {
     CommandSample {
@@ -70,15 +66,18 @@ pub fn status_to_wire(verdict: crate::gate::Verdict) -> u32 {
 }
 
 /// A received command as the plant's gate sees it. A command without a valid controller name
-/// is malformed: its force is made non-finite, so the gate rejects (and counts) it.
+/// or with a hand-over block longer than the block is malformed: its force is made
+/// non-finite, so the gate rejects (and counts) it.
 pub fn command_from_wire(c: &CommandSample) -> IncomingCommand {
     let named = c.name.as_str().and_then(law_name).is_some();
+    let handover = handover_from_wire(&c.handover);
+    let valid = named && handover.is_some();
     IncomingCommand {
         k: c.k,
         epoch: c.epoch,
-        tau: if named { c.tau } else { [f64::NAN; 3] },
+        tau: if valid { c.tau } else { [f64::NAN; 3] },
         gains: c.gains,
-        handover: handover_from_wire(&c.handover),
+        handover: handover.unwrap_or_default(),
     }
 }
 
@@ -88,18 +87,35 @@ mod tests {
 
     #[test]
     fn handover_round_trips() {
-        let s = PidState {
+        let s = asv_controller::PidState {
             integral: [1.0, -2.0, 0.5],
             derivative: [0.1, 0.2, 0.3],
             previous_error: [-1.0, 1.0, 3.0],
             has_previous: true,
             bias: [0.5, -0.25, 0.125],
         };
-        assert_eq!(handover_from_wire(&handover_to_wire(&s)), s);
-        assert_eq!(
-            handover_from_wire(&handover_to_wire(&PidState::default())),
-            PidState::default()
-        );
+        let h = Handover::freeze(&s).expect("fits");
+        let back = handover_from_wire(&handover_to_wire(&h)).expect("valid");
+        assert_eq!(back, h);
+        assert_eq!(back.thaw::<asv_controller::PidState>(), Ok(s));
+        let empty = handover_to_wire(&Handover::default());
+        assert_eq!(empty, HandoverState::default());
+        assert_eq!(handover_from_wire(&empty), Some(Handover::default()));
+    }
+
+    #[test]
+    fn a_command_with_an_overlong_handover_is_rejected() {
+        let mut c = CommandSample {
+            name: ControllerName::new("pid").expect("fits"),
+            tau: [1.0; 3],
+            ..Default::default()
+        };
+        c.handover.len = HandoverState::CAPACITY as u32;
+        assert!(command_from_wire(&c).tau.iter().all(|t| t.is_finite()));
+        c.handover.len = HandoverState::CAPACITY as u32 + 1;
+        assert!(command_from_wire(&c).tau.iter().all(|t| t.is_nan()));
+        c.handover.len = u32::MAX;
+        assert!(command_from_wire(&c).tau.iter().all(|t| t.is_nan()));
     }
 
     #[test]

@@ -6,6 +6,7 @@ logging per tick. Vectors are per axis x, y (earth frame), psi, as tuples or lis
 
 import math
 import re
+import struct
 
 #: Longest controller name, bytes (it travels in every command sample).
 MAX_NAME_LEN = 32
@@ -71,12 +72,73 @@ class Command:
         self.gains = gains
 
 
+#: Bytes a hand-over block holds at most (`asv_controller::HANDOVER_CAPACITY`).
+HANDOVER_CAPACITY = 240
+
+
+def layout_id(tag):
+    """A layout id from four ASCII bytes, e.g. `layout_id(b"lqr ")` (as the Rust `layout_id`)."""
+    if not isinstance(tag, bytes) or len(tag) != 4:
+        raise ValueError("a layout tag is 4 bytes")
+    return int.from_bytes(tag, "little")
+
+
 class Handover:
-    """The state a law publishes with every command so that a successor continues it:
-    integrators, filtered error rate, previous error and a decaying offset, per axis (the
-    Rust `PidState`). A law without some of these leaves them at zero."""
+    """The state a law publishes with every command so that a successor of the same law (a
+    swap) or its own restarted instance continues it: up to `HANDOVER_CAPACITY` bytes whose
+    layout the law defines, tagged with the layout's id and version (the Rust
+    `asv_controller::Handover`). `Handover()` is the empty block of a law without state.
+
+    `Handover.pack(layout, version, fmt, *values)` and `h.unpack(layout, version, fmt)` write
+    and read one with `struct` (little-endian formats, `"<..."`); `unpack` gives `None` for a
+    block of another layout or version, of another length, or with a non-finite float."""
+
+    __slots__ = ("layout", "version", "data")
+
+    def __init__(self, layout=0, version=0, data=b""):
+        data = bytes(data)
+        if len(data) > HANDOVER_CAPACITY:
+            raise ValueError(f"a hand-over block holds at most {HANDOVER_CAPACITY} bytes")
+        self.layout = int(layout)
+        self.version = int(version)
+        self.data = data
+
+    @classmethod
+    def pack(cls, layout, version, fmt, *values):
+        return cls(layout, version, struct.pack(fmt, *values))
+
+    def unpack(self, layout, version, fmt):
+        if (self.layout, self.version) != (layout, version):
+            return None
+        if len(self.data) != struct.calcsize(fmt):
+            return None
+        values = struct.unpack(fmt, self.data)
+        if any(isinstance(v, float) and not math.isfinite(v) for v in values):
+            return None
+        return values
+
+    def copy(self):
+        return Handover(self.layout, self.version, self.data)
+
+    def __eq__(self, other):
+        return isinstance(other, Handover) and all(
+            getattr(self, f) == getattr(other, f) for f in self.__slots__
+        )
+
+    def __repr__(self):
+        return f"Handover(layout={self.layout:#010x}, version={self.version}, data={self.data!r})"
+
+
+class PidState:
+    """The paper PID's hand-over state, as the Rust `PidState`: integrators, filtered error
+    rate, previous error and a decaying offset, per axis; layout `pid ` v1 (9 doubles, a u32
+    flag, 3 doubles), so a Python law of the same name continues the Rust PID exactly."""
 
     __slots__ = ("integral", "derivative", "previous_error", "has_previous", "bias")
+
+    LAYOUT = layout_id(b"pid ")
+    VERSION = 1
+    FORMAT = "<9dI3d"
 
     def __init__(
         self,
@@ -92,18 +154,39 @@ class Handover:
         self.has_previous = bool(has_previous)
         self.bias = list(bias)
 
+    def freeze(self):
+        """This state as a `Handover` block."""
+        return Handover.pack(
+            self.LAYOUT,
+            self.VERSION,
+            self.FORMAT,
+            *self.integral,
+            *self.derivative,
+            *self.previous_error,
+            1 if self.has_previous else 0,
+            *self.bias,
+        )
+
+    @classmethod
+    def thaw(cls, handover):
+        """The state in `handover`, or `None` when it is not a valid `pid ` v1 block."""
+        v = handover.unpack(cls.LAYOUT, cls.VERSION, cls.FORMAT)
+        if v is None or v[9] not in (0, 1):
+            return None
+        return cls(v[0:3], v[3:6], v[6:9], v[9] == 1, v[10:13])
+
     def copy(self):
-        return Handover(
+        return PidState(
             self.integral, self.derivative, self.previous_error, self.has_previous, self.bias
         )
 
     def __eq__(self, other):
-        return isinstance(other, Handover) and all(
+        return isinstance(other, PidState) and all(
             getattr(self, f) == getattr(other, f) for f in self.__slots__
         )
 
     def __repr__(self):
-        return "Handover(" + ", ".join(f"{f}={getattr(self, f)!r}" for f in self.__slots__) + ")"
+        return "PidState(" + ", ".join(f"{f}={getattr(self, f)!r}" for f in self.__slots__) + ")"
 
 
 class Predecessor:
@@ -130,11 +213,13 @@ class Controller:
         raise NotImplementedError
 
     def handover(self):
-        """The hand-over state after the last step (export)."""
+        """The hand-over state after the last step (export): a `Handover` block of the
+        law's own layout, or the empty one."""
         return Handover()
 
     def restore(self, handover):
-        """Continues from a hand-over state of the same law (import)."""
+        """Continues from a hand-over state of the same law (import); ignore a block of
+        another layout or version (`Handover.unpack` gives `None`)."""
 
     def take_over(self, previous, input):
         """Takes over the loop from `previous` (a `Predecessor`) at the first tick this

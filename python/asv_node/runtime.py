@@ -16,7 +16,7 @@ import time
 
 from . import samples
 from .ipc import IpcError, _signals, monotonic_ns
-from .law import ControlInput, Handover, Predecessor, is_valid_name
+from .law import HANDOVER_CAPACITY, ControlInput, Handover, Predecessor, is_valid_name
 from .ports import IpcPorts, name_of, wire_name
 from .replay import serve as serve_replay
 from .scenario import BadInput, Scenario
@@ -80,22 +80,20 @@ class Options:
 
 
 def handover_from_wire(h):
-    return Handover(
-        tuple(h.integral),
-        tuple(h.derivative_filtered),
-        tuple(h.previous_error),
-        h.has_previous != 0,
-        tuple(h.bias),
-    )
+    """The block of a wire `HandoverState`; `None` when its length is beyond the block."""
+    if h.len > HANDOVER_CAPACITY:
+        return None
+    return Handover(h.layout, h.version, bytes(h.bytes)[: h.len])
 
 
 def handover_to_wire(h, out):
-    out.integral[:] = h.integral
-    out.derivative_filtered[:] = h.derivative
-    out.previous_error[:] = h.previous_error
-    out.has_previous = 1 if h.has_previous else 0
+    """Writes block `h` into the wire `HandoverState` `out`, zeros after its bytes."""
+    out.layout = h.layout
+    out.version = h.version
+    out.len = len(h.data)
     out._pad = 0
-    out.bias[:] = h.bias
+    ctypes.memset(ctypes.addressof(out.bytes), 0, HANDOVER_CAPACITY)
+    ctypes.memmove(ctypes.addressof(out.bytes), h.data, len(h.data))
 
 
 class Clock:
@@ -130,7 +128,9 @@ class _Watch:
             if a.epoch == own and a.status == samples.AppliedSample.STATUS_APPLIED:
                 self.own_applied = True
             if a.source_k != samples.AppliedSample.NO_SOURCE:
-                law.seed(a.source_k, handover_from_wire(a.handover))
+                h = handover_from_wire(a.handover)
+                if h is not None:
+                    law.seed(a.source_k, h)
             self.last_applied = a
 
 
@@ -303,7 +303,8 @@ class Instance:
         if c is not None and c.k + 1 == k:
             name = name_of(c.name)
             if name is not None:
-                previous = Predecessor(name, handover_from_wire(c.handover), tuple(c.tau))
+                h = handover_from_wire(c.handover) or Handover()
+                previous = Predecessor(name, h, tuple(c.tau))
                 self.law.take_over(previous, inp)
                 if announce:
                     self.log(f"tick {k}: took over from epoch {c.epoch} ({name})")

@@ -5,7 +5,7 @@
 
 import ctypes
 
-PAYLOAD_VERSION = 6
+PAYLOAD_VERSION = 7
 # The service attribute that carries it.
 VERSION_KEY = "asv.payload_version"
 
@@ -26,16 +26,15 @@ class ControllerName(ctypes.Structure):
 
 class HandoverState(ctypes.Structure):
     TYPE_NAME = "asv::HandoverState"
-    SIZE = 104
-    ALIGN = 8
-    OFFSETS = {"integral": 0, "derivative_filtered": 24, "previous_error": 48, "has_previous": 72, "_pad": 76, "bias": 80}
+    SIZE = 256
+    ALIGN = 4
+    OFFSETS = {"layout": 0, "version": 4, "len": 8, "_pad": 12, "bytes": 16}
     _fields_ = [
-        ("integral", ctypes.c_double * 3),
-        ("derivative_filtered", ctypes.c_double * 3),
-        ("previous_error", ctypes.c_double * 3),
-        ("has_previous", ctypes.c_uint32),
+        ("layout", ctypes.c_uint32),
+        ("version", ctypes.c_uint32),
+        ("len", ctypes.c_uint32),
         ("_pad", ctypes.c_uint32),
-        ("bias", ctypes.c_double * 3),
+        ("bytes", ctypes.c_uint8 * 240),
     ]
 
     @classmethod
@@ -85,9 +84,9 @@ class ReferenceSample(ctypes.Structure):
 
 class CommandSample(ctypes.Structure):
     TYPE_NAME = "asv::CommandSample"
-    SIZE = 264
+    SIZE = 416
     ALIGN = 8
-    OFFSETS = {"k": 0, "epoch": 8, "_pad": 12, "name": 16, "tau": 48, "gains": 72, "handover": 144, "t_receive_ns": 248, "t_publish_ns": 256}
+    OFFSETS = {"k": 0, "epoch": 8, "_pad": 12, "name": 16, "tau": 48, "gains": 72, "handover": 144, "t_receive_ns": 400, "t_publish_ns": 408}
     _fields_ = [
         ("k", ctypes.c_uint64),
         ("epoch", ctypes.c_uint32),
@@ -107,7 +106,7 @@ class CommandSample(ctypes.Structure):
 
 class AppliedSample(ctypes.Structure):
     TYPE_NAME = "asv::AppliedSample"
-    SIZE = 176
+    SIZE = 328
     ALIGN = 8
     OFFSETS = {"k": 0, "epoch": 8, "status": 12, "tau": 16, "t_wake_ns": 40, "t_state_publish_ns": 48, "t_command_ns": 56, "source_k": 64, "handover": 72}
     NO_SOURCE = 18446744073709551615

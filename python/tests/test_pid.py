@@ -8,7 +8,7 @@ import struct
 
 from conftest import CIRCULAR, load_example
 
-from asv_node import ControlInput, Handover, Predecessor, Scenario, ssa
+from asv_node import ControlInput, Handover, PidState, Predecessor, Scenario, layout_id, ssa
 from asv_node.replay import HELLO_MAGIC, INPUT, REPLY, serve
 
 pid_controller = load_example("pid_controller")
@@ -54,7 +54,7 @@ def test_saturation_does_not_wind_up_the_heading_integrator():
         cmd = p.step(inp(k, (0.0, 0.0, 0.0), (0.0, 0.0, 3.0)))
     assert cmd.tau[2] == 5.0
     # Without anti-windup it would hold 60 rad s; it holds what reaching the limit took.
-    assert 2.0 <= p.handover().integral[2] < 2.0 + 0.03
+    assert 2.0 <= PidState.thaw(p.handover()).integral[2] < 2.0 + 0.03
 
 
 def test_taking_over_a_rust_pid_continues_it_exactly_and_another_law_from_its_command():
@@ -69,6 +69,28 @@ def test_taking_over_a_rust_pid_continues_it_exactly_and_another_law_from_its_co
     c.take_over(Predecessor("lqr", Handover(), (1.5, -0.5, 0.25)), nxt)
     tau = c.step(nxt).tau
     assert all(abs(x - y) < 1e-12 for x, y in zip(tau, (1.5, -0.5, 0.25))), tau
+
+
+def test_the_pid_block_is_the_rust_layout_and_a_foreign_one_is_ignored():
+    a = law()
+    for k in range(20):
+        a.step(inp(k, (0.0, 0.01 * k, 0.0), (0.02, 0.01 * k + 0.03, 0.1)))
+    h = a.handover()
+    # layout `pid ` v1, 100 bytes: 9 doubles, a u32 flag, 3 doubles (as the Rust PidState).
+    assert (h.layout, h.version, len(h.data)) == (layout_id(b"pid "), 1, 100)
+    s = PidState.thaw(h)
+    assert s == a.pid.state and s.has_previous
+    assert struct.unpack_from("<d", h.data, 0)[0] == s.integral[0]
+    b = law()
+    b.restore(Handover(layout_id(b"lqr "), 1, h.data))
+    b.restore(Handover(h.layout, 2, h.data))
+    b.restore(Handover(h.layout, 1, h.data[:99]))
+    nan = bytearray(h.data)
+    nan[0:8] = struct.pack("<d", math.nan)
+    b.restore(Handover(h.layout, 1, bytes(nan)))
+    assert b.pid.state == PidState(), "every foreign or damaged block is ignored"
+    b.restore(h)
+    assert b.pid.state == a.pid.state
 
 
 def test_replay_answers_every_frame_with_the_law_command():

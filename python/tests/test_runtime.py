@@ -8,7 +8,7 @@ from conftest import CIRCULAR, load_example
 
 from asv_node import Command, Controller, Handover, Scenario, samples
 from asv_node.ports import name_of, wire_name
-from asv_node.runtime import Instance, Options
+from asv_node.runtime import Instance, Options, handover_from_wire, handover_to_wire
 from asv_node.spin import SpinGovernor, parse_run_delay, thread_run_delay_ns
 
 pid_controller = load_example("pid_controller")
@@ -217,11 +217,7 @@ def test_lockstep_spins_briefly_and_no_spin_never():
 def command_of(epoch, k, name, tau, handover):
     c = samples.CommandSample(k=k, epoch=epoch, name=wire_name(name))
     c.tau[:] = tau
-    c.handover.integral[:] = handover.integral
-    c.handover.derivative_filtered[:] = handover.derivative
-    c.handover.previous_error[:] = handover.previous_error
-    c.handover.has_previous = int(handover.has_previous)
-    c.handover.bias[:] = handover.bias
+    handover_to_wire(handover, c.handover)
     return c
 
 
@@ -237,7 +233,7 @@ def test_an_active_instance_commands_every_tick_and_ends_at_the_final_state():
         tau = ref.command(tuple(r.eta_ref), tuple(s.eta))
         assert tuple(c.tau) == tuple(tau)
         assert tuple(c.gains) == ref.log_gains
-        assert tuple(c.handover.integral) == tuple(ref.handover().integral)
+        assert handover_from_wire(c.handover) == ref.handover()
 
 
 def test_skipped_ticks_get_no_command():
@@ -391,3 +387,17 @@ def test_ring_keeps_references_by_tick(k):
     ring.insert(reference(k))
     assert ring.get(k).k == k
     assert ring.get(k + _RefRing.RING) is None
+
+
+def test_a_block_round_trips_through_the_wire_and_an_overlong_one_is_refused():
+    h = Handover(7, 3, bytes(range(240)))
+    w = samples.HandoverState()
+    w.bytes[:] = [0xAA] * 240
+    handover_to_wire(Handover(7, 3, b"\x01\x02"), w)
+    assert bytes(w.bytes)[2:] == bytes(238), "zeros after the block's bytes"
+    handover_to_wire(h, w)
+    assert handover_from_wire(w) == h
+    w.len = 241
+    assert handover_from_wire(w) is None
+    with pytest.raises(ValueError):
+        Handover(1, 1, bytes(241))

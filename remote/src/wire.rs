@@ -36,8 +36,8 @@ pub enum Refusal {
     /// Meant for another run.
     #[error("run tag {got:016x} is not this run's")]
     Run { got: u64 },
-    /// A command with a non-finite tau, gain or hand-over value.
-    #[error("non-finite value in a command")]
+    /// A command with a non-finite tau or gain, or a hand-over block beyond its length.
+    #[error("non-finite value or malformed hand-over block in a command")]
     NonFinite,
     /// A command for a tick older than the newest state forwarded minus 2.
     #[error("command for tick {k}, newest state {newest}")]
@@ -135,23 +135,23 @@ pub fn decode<T: WireSample>(run_tag: u64, bytes: &[u8]) -> Result<T, Refusal> {
     Ok(unsafe { std::ptr::read_unaligned(bytes[HEADER_LEN..].as_ptr().cast::<T>()) })
 }
 
-/// Whether every float of a command (tau, gains, hand-over state) is finite.
+/// Whether a command is well-formed: every float (tau, gains) finite, and its hand-over
+/// block within its capacity with zeros after its length (the block's content is the law's
+/// to check when it restores it).
 pub fn command_is_finite(c: &CommandSample) -> bool {
     let h = &c.handover;
-    c.tau
-        .iter()
-        .chain(&c.gains)
-        .chain(&h.integral)
-        .chain(&h.derivative_filtered)
-        .chain(&h.previous_error)
-        .chain(&h.bias)
-        .all(|x| x.is_finite())
+    let used = usize::try_from(h.len).unwrap_or(usize::MAX);
+    c.tau.iter().chain(&c.gains).all(|x| x.is_finite())
+        && h._pad == 0
+        && h.bytes
+            .get(used..)
+            .is_some_and(|rest| rest.iter().all(|b| *b == 0))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use asv_ipc::samples::ControllerName;
+    use asv_ipc::samples::{ControllerName, HandoverState};
 
     const TAG: u64 = 0x0123_4567_89ab_cdef;
 
@@ -260,10 +260,16 @@ mod tests {
             let mut c = command(1, 1);
             c.gains[8] = poison;
             assert!(!command_is_finite(&c));
-            let mut c = command(1, 1);
-            c.handover.bias[0] = poison;
-            assert!(!command_is_finite(&c));
         }
+        let mut c = command(1, 1);
+        c.handover.len = 3;
+        c.handover.bytes[..3].copy_from_slice(&[1, 2, 3]);
+        assert!(command_is_finite(&c));
+        c.handover.bytes[3] = 9;
+        assert!(!command_is_finite(&c), "a byte after the block's length");
+        c.handover.bytes[3] = 0;
+        c.handover.len = HandoverState::CAPACITY as u32 + 1;
+        assert!(!command_is_finite(&c), "a length beyond the block");
     }
 
     #[test]

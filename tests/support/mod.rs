@@ -7,6 +7,7 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 pub mod hosts;
+pub mod restarts;
 
 pub use asv_testkit::log::{read_log, read_timing, Log, Row};
 pub use asv_testkit::process::{
@@ -167,7 +168,12 @@ pub struct Running {
 
 impl Running {
     pub fn start(args: &[&str]) -> Self {
-        let child = asv_run(args).spawn().expect("asv run starts");
+        Self::spawn(asv_run(args))
+    }
+
+    /// `asv run` as `cmd` has it (its stderr piped, so that `finish` returns it).
+    pub fn spawn(mut cmd: Command) -> Self {
+        let child = cmd.spawn().expect("asv run starts");
         let sup = child.id();
         let mut guard = KillOnDrop(Some(child), Vec::new());
         let (kids, prefix) = wait_for_loop(sup, 3);

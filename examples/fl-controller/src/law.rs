@@ -7,7 +7,10 @@
 //! calm water the vessel then accelerates exactly as `ν̇*` and every axis obeys
 //! `ë + K_d ė + K_p e + K_i ∫e = 0`.
 
-use asv_controller::{tracking_error, Command, ControlInput, Controller, Handover, AXES};
+use asv_controller::{
+    layout_id, tracking_error, Command, ControlInput, Controller, Freezable, Handover,
+    HandoverError, HandoverReader, HandoverWriter, AXES,
+};
 use asv_plant::{rotation, VesselModel};
 use nalgebra::{Matrix3, Vector3};
 
@@ -16,14 +19,44 @@ use crate::settings::Settings;
 /// The name in `log.csv`'s `controller` column.
 pub const NAME: &str = "feedback-linearization";
 
-/// The law and its state (what a hand-over carries: integral, error rate, previous error,
-/// bumpless offset).
+/// The law and its state.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FeedbackLinearization {
     model: VesselModel,
     tau_max: [f64; 3],
     settings: Settings,
-    state: Handover,
+    state: FlState,
+    /// The newest state of this law the plant applied, while waiting to take over after a
+    /// failure: its tick and state (from [`Controller::seed`]).
+    seeded: Option<(u64, FlState)>,
+}
+
+/// What the law hands over, to a successor of the same law or to its own restarted
+/// instance: the integral of the error and the decaying bumpless offset.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FlState {
+    /// `∫e dt` per axis, earth frame (m·s, m·s, rad·s).
+    pub integral: [f64; 3],
+    /// Bumpless offset on the body-frame command (N, N, N·m), decaying.
+    pub bias: [f64; 3],
+}
+
+/// Layout `fbl ` v1: the integral, then the offset, 6 `f64`s (48 bytes).
+impl Freezable for FlState {
+    const LAYOUT: u32 = layout_id(b"fbl ");
+    const VERSION: u32 = 1;
+
+    fn freeze(&self, w: &mut HandoverWriter) -> Result<(), HandoverError> {
+        w.put_f64s(&self.integral)?;
+        w.put_f64s(&self.bias)
+    }
+
+    fn thaw(r: &mut HandoverReader<'_>) -> Result<Self, HandoverError> {
+        Ok(Self {
+            integral: r.f64x3()?,
+            bias: r.f64x3()?,
+        })
+    }
 }
 
 /// What the law asks of the vessel at one tick, before the bumpless offset and saturation.
@@ -52,8 +85,14 @@ impl FeedbackLinearization {
             model,
             tau_max,
             settings,
-            state: Handover::default(),
+            state: FlState::default(),
+            seeded: None,
         }
+    }
+
+    /// Its state after the last step.
+    pub fn state(&self) -> &FlState {
+        &self.state
     }
 
     /// Its settings.
@@ -126,9 +165,6 @@ impl Controller for FeedbackLinearization {
         for b in &mut s.bias {
             *b *= decay;
         }
-        s.derivative = d.error_rate;
-        s.previous_error = d.error;
-        s.has_previous = true;
         Command {
             tau,
             gains: self.settings.gains,
@@ -138,22 +174,44 @@ impl Controller for FeedbackLinearization {
     }
 
     fn handover(&self) -> Handover {
-        self.state
+        Handover::freeze(&self.state).unwrap_or_default()
     }
 
+    /// A block of another law (or another version of this one) is ignored.
     fn restore(&mut self, handover: &Handover) {
-        self.state = *handover;
+        if let Ok(state) = handover.thaw::<FlState>() {
+            self.state = state;
+        }
+    }
+
+    /// Keeps the newest of this law's states the plant applied (the failed instance's), so
+    /// that a restart continues its integral.
+    fn seed(&mut self, k: u64, handover: &Handover) {
+        if self.seeded.is_none_or(|(j, _)| j < k) {
+            if let Ok(state) = handover.thaw::<FlState>() {
+                self.seeded = Some((k, state));
+            }
+        }
     }
 
     // `take_over` is the trait's: from another instance of this law its state is restored
     // (the law needs nothing else to continue exactly); from any other law (PID, Fuzzy-PID)
     // it starts at that law's last command through `resume`.
 
-    /// The integral of a failed or foreign predecessor is not taken over (its units and
-    /// anti-windup are not this law's); the whole difference between `tau_applied` and the
-    /// law's own command becomes the decaying offset, so the first command is `tau_applied`.
+    /// After this law's own failure the integral continues from the failed instance's last
+    /// applied state ([`Controller::seed`]); a foreign predecessor's is not taken over (its
+    /// units and anti-windup are not this law's), so the integral starts at zero. The whole
+    /// difference between `tau_applied` and the law's own command becomes the decaying
+    /// offset, so the first command is `tau_applied`.
     fn resume(&mut self, input: &ControlInput, tau_applied: &[f64; 3]) {
-        self.state = Handover::default();
+        let integral = match self.seeded.take() {
+            Some((j, s)) if j < input.k => s.integral,
+            _ => [0.0; 3],
+        };
+        self.state = FlState {
+            integral,
+            bias: [0.0; 3],
+        };
         let d = self.demand(input);
         for i in AXES {
             self.state.bias[i] = tau_applied[i] - d.tau[i];

@@ -10,5 +10,5 @@
 pub mod law;
 pub mod settings;
 
-pub use law::{FeedbackLinearization, NAME};
+pub use law::{FeedbackLinearization, FlState, NAME};
 pub use settings::{InvalidSetting, Settings, Table, TABLE};

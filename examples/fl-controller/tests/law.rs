@@ -6,7 +6,7 @@ mod support;
 use asv_controller::{
     ControlInput, Controller, ControllerKind, PaperController, Predecessor, AXES,
 };
-use asv_fl_controller::{FeedbackLinearization, Table, NAME};
+use asv_fl_controller::{FeedbackLinearization, FlState, Table, NAME};
 use asv_plant::{rotation, DisturbanceSpec, Plant, PlantOptions, VesselState};
 use nalgebra::Vector3;
 use support::{Case, CIRCULAR};
@@ -160,7 +160,7 @@ fn take_over_from_a_pid_starts_at_its_last_command_and_blends_into_the_law() {
     }
     // Then the offset from the law's own command decays with the bumpless time constant,
     // and what is left is the law.
-    let b1 = fl.handover().bias;
+    let b1 = fl.state().bias;
     assert!(
         b1.iter().any(|b| b.abs() > 0.1),
         "the laws differ here: {b1:?}"
@@ -171,7 +171,7 @@ fn take_over_from_a_pid_starts_at_its_last_command_and_blends_into_the_law() {
     for k in 501..1000u64 {
         plant.step(fl.step(&case.input(k, &plant)).tau);
     }
-    let b = fl.handover().bias;
+    let b = fl.state().bias;
     for i in AXES {
         let want = b1[i] * decay.powi(499);
         assert!((b[i] - want).abs() <= 1e-9 * b1[i].abs(), "{b:?} vs {b1:?}");
@@ -201,8 +201,14 @@ fn take_over_from_the_same_law_continues_it_exactly() {
         tau = a.step(&case.input(k, &plant)).tau;
         plant.step(tau);
     }
+    let s = *a.state();
+    assert!(s.bias.iter().all(|b| *b != 0.0) && s.integral.iter().all(|v| *v != 0.0));
     let h = a.handover();
-    assert!(h.bias.iter().all(|b| *b != 0.0) && h.integral.iter().all(|v| *v != 0.0));
+    assert_eq!(
+        h.thaw::<FlState>(),
+        Ok(s),
+        "the block holds the state to the bit"
+    );
     let mut b = case.law(&t);
     b.take_over(
         &Predecessor {
@@ -218,6 +224,49 @@ fn take_over_from_the_same_law_continues_it_exactly() {
         assert_eq!(ca, cb, "tick {k}");
         plant.step(ca.tau);
     }
+}
+
+/// A restart after this law's own failure continues the failed instance's integral (from
+/// the block the plant applied last), starts at the held command, and is then the law; a
+/// foreign block (the PID's) seeds nothing.
+#[test]
+fn a_restart_continues_its_own_integral() {
+    let case = case();
+    let mut plant = case.scenario.plant();
+    let mut t = table();
+    t.ki = [0.5, 0.5, 0.5];
+    let mut a = case.law(&t);
+    let mut tau = [0.0; 3];
+    for k in 0..300 {
+        tau = a.step(&case.input(k, &plant)).tau;
+        plant.step(tau);
+    }
+    let before = *a.state();
+    assert!(before.integral.iter().all(|v| *v != 0.0), "{before:?}");
+    let input = case.input(300, &plant);
+    let mut b = case.law(&t);
+    let (pid, _, _) = pid_run(&case, 10);
+    b.seed(298, &pid.handover());
+    b.seed(299, &a.handover());
+    b.seed(200, &Default::default());
+    b.resume(&input, &tau);
+    assert_eq!(b.state().integral, before.integral, "the integral carried");
+    let first = b.step(&input);
+    for i in AXES {
+        assert!(
+            (first.tau[i] - tau[i]).abs() < 1e-9,
+            "{:?} vs {tau:?}",
+            first.tau
+        );
+    }
+    let mut c = case.law(&t);
+    c.seed(299, &pid.handover());
+    c.resume(&input, &tau);
+    assert_eq!(
+        c.state().integral,
+        [0.0; 3],
+        "a foreign block seeds nothing"
+    );
 }
 
 #[test]

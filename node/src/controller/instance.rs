@@ -131,7 +131,9 @@ impl Watch {
             &mut |a| {
                 *own_applied |= a.epoch == own && a.status == AppliedSample::STATUS_APPLIED;
                 if a.source_k != AppliedSample::NO_SOURCE {
-                    law.seed(a.source_k, &handover_from_wire(&a.handover));
+                    if let Some(h) = handover_from_wire(&a.handover) {
+                        law.seed(a.source_k, &h);
+                    }
                 }
                 *last_applied = Some(a);
             },
@@ -371,7 +373,7 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
             if let Some(name) = c.name.as_str() {
                 let previous = Predecessor {
                     name,
-                    handover: handover_from_wire(&c.handover),
+                    handover: handover_from_wire(&c.handover).unwrap_or_default(),
                     tau: c.tau,
                 };
                 self.law.take_over(&previous, input);

@@ -262,7 +262,7 @@ fn a_standby_takes_over_at_its_tick_without_a_bump() {
     expected.take_over(
         &Predecessor {
             name: "pid",
-            handover: crate::wire::handover_from_wire(&c9.handover),
+            handover: crate::wire::handover_from_wire(&c9.handover).expect("a valid block"),
             tau: c9.tau,
         },
         &input(10),
@@ -410,7 +410,9 @@ fn a_restarted_instance_resumes_from_the_held_command() {
         p.sent[4].handover,
         handover_to_wire(&{
             let mut probe = PaperController::new(ControllerKind::Pid, &cfg);
-            probe.restore(&crate::wire::handover_from_wire(&p.sent[4].handover));
+            probe.restore(
+                &crate::wire::handover_from_wire(&p.sent[4].handover).expect("a valid block"),
+            );
             probe.handover()
         })
     );

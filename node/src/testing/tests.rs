@@ -2,7 +2,7 @@
 //! hand-overs and verdicts.
 
 use super::*;
-use asv_controller::{Command, ControlInput, PidState};
+use asv_controller::{Command, ControlInput, Handover};
 use std::path::Path;
 
 fn scenario() -> Scenario {
@@ -189,10 +189,10 @@ impl Controller for Odd {
         }
         c
     }
-    fn handover(&self) -> PidState {
+    fn handover(&self) -> Handover {
         self.pid.handover()
     }
-    fn restore(&mut self, handover: &PidState) {
+    fn restore(&mut self, handover: &Handover) {
         self.pid.restore(handover)
     }
     fn resume(&mut self, input: &ControlInput, tau: &[f64; 3]) {
