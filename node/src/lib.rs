@@ -44,4 +44,4 @@ pub const REFERENCE_LOOKAHEAD: u64 = 512;
 /// A controller switch is named at least this many ticks after the last tick the supervisor
 /// has seen applied, so that the plant (which looks at run control every 8 ticks) and the
 /// new controller know it before it comes.
-pub const SWITCH_LEAD_TICKS: u64 = 25;
+pub const SWITCH_LEAD_TICKS: u64 = scenario::SWAP_LEAD_TICKS;

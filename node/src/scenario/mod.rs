@@ -4,7 +4,6 @@
 //! Every refusal is one [`ScenarioError`] that names the file, the key and the reason, printed as
 //! `file: key: reason`, so a user can fix the file without reading code.
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 use asv_controller::{ControllerConfig, ControllerKind, PaperController, PidConfig};
@@ -12,14 +11,17 @@ use asv_plant::{DisturbanceSpec, Plant, PlantOptions, VesselModel, VesselParams,
 use asv_reference::{Reference, Trajectory};
 
 mod checks;
+mod error;
 mod file;
 pub mod python;
 mod remote;
 mod words;
 
+pub use error::ScenarioError;
 pub use file::Failsafe;
 use file::*;
 pub use remote::{RemoteSettings, DEFAULT_LINK_TIMEOUT, LINK_TIMEOUT_LIMITS};
+pub use words::MAX_FILE_BYTES;
 use words::*;
 
 /// Longest run, in ticks. 10,000,000 ticks are 27.8 h at the paper's 10 ms: longer than any
@@ -39,9 +41,6 @@ pub const MIN_DT: f64 = 1e-4;
 /// Longest tick period, s: a zero-order hold of more than a second is no longer the paper's
 /// sampled controller.
 pub const MAX_DT: f64 = 1.0;
-/// Largest scenario file, bytes (1 MiB; the shipped ones are about 4 kB). Nothing larger is
-/// read, so a huge or endless file cannot exhaust memory.
-pub const MAX_FILE_BYTES: u64 = 1 << 20;
 /// Most scheduled swaps in a run (`[[swap]]` and `--swap-at` together): each is a standby
 /// controller process from tick 0 on.
 pub const MAX_SCHEDULED_SWAPS: usize = 16;
@@ -50,7 +49,7 @@ pub const MAX_NAME_CHARS: usize = 64;
 /// A scheduled swap comes at least this many ticks after tick 0: the same lead a requested
 /// swap gets, so that the plant and the standby controller know of the switch, and the
 /// standby has shadowed the active controller (warm connections and caches) before it comes.
-pub const SWAP_LEAD_TICKS: u64 = crate::SWITCH_LEAD_TICKS;
+pub const SWAP_LEAD_TICKS: u64 = 25;
 
 /// A controller swap at a tick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -59,23 +58,6 @@ pub struct ScheduledSwap {
     pub tick: u64,
     /// Its kind.
     pub kind: ControllerKind,
-}
-
-/// A scenario that was refused: which file, which key, and why.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub struct ScenarioError {
-    /// The file as the user named it.
-    pub file: PathBuf,
-    /// Dotted key path (`vessel.added_mass.x_udot`), or `line L, column C` for syntax errors.
-    pub key: String,
-    /// What is wrong, in words.
-    pub reason: String,
-}
-
-impl fmt::Display for ScenarioError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}: {}", self.file.display(), self.key, self.reason)
-    }
 }
 
 /// Realtime settings of a multi-process run.

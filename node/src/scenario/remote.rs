@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use asv_controller::ControllerKind;
 use serde::Deserialize;
 
-use super::ScenarioError;
+use super::error::ScenarioError;
 
 /// Shortest and longest `remote.link_timeout`, s.
 pub const LINK_TIMEOUT_LIMITS: (f64, f64) = (0.02, 60.0);

@@ -4,7 +4,10 @@
 use std::path::Path;
 
 use super::file::{DisturbanceFile, ScenarioFile, TrajectoryFile, TAGGED_TABLES};
-use super::MAX_FILE_BYTES;
+
+/// Largest scenario file, bytes (1 MiB; the shipped ones are about 4 kB). Nothing larger is
+/// read, so a huge or endless file cannot exhaust memory.
+pub const MAX_FILE_BYTES: u64 = 1 << 20;
 
 /// A number as a user would write it: `1e9`, not `1000000000`; `1e-6`, not `0.000001`; but
 /// `100` and `10000001` as they are.

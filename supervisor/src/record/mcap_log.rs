@@ -25,8 +25,9 @@ use std::io::{Seek, Write};
 use serde::Serialize;
 use serde_json::json;
 
+use super::tick::TickRecord;
 use super::timing_csv::verdict_word;
-use super::{TickRecord, TickTiming};
+use super::timing_csv::TickTiming;
 
 /// The file's name in a run folder.
 pub const RUN_MCAP: &str = "run.mcap";

@@ -2,253 +2,30 @@
 //! ([`Column`]), the writer that gives every mode the same bytes and the reader ([`LogReader`])
 //! that the report, the metrics and the tests read it back with.
 
-use std::fmt;
-use std::io::{self, Write};
-
-use asv_controller::{tracking_error, ControllerKind};
-use asv_ipc::samples::ControllerName;
-
 mod column;
 pub mod histograms;
+mod lines;
+mod log_writer;
 pub mod mcap_log;
 mod number;
 mod reader;
+mod rows;
+mod tick;
 pub mod timing_csv;
 
 pub use column::{Column, LOG_HEADER};
 pub use histograms::TimingHistograms;
+pub use log_writer::{write_log, write_row, LogFormat, LogWriter};
 pub use number::{write_f64, write_u64};
 pub use reader::{count_rows, read_rows, LogReadError, LogReader, LogRow};
+pub use rows::{RowFormat, RowWriter};
+pub use tick::{ControllerLabel, TickRecord};
 pub use timing_csv::{TickTiming, TimingReader, TimingWriter, Verdict};
-
-/// The controller instance that produced a command: its law's name and its epoch
-/// (`pid#1`, `feedback-linearization#3`). Fixed-size, so recording it allocates nothing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ControllerLabel {
-    /// The law's name, as it names itself (a built-in kind's name, or a user's law's).
-    pub name: ControllerName,
-    /// Its epoch: 1 for the first instance, incremented by every swap or restart.
-    pub epoch: u32,
-}
-
-impl ControllerLabel {
-    /// Epoch `epoch` of a built-in law.
-    pub fn builtin(kind: ControllerKind, epoch: u32) -> Self {
-        Self {
-            name: ControllerName::new(kind.name()).expect("built-in names are valid and fit"),
-            epoch,
-        }
-    }
-
-    /// Epoch `epoch` of the law called `name`; `None` unless `name` is a valid controller
-    /// name ([`asv_node::wire::law_name`]).
-    pub fn named(name: &str, epoch: u32) -> Option<Self> {
-        Some(Self {
-            name: asv_node::wire::law_name(name)?,
-            epoch,
-        })
-    }
-
-    /// The law's name.
-    pub fn name(&self) -> &str {
-        self.name.as_str().unwrap_or("?")
-    }
-}
-
-impl fmt::Display for ControllerLabel {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}#{}", self.name(), self.epoch)
-    }
-}
-
-/// Row `k` of the log: the state at `t_k` before `cmd_k` acts, the reference and error at
-/// `t_k`, the command applied over `[t_k, t_{k+1})`, and the gains it used.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TickRecord {
-    /// Tick `k`.
-    pub k: u64,
-    /// `t_k = k·dt` in s.
-    pub t: f64,
-    /// `[x, y, ψ]` at `t_k` (m, m, rad; ψ unwrapped).
-    pub eta: [f64; 3],
-    /// `[u, v, r]` at `t_k` (m/s, m/s, rad/s).
-    pub nu: [f64; 3],
-    /// `η_ref(t_k)`.
-    pub eta_ref: [f64; 3],
-    /// `e = η_ref − η`, heading wrapped.
-    pub error: [f64; 3],
-    /// The command applied over the step (N, N, N·m).
-    pub tau: [f64; 3],
-    /// Gains in log order (`kp_x, ki_x, kd_x, …`).
-    pub gains: [f64; 9],
-    /// Who produced the command.
-    pub controller: ControllerLabel,
-    /// The tick's row of `timing.csv` (multi-process runs only; not a column of the log).
-    pub timing: Option<TickTiming>,
-}
-
-impl TickRecord {
-    /// Builds a row; the error is derived from state and reference by the one shared function,
-    /// so every mode computes it identically.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        k: u64,
-        t: f64,
-        eta: [f64; 3],
-        nu: [f64; 3],
-        eta_ref: [f64; 3],
-        tau: [f64; 3],
-        gains: [f64; 9],
-        controller: ControllerLabel,
-    ) -> Self {
-        Self {
-            k,
-            t,
-            eta,
-            nu,
-            eta_ref,
-            error: tracking_error(&eta_ref, &eta),
-            tau,
-            gains,
-            controller,
-            timing: None,
-        }
-    }
-
-    /// The row with its timing (`timing.csv`), as the recorder measured it.
-    pub fn with_timing(self, timing: TickTiming) -> Self {
-        Self {
-            timing: Some(timing),
-            ..self
-        }
-    }
-
-    /// Column `c` as a number (`tick` as f64); `controller` is not a number and gives NaN.
-    pub fn get(&self, c: Column) -> f64 {
-        use Column::*;
-        match c {
-            Tick => self.k as f64,
-            T => self.t,
-            X => self.eta[0],
-            Y => self.eta[1],
-            Psi => self.eta[2],
-            U => self.nu[0],
-            V => self.nu[1],
-            R => self.nu[2],
-            XRef => self.eta_ref[0],
-            YRef => self.eta_ref[1],
-            PsiRef => self.eta_ref[2],
-            EX => self.error[0],
-            EY => self.error[1],
-            EPsi => self.error[2],
-            TauX => self.tau[0],
-            TauY => self.tau[1],
-            TauPsi => self.tau[2],
-            KpX => self.gains[0],
-            KiX => self.gains[1],
-            KdX => self.gains[2],
-            KpY => self.gains[3],
-            KiY => self.gains[4],
-            KdY => self.gains[5],
-            KpPsi => self.gains[6],
-            KiPsi => self.gains[7],
-            KdPsi => self.gains[8],
-            Controller => f64::NAN,
-        }
-    }
-}
-
-/// Writes one row; floats in the shortest form that round-trips, as Rust's `{:?}` writes them
-/// (SPEC §7), so equal values give equal bytes.
-pub fn write_row(out: &mut impl Write, r: &TickRecord) -> io::Result<()> {
-    number::write_u64(out, r.k)?;
-    for c in &Column::ALL[Column::T.index()..Column::NUMERIC] {
-        out.write_all(b",")?;
-        number::write_f64(out, r.get(*c))?;
-    }
-    out.write_all(b",")?;
-    out.write_all(r.controller.name().as_bytes())?;
-    out.write_all(b"#")?;
-    number::write_u64(out, r.controller.epoch.into())?;
-    out.write_all(b"\n")
-}
-
-/// Writes a whole log.
-pub fn write_log(out: &mut impl Write, records: &[TickRecord]) -> io::Result<()> {
-    let mut w = LogWriter::new(out)?;
-    for r in records {
-        w.row(r)?;
-    }
-    w.finish().map(|_| ())
-}
-
-/// A CSV format of ours: its header and how one row is written.
-pub trait RowFormat {
-    /// What one row holds.
-    type Row;
-    /// The header line, without its newline.
-    const HEADER: &'static str;
-    /// Writes one row with its newline.
-    fn write(out: &mut impl Write, row: &Self::Row) -> io::Result<()>;
-}
-
-/// `log.csv`'s format.
-#[derive(Debug)]
-pub struct LogFormat;
-
-impl RowFormat for LogFormat {
-    type Row = TickRecord;
-    const HEADER: &'static str = LOG_HEADER;
-    fn write(out: &mut impl Write, row: &TickRecord) -> io::Result<()> {
-        write_row(out, row)
-    }
-}
-
-/// A file of format `F` written row by row as ticks complete, so a run of any length holds
-/// no rows in memory: the header on creation, then one row per tick.
-#[derive(Debug)]
-pub struct RowWriter<W: Write, F> {
-    out: W,
-    rows: u64,
-    format: std::marker::PhantomData<F>,
-}
-
-/// `log.csv` as it streams.
-pub type LogWriter<W> = RowWriter<W, LogFormat>;
-
-impl<W: Write, F: RowFormat> RowWriter<W, F> {
-    /// Starts the file on `out` with its header.
-    pub fn new(mut out: W) -> io::Result<Self> {
-        writeln!(out, "{}", F::HEADER)?;
-        Ok(Self {
-            out,
-            rows: 0,
-            format: std::marker::PhantomData,
-        })
-    }
-
-    /// Appends row `r`.
-    pub fn row(&mut self, r: &F::Row) -> io::Result<()> {
-        F::write(&mut self.out, r)?;
-        self.rows += 1;
-        Ok(())
-    }
-
-    /// Rows written so far.
-    pub fn rows(&self) -> u64 {
-        self.rows
-    }
-
-    /// Flushes and hands back the writer.
-    pub fn finish(mut self) -> io::Result<W> {
-        self.out.flush()?;
-        Ok(self.out)
-    }
-}
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use asv_controller::ControllerKind;
 
     #[test]
     fn header_has_27_columns_and_rows_match() {

@@ -2,26 +2,12 @@
 //! number exactly as written (shortest round-trip floats parse back bit for bit), every fault
 //! named by line and column.
 
-use std::io::{self, BufRead, Read};
+use std::io::{self, BufRead};
 
 use super::column::{Column, LOG_HEADER};
-use super::{ControllerLabel, TickRecord};
-
-/// Why `log.csv` could not be read back.
-#[derive(Debug, thiserror::Error)]
-pub enum LogReadError {
-    /// The file could not be read (or is not UTF-8).
-    #[error("reading: {0}")]
-    Io(io::Error),
-    /// A line is not what the writer writes.
-    #[error("line {line}: {reason}")]
-    Line {
-        /// 1-based line number (the header is line 1).
-        line: u64,
-        /// What is wrong.
-        reason: String,
-    },
-}
+use super::lines::read_line;
+pub use super::lines::LogReadError;
+use super::tick::{ControllerLabel, TickRecord};
 
 /// One row of `log.csv` as read: its numbers and the `controller` column's text, which is
 /// kept as written so that a log of any controller (not only the built-in kinds) reads.
@@ -140,38 +126,6 @@ fn check_header(header: &str) -> Result<(), String> {
 /// The longest line of `log.csv`: a row is under 1 KiB (26 numbers of at most 24 characters,
 /// a tick and a label of at most 53); a longer line is not a row, and is not held whole.
 pub const MAX_LOG_LINE: usize = 4096;
-
-/// Reads the next line of `input` into `buf`, without its newline: at most `max` bytes (a
-/// longer one is a fault of that line, read no further); `line` counts the lines read.
-/// `Ok(None)` at the end of the input.
-pub(crate) fn read_line<'b>(
-    input: &mut impl BufRead,
-    buf: &'b mut Vec<u8>,
-    max: usize,
-    line: &mut u64,
-) -> Result<Option<&'b str>, LogReadError> {
-    buf.clear();
-    let n = input
-        .take(max as u64 + 1)
-        .read_until(b'\n', buf)
-        .map_err(LogReadError::Io)?;
-    if n == 0 {
-        return Ok(None);
-    }
-    *line += 1;
-    let fault = |reason: String| LogReadError::Line {
-        line: *line,
-        reason,
-    };
-    if buf.last() == Some(&b'\n') {
-        buf.pop();
-    } else if n > max {
-        return Err(fault(format!("longer than {max} bytes")));
-    }
-    std::str::from_utf8(buf)
-        .map(Some)
-        .map_err(|_| fault("not UTF-8 text".into()))
-}
 
 /// The rows of a log, checked against the header first; stops at the first error.
 #[derive(Debug)]

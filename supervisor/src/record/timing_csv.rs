@@ -8,8 +8,9 @@ use std::io::{self, BufRead, Write};
 use asv_ipc::samples::AppliedSample;
 pub use asv_node::gate::Verdict;
 
+use super::lines::LogReadError;
 use super::number::write_u64;
-use super::{LogReadError, RowFormat, RowWriter};
+use super::rows::{RowFormat, RowWriter};
 
 /// `timing.csv`'s header.
 pub const TIMING_HEADER: &str = "tick,wake_lateness_ns,state_to_controller_ns,compute_ns,\
@@ -135,7 +136,7 @@ impl<R: BufRead> TimingReader<R> {
 
     /// The next line without its newline; `Ok(None)` at the end of the file.
     fn next_line(&mut self) -> Result<Option<&str>, LogReadError> {
-        super::reader::read_line(&mut self.input, &mut self.buf, MAX_LINE, &mut self.line)
+        super::lines::read_line(&mut self.input, &mut self.buf, MAX_LINE, &mut self.line)
     }
 
     fn fault(&self, reason: String) -> LogReadError {
