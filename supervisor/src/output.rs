@@ -22,14 +22,14 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use serde::Serialize;
 
+use crate::folder::run_json::{folder_name, timeline, RunInfo, Stamp, RUN_JSON, SCENARIO_COPY};
+use crate::folder::timing_json::Timing;
 use crate::metrics::{Accumulator, Metrics};
 use crate::record::histograms::{to_hdr, HDR_SUFFIX, HISTOGRAMS_DIR};
 use crate::record::mcap_log::{McapError, McapLog, RUN_MCAP};
 use crate::record::{
     read_rows, write_log, LogWriter, TickRecord, TickTiming, TimingHistograms, TimingWriter,
 };
-use crate::run::Timing;
-use crate::run_info::{folder_name, timeline, RunInfo, Stamp, RUN_JSON, SCENARIO_COPY};
 use crate::writeback::Writeback;
 
 /// Input the user must fix (a bad scenario or argument): `asv` exits with code 2.
@@ -66,7 +66,7 @@ const RUN_FILES: [&str; 14] = [
     "study.svg",
     "study.png",
     "study.toml",
-    "summary.json",
+    crate::folder::summary_json::SUMMARY_JSON,
     "log.csv",
     "metrics.json",
     "timing.json",
@@ -80,7 +80,7 @@ const RUN_FILES: [&str; 14] = [
 /// `asv replay`'s per-tick file.
 pub const REPLAY_CSV: &str = "replay.csv";
 /// Its summary.
-pub const REPLAY_JSON: &str = "replay.json";
+pub use crate::folder::replay_json::REPLAY_JSON;
 /// Where default folders go, relative to the working directory.
 pub const RUNS_DIR: &str = "runs";
 /// The link in [`RUNS_DIR`] to the newest folder created there.

@@ -19,8 +19,8 @@ mod external;
 pub use error::ReplayError;
 pub use external::{ExternalLaw, EXIT_WITHIN, HELLO_WITHIN, REPLY_WITHIN};
 
+use crate::folder::run_json::TimelineEntry;
 use crate::record::{write_f64, write_u64, ControllerLabel, RowFormat, TickRecord};
-use crate::run_info::TimelineEntry;
 use asv_node::scenario::Scenario;
 
 /// One replayed tick: the recorded command beside the replayed one.

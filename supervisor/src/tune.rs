@@ -293,7 +293,7 @@ pub struct TuneOptions {
 }
 
 /// What tuning found.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TuneResult {
     /// The law tuned.
     pub controller: String,
@@ -316,7 +316,7 @@ pub struct TuneResult {
 }
 
 /// A tuned parameter.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TunedParam {
     /// Its key, e.g. `controller.gains.kp[0]`.
     pub name: String,
@@ -327,7 +327,7 @@ pub struct TunedParam {
 }
 
 /// A trajectory's IAE per axis `[x, y, ψ]` before and after.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TrajectoryResult {
     /// The scenario's name.
     pub scenario: String,

@@ -13,7 +13,8 @@ use std::path::PathBuf;
 use anyhow::{anyhow, Result};
 use asv_controller::ControllerKind;
 
-use crate::run::{self, LatencyStats, RunOptions};
+use crate::folder::timing_json::LatencyStats;
+use crate::run::{self, RunOptions};
 use asv_node::scenario::Scenario;
 
 mod baselines;
@@ -173,7 +174,7 @@ impl<'a> Ctx<'a> {
     }
 
     /// Runs `o`; a failed run fails the bench, named `what`.
-    fn run(&self, o: &RunOptions, what: &str) -> Result<run::Timing> {
+    fn run(&self, o: &RunOptions, what: &str) -> Result<crate::folder::timing_json::Timing> {
         let r = run::run(o)?;
         match &r.failure {
             Some(f) => Err(anyhow!("{what} failed: {f}")),
@@ -255,7 +256,7 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
         ratios: out.ratios,
         notes: out.notes,
         controllers,
-        host: crate::run::HostNoise {
+        host: crate::folder::timing_json::HostNoise {
             steal_percent,
             involuntary_context_switches: rt.switches(),
         },
@@ -340,8 +341,12 @@ fn controller_rows(
 }
 
 /// A controller's realtime runs and lockstep rates as one row of the comparison.
-fn controller_row(name: &str, runs: &[run::Timing], lockstep: &[f64]) -> ControllerRow {
-    let mut order: Vec<&run::Timing> = runs.iter().collect();
+fn controller_row(
+    name: &str,
+    runs: &[crate::folder::timing_json::Timing],
+    lockstep: &[f64],
+) -> ControllerRow {
+    let mut order: Vec<&crate::folder::timing_json::Timing> = runs.iter().collect();
     order.sort_by(|a, b| a.loop_latency_us.p99.total_cmp(&b.loop_latency_us.p99));
     let mid = order.get(order.len() / 2);
     ControllerRow {

@@ -14,7 +14,8 @@ use asv_controller::ControllerKind;
 
 use super::{pingpong_row, ratio, row, BenchOptions, BenchRatio, BenchRow};
 use crate::children::Program;
-use crate::run::{self, remote::RemoteOptions, RunOptions, Timing};
+use crate::folder::timing_json::Timing;
+use crate::run::{self, remote::RemoteOptions, RunOptions};
 
 /// The remote loop's rows (loopback Zenoh, the controller ashore commanding every tick).
 pub const ASHORE_REALTIME: &str = "loop realtime, ashore over Zenoh: state→cmd";

@@ -32,8 +32,9 @@ pub(super) fn measure(
         )?;
         startups.push(t.startup_ms);
     }
-    let phase =
-        |f: fn(&crate::run::StartupMs) -> f64| median(&startups.iter().map(f).collect::<Vec<_>>());
+    let phase = |f: fn(&crate::folder::timing_json::StartupMs) -> f64| {
+        median(&startups.iter().map(f).collect::<Vec<_>>())
+    };
     out.notes.push(format!(
         "start-up to tick 0, medians of {STARTUP_RUNS} runs [ms]: spawn {:.1}, node creation {:.1}, connection {:.1}, handshake {:.1}, total {:.1} (timed inside the supervisor, from the start of the run)",
         phase(|p| p.spawn),

@@ -112,9 +112,9 @@ pub fn run(args: Args) -> Result<()> {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         Some(_) => PathBuf::from("."),
         None => {
-            let stamp = asv::run_info::Stamp::now();
+            let stamp = asv::folder::run_json::Stamp::now();
             let dir = output::prepare_named_dir(stamp, &["bench"])?;
-            let info = asv::run_info::RunInfo::new("bench", stamp, &dir);
+            let info = asv::folder::run_json::RunInfo::new("bench", stamp, &dir);
             output::describe_dir(&dir, &info, None)?;
             dir
         }

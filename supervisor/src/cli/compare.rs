@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
+use asv::folder::run_json::{RunInfo, ScenarioRef, Stamp};
 use asv::output::{self, BadInput};
-use asv::run_info::{RunInfo, ScenarioRef, Stamp};
 use asv_node::scenario::Scenario;
 
 use super::with_overrides;

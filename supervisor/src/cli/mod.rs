@@ -39,9 +39,9 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Result;
+use asv::folder::run_json::{RunInfo, ScenarioRef, Stamp};
 use asv::output::{BadInput, Interrupted, OutPlan, RunOutput};
 use asv::record::TickRecord;
-use asv::run_info::{RunInfo, ScenarioRef, Stamp};
 use asv_controller::{ControllerKind, UnknownController};
 use asv_node::scenario::Scenario;
 use clap::builder::{PossibleValue, TypedValueParser};

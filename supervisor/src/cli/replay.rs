@@ -5,10 +5,11 @@ use std::io::{BufReader, BufWriter};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use asv::output::{self, BadInput, OutPlan, REPLAY_CSV, REPLAY_JSON};
+use asv::folder::replay_json::ReplayJson;
+use asv::folder::run_json::{RunInfo, ScenarioRef, SCENARIO_COPY};
+use asv::output::{self, BadInput, OutPlan, REPLAY_CSV};
 use asv::record::{read_rows, LogReadError, RowWriter};
 use asv::replay::{replay_into, ExternalLaw, Law, ReplayError, ReplayFormat, Summarizer};
-use asv::run_info::{RunInfo, ScenarioRef, SCENARIO_COPY};
 use asv::table::{Align, Table};
 use asv_controller::ControllerKind;
 use asv_node::input::{open_regular, Links};
@@ -38,17 +39,6 @@ pub struct Args {
     tolerance: Option<f64>,
     #[command(flatten)]
     output: super::OutputArgs,
-}
-
-/// `replay.json`: the summary, what was replayed, and against what.
-#[derive(Debug, serde::Serialize)]
-struct ReplayJson<'a> {
-    /// The run folder replayed.
-    source: String,
-    #[serde(flatten)]
-    summary: &'a asv::replay::ReplaySummary,
-    /// `--tolerance`, if given.
-    tolerance: Option<f64>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -86,7 +76,7 @@ pub fn run(args: Args) -> Result<()> {
         .into());
     }
     let scenario = Scenario::load(&scenario_path).map_err(BadInput::from)?;
-    let timeline = match source.join(asv::run_info::RUN_JSON).exists() {
+    let timeline = match source.join(asv::folder::run_json::RUN_JSON).exists() {
         true => Some(
             RunInfo::read(&source)
                 .map_err(BadInput)?
@@ -169,14 +159,12 @@ pub fn run(args: Args) -> Result<()> {
         .and_then(|f| f.sync_all())
         .with_context(|| format!("{}: writing", csv_path.display()))?;
     let s = summary.finish();
-    output::write_json(
-        &dir.join(REPLAY_JSON),
-        &ReplayJson {
-            source: args.dir.display().to_string(),
-            summary: &s,
-            tolerance: args.tolerance,
-        },
-    )?;
+    ReplayJson {
+        source: args.dir.display().to_string(),
+        summary: s.clone(),
+        tolerance: args.tolerance,
+    }
+    .write(&dir)?;
     output::commit(&dir, REPLAY_CSV)?;
     match args.output.quiet {
         true => outln!("{}", dir.display()),

@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
+use asv::folder::run_json::{RunInfo, Stamp};
 use asv::output;
-use asv::run_info::{RunInfo, Stamp};
 
 use super::draw_plots;
 

@@ -1,9 +1,10 @@
 //! `asv run`: the loop as three processes over iceoryx2, supervised.
 
 use anyhow::Result;
+use asv::folder::timing_json::timing_table;
 use asv::metrics;
 use asv::output::{BadInput, Interrupted, OutPlan, RunOutput};
-use asv::run::{run_into, timing_table, CpuPins, RunOptions, Tuning};
+use asv::run::{run_into, CpuPins, RunOptions, Tuning};
 
 use super::{bin_dir_or_default, draw_run_plots, push_row, Described, ScenarioArgs};
 

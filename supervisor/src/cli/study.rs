@@ -4,8 +4,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Result;
+use asv::folder::run_json::RunInfo;
+use asv::folder::summary_json::SummaryJson;
 use asv::output::{self, BadInput};
-use asv::run_info::RunInfo;
 use asv::study::{Estimate, Group, Summary, METRICS, STUDY_HEADER};
 use asv::table::{Align, Table};
 
@@ -19,17 +20,6 @@ pub struct Args {
     spec: PathBuf,
     #[command(flatten)]
     output: super::OutputArgs,
-}
-
-/// `summary.json`.
-#[derive(Debug, serde::Serialize)]
-struct SummaryJson<'a> {
-    name: &'a str,
-    runs: usize,
-    wall_time_s: f64,
-    threads: usize,
-    #[serde(flatten)]
-    summary: &'a Summary,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -70,16 +60,14 @@ pub fn run(args: Args) -> Result<()> {
         ..RunInfo::new("study", plan.stamp(), &dir)
     };
     output::describe_dir(&dir, &info, None)?;
-    output::write_json(
-        &dir.join("summary.json"),
-        &SummaryJson {
-            name: &study.name,
-            runs: rows.len(),
-            wall_time_s: wall,
-            threads: rayon::current_num_threads(),
-            summary: &summary,
-        },
-    )?;
+    SummaryJson {
+        name: study.name.clone(),
+        runs: rows.len(),
+        wall_time_s: wall,
+        threads: rayon::current_num_threads(),
+        summary: summary.clone(),
+    }
+    .write(&dir)?;
     asv::report::study_plot(&rows, &summary, &dir)?;
     output::write_file(&dir, "study.csv", csv.as_bytes())?;
     if args.output.quiet {

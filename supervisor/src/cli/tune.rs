@@ -4,8 +4,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Result;
+use asv::folder::run_json::{RunInfo, ScenarioRef, Stamp};
+use asv::folder::tune_json::TuneJson;
 use asv::output::{self, BadInput};
-use asv::run_info::{RunInfo, ScenarioRef, Stamp};
 use asv::table::{Align, Table};
 use asv::tune::{
     tune, tuned_scenario, TuneError, TuneOptions, TuneResult, LAMBDA_TV, MU_SATURATION,
@@ -43,22 +44,6 @@ pub struct Args {
     duration: Option<f64>,
     #[command(flatten)]
     output: super::OutputArgs,
-}
-
-/// `tune.json`: the result, and how long it took.
-#[derive(Debug, serde::Serialize)]
-struct TuneJson<'a> {
-    #[serde(flatten)]
-    result: &'a TuneResult,
-    /// The cost's weights.
-    lambda_total_variation: f64,
-    mu_saturation: f64,
-    /// Wall-clock time of the optimisation, s.
-    wall_time_s: f64,
-    /// Evaluations per second of wall-clock time.
-    evaluations_per_s: f64,
-    /// Threads the evaluations ran on.
-    threads: usize,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -139,7 +124,7 @@ pub fn run(args: Args) -> Result<()> {
     let text = tuned_scenario(scenarios[0].text(), &result, &header)
         .map_err(|e| anyhow::Error::from(BadInput(e.to_string())))?;
     let json = TuneJson {
-        result: &result,
+        result: result.clone(),
         lambda_total_variation: LAMBDA_TV,
         mu_saturation: MU_SATURATION,
         wall_time_s: wall,
@@ -162,7 +147,7 @@ pub fn run(args: Args) -> Result<()> {
                 ..RunInfo::new("tune", stamp, &dir)
             };
             output::describe_dir(&dir, &info, Some(scenarios[0].text()))?;
-            output::write_json(&dir.join("tune.json"), &json)?;
+            json.write(&dir)?;
             output::write_file(&dir, "tuned.toml", text.as_bytes())?;
             dir.join("tuned.toml")
         }

@@ -7,9 +7,9 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use serde::{Deserialize, Serialize};
 
+use super::timing_json::{FailoverRecord, RestartRecord, SwapRecord};
 use crate::host::{Machine, Scheduling};
 use crate::record::ControllerLabel;
-use crate::run::{FailoverRecord, RestartRecord, SwapRecord};
 
 /// The file's name in a run folder.
 pub const RUN_JSON: &str = "run.json";

@@ -12,11 +12,11 @@ use super::draw::PALETTE;
 use super::files::{line_error, open_optional, open_run_file};
 use super::ticks::{read_ticks, TickSeries};
 use super::ReportError;
+use crate::folder::run_json::{RunInfo, MAX_RUN_JSON_BYTES, RUN_JSON, SCENARIO_COPY};
+use crate::folder::timing_json::Timing;
 use crate::metrics::{self, Metrics};
 use crate::output::TIMING_CSV;
 use crate::record::{Column, LogReader};
-use crate::run::Timing;
-use crate::run_info::{RunInfo, MAX_RUN_JSON_BYTES, RUN_JSON, SCENARIO_COPY};
 use asv_node::scenario::Scenario;
 
 /// One run folder, read.
@@ -257,9 +257,9 @@ fn read_log(path: &Path) -> Result<(Vec<Vec<f64>>, Timeline), ReportError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::folder::timing_json::Mode;
     use crate::output::write_json;
     use crate::report::tests::{stats, timing};
-    use crate::run::Mode;
     use std::fs;
 
     #[test]

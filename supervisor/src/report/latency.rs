@@ -14,7 +14,7 @@ use super::ticks::{hist_edge, HIST_BINS};
 use super::timeline::FAILSAFE;
 use super::Drawing;
 use crate::bench::{BenchReport, BenchRow};
-use crate::run::{LatencyStats, Mode};
+use crate::folder::timing_json::{LatencyStats, Mode};
 
 /// The percentiles a bar group shows, in order.
 const PERCENTILES: [&str; 5] = ["p50", "p90", "p99", "p99.9", "max"];

@@ -12,7 +12,9 @@ use asv_controller::ControllerKind;
 use asv_node::scenario::Scenario;
 use std::collections::HashSet;
 
-use crate::run::{Breakdown, LatencyStats, Memory, Mode, RestartRecord, SwapRecord, Timing};
+use crate::folder::timing_json::{
+    Breakdown, LatencyStats, Memory, Mode, RestartRecord, SwapRecord, Timing,
+};
 
 /// A `timing.json` with every field set, as a realtime run with a swap and a restart
 /// writes it.
@@ -499,7 +501,7 @@ fn tick_labels_are_short() {
 fn bench_row(name: &str, samples: u64, p50: f64) -> crate::bench::BenchRow {
     crate::bench::BenchRow {
         name: name.to_string(),
-        latency: crate::run::LatencyStats {
+        latency: crate::folder::timing_json::LatencyStats {
             samples,
             p50,
             p90: p50 * 1.5,
@@ -677,7 +679,7 @@ fn the_latency_figure_has_the_deadline_and_every_ticks_histogram() {
 /// `run.json` saying the second was a restart when `restart` (else no `run.json`), and the
 /// scenario kept beside it.
 fn write_run_with_events(root: &Path, s: &Scenario, run_json: bool) -> PathBuf {
-    use crate::run_info::{timeline, RunInfo, Stamp};
+    use crate::folder::run_json::{timeline, RunInfo, Stamp};
     let dir = root.join("events");
     fs::create_dir_all(&dir).expect("creating the run folder");
     let swaps = vec![

@@ -7,13 +7,13 @@
 //! shadows the loop like any standby; the plant's epoch fence keeps its commands unused
 //! until this supervisor activates that epoch.
 
+use crate::folder::timing_json::FailoverRecord;
 use std::time::Duration;
 
 use anyhow::Result;
 use asv_controller::ControllerKind;
 use asv_ipc::monotonic_ns;
 use asv_ipc::samples::{ReadySample, SwapRequest, SWAP_TEXT_LEN};
-use serde::{Deserialize, Serialize};
 
 use super::processes::{Epoch, Launch, Origin};
 use super::swap_server::Pending;
@@ -32,19 +32,6 @@ pub(super) struct Joined {
     /// `None`: epoch 1 reserved for the first join (`--wait-for-join`), not yet taken.
     pub(super) name: Option<String>,
     pub(super) epoch: u32,
-}
-
-/// A failover to the local fallback (`timing.json` `failovers`, run.json's timeline).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FailoverRecord {
-    /// The tick the loop had reached when the silence was noticed.
-    pub detected_at_tick: u64,
-    /// The remote controller that went quiet, e.g. `pid#2`.
-    pub from: String,
-    /// The fallback epoch it was handed to, e.g. `pid#3`.
-    pub to: String,
-    /// Why: how long it was silent, or its rejected commands.
-    pub cause: String,
 }
 
 /// The name in a JOIN or REMOTE request (the `bin` field), checked.

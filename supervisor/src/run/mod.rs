@@ -25,8 +25,9 @@ use asv_controller::ControllerKind;
 use asv_ipc::samples::{ControlSample, ReadySample, RecorderProgress, SwapReply, SwapRequest};
 use asv_ipc::{monotonic_ns, termination_requested, Session};
 
+use crate::folder::timing_json::{FailoverRecord, HostNoise, RestartRecord, StartupMs, Timing};
 use crate::record::{ControllerLabel, TickRecord};
-pub use ashore::{FailoverRecord, JOIN_WAIT, MAX_JOINS};
+pub use ashore::{JOIN_WAIT, MAX_JOINS};
 use asv_node::scenario::Scenario;
 use liveness::{Health, Liveness};
 pub use pins::{wait_name, CpuPins, CpuPinsError, Tuning};
@@ -36,10 +37,6 @@ use recorder::{Inputs, Recorder};
 use restart::Restarts;
 use swap_server::{Pending, SWAP_REQUEST_BUFFER};
 use tally::RecordContext;
-pub use timing::{
-    timing_table, Breakdown, ContextSwitches, CpuPercent, HostNoise, LatencyStats, Memory, Mode,
-    PerProcess, RestartRecord, StartupMs, SwapRecord, Timing,
-};
 
 /// How far ahead of the START sample tick 0 is set in realtime, so that every process has
 /// read START before tick 0 is due (they all wait on the control service already). Lockstep

@@ -11,9 +11,9 @@ use asv_ipc::{monotonic_ns, termination_requested};
 
 use super::liveness::Liveness;
 use super::pins::wait_name;
-use super::timing::{ContextSwitches, CpuPercent, Memory, PerProcess};
 use super::Supervisor;
 use crate::children::{self, Child, Exit, Role};
+use crate::folder::timing_json::{ContextSwitches, CpuPercent, Memory, PerProcess};
 use crate::registry;
 
 /// How long a child left running when the supervisor leaves has to exit after SIGTERM before

@@ -5,7 +5,7 @@ use asv_node::tick::TickSchedule;
 
 use super::processes::{Epoch, Origin};
 use super::recorder::Slot;
-use super::timing::SwapRecord;
+use crate::folder::timing_json::SwapRecord;
 use crate::record::timing_csv::verdict_of_status;
 use crate::record::{ControllerLabel, TickRecord, TickTiming, TimingHistograms, Verdict};
 use asv_node::scenario::Scenario;
