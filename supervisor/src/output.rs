@@ -14,13 +14,12 @@
 //!   nothing but a run's files (which are deleted first); never a symlink or a file.
 
 use std::ffi::OsStr;
-use std::fs::{self, DirBuilder, File, OpenOptions};
-use std::io::{self, BufReader, BufWriter, Write};
-use std::os::unix::fs::{DirBuilderExt, OpenOptionsExt};
+use std::fs::{self, DirBuilder, File};
+use std::io::{self, BufReader, BufWriter};
+use std::os::unix::fs::DirBuilderExt;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use serde::Serialize;
 
 use crate::folder::run_json::{folder_name, timeline, RunInfo, Stamp, RUN_JSON, SCENARIO_COPY};
 use crate::folder::timing_json::Timing;
@@ -32,6 +31,8 @@ use crate::record::{
 };
 use crate::writeback::Writeback;
 
+pub use crate::folder::atomic::{commit, create_partial, write_file, write_json, WriteError};
+use crate::folder::atomic::{partial_path, write_err};
 /// Input the user must fix (a bad scenario or argument): `asv` exits with code 2.
 pub use asv_node::BadInput;
 
@@ -39,26 +40,6 @@ pub use asv_node::BadInput;
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
 pub struct Interrupted(pub String);
-
-/// A file or folder could not be written (disk full, permissions): exit code 1.
-#[derive(Debug, thiserror::Error)]
-#[error("{}: {what}: {cause}", path.display())]
-pub struct WriteError {
-    /// The file or folder.
-    pub path: PathBuf,
-    /// What was being done.
-    pub what: &'static str,
-    /// Why it failed (in the message, not a separate source, so it is printed once).
-    pub cause: io::Error,
-}
-
-fn write_err<'a>(path: &'a Path, what: &'static str) -> impl FnOnce(io::Error) -> WriteError + 'a {
-    move |cause| WriteError {
-        path: path.to_path_buf(),
-        what,
-        cause,
-    }
-}
 
 /// The files a run writes into its folder: all `--force` deletes.
 const RUN_FILES: [&str; 14] = [
@@ -90,7 +71,7 @@ const PLOTS: &str = "plots";
 /// `asv run`'s per-tick timing.
 pub const TIMING_CSV: &str = "timing.csv";
 /// Suffix of a file still being written.
-const PARTIAL: &str = ".partial";
+use crate::folder::atomic::PARTIAL;
 /// Default folder names tried before giving up (`runs/NAME`, `runs/NAME-2`, …): a counter
 /// only breaks ties of commands started in the same second.
 const NAME_ATTEMPTS: u32 = 10_000;
@@ -356,62 +337,11 @@ fn point_latest(root: &Path, target: &Path) -> io::Result<()> {
     })
 }
 
-fn partial_path(dir: &Path, name: &str) -> PathBuf {
-    dir.join(format!("{name}{PARTIAL}"))
-}
-
-/// Creates `dir/NAME.partial` new (never through an existing file or symlink), mode 0600.
-pub fn create_partial(dir: &Path, name: &str) -> Result<(PathBuf, File), WriteError> {
-    let path = partial_path(dir, name);
-    let file = OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .mode(0o600)
-        .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC)
-        .open(&path)
-        .map_err(write_err(&path, "creating"))?;
-    Ok((path, file))
-}
-
-/// Gives `dir/NAME.partial` its final name.
-pub fn commit(dir: &Path, name: &str) -> Result<(), WriteError> {
-    let final_path = dir.join(name);
-    fs::rename(partial_path(dir, name), &final_path).map_err(write_err(&final_path, "renaming"))
-}
-
-/// Writes `dir/NAME` atomically: the whole content under `NAME.partial` (created new, 0600,
-/// never through a symlink), then renamed over `NAME` (which replaces a symlink, not its
-/// target).
-pub fn write_file(dir: &Path, name: &str, content: &[u8]) -> Result<(), WriteError> {
-    let (path, mut file) = create_partial(dir, name)?;
-    file.write_all(content)
-        .and_then(|()| file.sync_all())
-        .map_err(write_err(&path, "writing"))?;
-    commit(dir, name)
-}
-
 /// Writes `log.csv` into `dir` from rows in memory (atomically, 0600).
 pub fn write_log_file(dir: &Path, records: &[TickRecord]) -> Result<()> {
     let mut buf = Vec::new();
     write_log(&mut buf, records).expect("writing to a Vec cannot fail");
     Ok(write_file(dir, "log.csv", &buf)?)
-}
-
-/// Writes a value as pretty JSON with a trailing newline (atomically, 0600, beside a
-/// `NAME.partial` that never follows a symlink).
-pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
-    let mut text = serde_json::to_string_pretty(value)?;
-    text.push('\n');
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let name = path
-        .file_name()
-        .with_context(|| format!("{}: not a file name", path.display()))?
-        .to_string_lossy()
-        .into_owned();
-    Ok(write_file(dir, &name, text.as_bytes())?)
 }
 
 /// A failed write of the log, which stays as `log.csv.partial`.

@@ -25,7 +25,7 @@ pub struct ReplayJson {
 impl ReplayJson {
     /// Writes `DIR/replay.json` atomically.
     pub fn write(&self, dir: &Path) -> anyhow::Result<()> {
-        crate::output::write_json(&dir.join(REPLAY_JSON), self)
+        super::atomic::write_json(&dir.join(REPLAY_JSON), self)
     }
 
     /// Reads `DIR/replay.json` back.

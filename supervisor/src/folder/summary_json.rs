@@ -29,7 +29,7 @@ pub struct SummaryJson {
 impl SummaryJson {
     /// Writes `DIR/summary.json` atomically.
     pub fn write(&self, dir: &Path) -> anyhow::Result<()> {
-        crate::output::write_json(&dir.join(SUMMARY_JSON), self)
+        super::atomic::write_json(&dir.join(SUMMARY_JSON), self)
     }
 
     /// Reads `DIR/summary.json` back.

@@ -31,7 +31,7 @@ pub struct TuneJson {
 impl TuneJson {
     /// Writes `DIR/tune.json` atomically.
     pub fn write(&self, dir: &Path) -> anyhow::Result<()> {
-        crate::output::write_json(&dir.join(TUNE_JSON), self)
+        super::atomic::write_json(&dir.join(TUNE_JSON), self)
     }
 
     /// Reads `DIR/tune.json` back.
