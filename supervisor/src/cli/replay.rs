@@ -9,7 +9,9 @@ use asv::folder::replay_json::ReplayJson;
 use asv::folder::run_json::{RunInfo, ScenarioRef, SCENARIO_COPY};
 use asv::output::{self, BadInput, OutPlan, REPLAY_CSV};
 use asv::record::{read_rows, LogReadError, RowWriter};
-use asv::replay::{replay_into, ExternalLaw, Law, ReplayError, ReplayFormat, Summarizer};
+use asv::replay::{
+    replay_into, ExternalLaw, Law, ReplayError, ReplayFormat, ReplaySummary, Summarizer,
+};
 use asv::table::{Align, Table};
 use asv_controller::ControllerKind;
 use asv_node::input::{open_regular, Links};
@@ -41,6 +43,83 @@ pub struct Args {
     output: super::OutputArgs,
 }
 
+/// The run folder to replay: its log, its scenario and its controller timeline, checked
+/// before any folder of ours is made.
+struct Source {
+    log_path: PathBuf,
+    log_file: std::fs::File,
+    scenario_path: PathBuf,
+    scenario: Scenario,
+    timeline: Option<Vec<asv::folder::run_json::TimelineEntry>>,
+}
+
+impl Source {
+    fn open(args: &Args) -> Result<Self> {
+        // Resolved now: `runs/latest` moves to the replay's own folder once that is created.
+        let source = std::fs::canonicalize(&args.dir)
+            .map_err(|e| BadInput(format!("{}: {e}", args.dir.display())))?;
+        let log_path = source.join("log.csv");
+        let log_file = match open_regular(&log_path, Links::Refuse) {
+            Ok(f) => f,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(BadInput(format!(
+                    "{}: not a finished run folder (no log.csv)",
+                    args.dir.display()
+                ))
+                .into())
+            }
+            Err(e) => return Err(BadInput(format!("{}: {e}", log_path.display())).into()),
+        };
+        let scenario_path = args
+            .scenario
+            .clone()
+            .unwrap_or_else(|| source.join(SCENARIO_COPY));
+        if args.scenario.is_none() && !scenario_path.exists() {
+            return Err(BadInput(format!(
+                "{}: no {SCENARIO_COPY} (a folder written before runs kept their scenario); give --scenario FILE",
+                args.dir.display()
+            ))
+            .into());
+        }
+        let scenario = Scenario::load(&scenario_path).map_err(BadInput::from)?;
+        let timeline = match source.join(asv::folder::run_json::RUN_JSON).exists() {
+            true => Some(
+                RunInfo::read(&source)
+                    .map_err(BadInput)?
+                    .controller_timeline,
+            ),
+            false => None,
+        };
+        Ok(Self {
+            log_path,
+            log_file,
+            scenario_path,
+            scenario,
+            timeline,
+        })
+    }
+
+    /// Without `--controller` or `--controller-bin` the run's own laws are replayed: each
+    /// must be built in.
+    fn check_recorded_laws(&self, args: &Args) -> Result<()> {
+        let (None, None, Some(t)) = (&args.controller, &args.controller_bin, &self.timeline) else {
+            return Ok(());
+        };
+        match t.iter().find(|e| {
+            let name = e.controller.split('#').next().unwrap_or_default();
+            ControllerKind::from_name(name).is_none()
+        }) {
+            Some(e) => Err(BadInput(format!(
+                "{}: the run's controller `{}` is not built in; replay it with --controller-bin PATH (its binary), or try --controller KIND",
+                args.dir.display(),
+                e.controller
+            ))
+            .into()),
+            None => Ok(()),
+        }
+    }
+}
+
 pub fn run(args: Args) -> Result<()> {
     if let Some(t) = args.tolerance {
         if !(t.is_finite() && t >= 0.0) {
@@ -49,59 +128,12 @@ pub fn run(args: Args) -> Result<()> {
             );
         }
     }
-    // Resolved now: `runs/latest` moves to the replay's own folder once that is created.
-    let source = std::fs::canonicalize(&args.dir)
-        .map_err(|e| BadInput(format!("{}: {e}", args.dir.display())))?;
-    let log_path = source.join("log.csv");
-    let log_file = match open_regular(&log_path, Links::Refuse) {
-        Ok(f) => f,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            return Err(BadInput(format!(
-                "{}: not a finished run folder (no log.csv)",
-                args.dir.display()
-            ))
-            .into())
-        }
-        Err(e) => return Err(BadInput(format!("{}: {e}", log_path.display())).into()),
-    };
-    let scenario_path = args
-        .scenario
-        .clone()
-        .unwrap_or_else(|| source.join(SCENARIO_COPY));
-    if args.scenario.is_none() && !scenario_path.exists() {
-        return Err(BadInput(format!(
-            "{}: no {SCENARIO_COPY} (a folder written before runs kept their scenario); give --scenario FILE",
-            args.dir.display()
-        ))
-        .into());
-    }
-    let scenario = Scenario::load(&scenario_path).map_err(BadInput::from)?;
-    let timeline = match source.join(asv::folder::run_json::RUN_JSON).exists() {
-        true => Some(
-            RunInfo::read(&source)
-                .map_err(BadInput)?
-                .controller_timeline,
-        ),
-        false => None,
-    };
-    if let (None, None, Some(t)) = (&args.controller, &args.controller_bin, &timeline) {
-        // Refused before any folder is made: the run's own laws must be built in.
-        if let Some(e) = t.iter().find(|e| {
-            let name = e.controller.split('#').next().unwrap_or_default();
-            ControllerKind::from_name(name).is_none()
-        }) {
-            return Err(BadInput(format!(
-                "{}: the run's controller `{}` is not built in; replay it with --controller-bin PATH (its binary), or try --controller KIND",
-                args.dir.display(),
-                e.controller
-            ))
-            .into());
-        }
-    }
+    let source = Source::open(&args)?;
+    source.check_recorded_laws(&args)?;
     let mut external = match &args.controller_bin {
         Some(p) => {
             let bin = asv::swap::controller_bin(p, "--controller-bin")?;
-            Some(ExternalLaw::start(&bin, &scenario_path).map_err(bad_or_fail)?)
+            Some(ExternalLaw::start(&bin, &source.scenario_path).map_err(bad_or_fail)?)
         }
         None => None,
     };
@@ -110,6 +142,7 @@ pub fn run(args: Args) -> Result<()> {
         (None, Some(e)) => asv_controller::Controller::name(e).to_string(),
         (None, None) => "recorded".into(),
     };
+    let scenario = &source.scenario;
     let plan = OutPlan::check(
         args.output.out.clone(),
         args.output.force,
@@ -117,26 +150,43 @@ pub fn run(args: Args) -> Result<()> {
     )?;
     let dir = plan.create()?;
     let info = RunInfo {
-        scenario: Some(ScenarioRef::of(&scenario)),
+        scenario: Some(ScenarioRef::of(scenario)),
         controller: Some(who.clone()),
         mode: Some("replay".into()),
         ..RunInfo::new("replay", plan.stamp(), &dir)
     };
     output::describe_dir(&dir, &info, Some(scenario.text()))?;
-
     let law = match (args.controller, external.as_mut()) {
         (Some(kind), _) => Law::Kind(kind),
         (None, Some(e)) => Law::Other(e),
-        (None, None) => Law::Recorded(timeline),
+        (None, None) => Law::Recorded(source.timeline.clone()),
     };
+    let result = replay_to_csv(&source, law, &dir);
+    if let Some(e) = external.take() {
+        e.finish().map_err(bad_or_fail)?;
+    }
+    let s = result?;
+    ReplayJson {
+        source: args.dir.display().to_string(),
+        summary: s.clone(),
+        tolerance: args.tolerance,
+    }
+    .write(&dir)?;
+    output::commit(&dir, REPLAY_CSV)?;
+    finish(&args, &dir, &s)
+}
+
+/// Replays the source's log through `law` into `DIR/replay.csv.partial`; the summary.
+fn replay_to_csv(source: &Source, law: Law<'_>, dir: &Path) -> Result<ReplaySummary> {
+    let log_file = source.log_file.try_clone().context("log.csv")?;
     let rows = read_rows(BufReader::with_capacity(1 << 16, log_file));
-    let (csv_path, csv_file) = output::create_partial(&dir, REPLAY_CSV)?;
+    let (csv_path, csv_file) = output::create_partial(dir, REPLAY_CSV)?;
     let mut csv = RowWriter::<_, ReplayFormat>::new(BufWriter::with_capacity(1 << 16, csv_file))
         .with_context(|| format!("{}: writing", csv_path.display()))?;
     let mut summary = Summarizer::default();
-    let log_name = log_path.display().to_string();
-    let result = replay_into(
-        &scenario,
+    let log_name = source.log_path.display().to_string();
+    replay_into(
+        &source.scenario,
         rows.map(|r| {
             r.map_err(|e| match e {
                 LogReadError::Line { .. } => ReplayError::BadLog(format!("{log_name}: {e}")),
@@ -149,27 +199,21 @@ pub fn run(args: Args) -> Result<()> {
             csv.row(row)
                 .map_err(|e| ReplayError::Io(format!("{}: {e}", csv_path.display())))
         },
-    );
-    if let Some(e) = external.take() {
-        e.finish().map_err(bad_or_fail)?;
-    }
-    result.map_err(bad_or_fail)?;
+    )
+    .map_err(bad_or_fail)?;
     csv.finish()
         .and_then(|w| w.into_inner().map_err(|e| e.into_error()))
         .and_then(|f| f.sync_all())
         .with_context(|| format!("{}: writing", csv_path.display()))?;
-    let s = summary.finish();
-    ReplayJson {
-        source: args.dir.display().to_string(),
-        summary: s.clone(),
-        tolerance: args.tolerance,
-    }
-    .write(&dir)?;
-    output::commit(&dir, REPLAY_CSV)?;
+    Ok(summary.finish())
+}
+
+/// Says what was written, and fails when `--tolerance` is exceeded.
+fn finish(args: &Args, dir: &Path, s: &ReplaySummary) -> Result<()> {
     match args.output.quiet {
         true => outln!("{}", dir.display()),
         false => {
-            out!("{}", table(&args.dir, &s));
+            out!("{}", table(&args.dir, s));
             outln!("wrote {}", dir.display());
         }
     }
