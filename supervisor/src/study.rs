@@ -47,6 +47,15 @@ enum Entry {
     },
 }
 
+impl Entry {
+    /// The scenario file it names, as written (relative to the spec's folder).
+    fn file(&self) -> &str {
+        match self {
+            Entry::File(file) | Entry::Bound { file, .. } => file,
+        }
+    }
+}
+
 /// One disturbance case.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -191,17 +200,53 @@ impl StudyRow {
 /// (relative to the spec's folder) and every case applied to it and validated as a scenario
 /// file would be.
 pub fn parse(path: &Path, text: &str) -> Result<Study, StudyError> {
-    let err = |key: &str, reason: String| StudyError {
-        file: path.to_path_buf(),
-        key: key.to_string(),
-        reason,
+    let at = At(path);
+    let f = read_spec(at, text)?;
+    let kinds = check_spec(at, &f)?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let matrix = Matrix {
+        at,
+        f: &f,
+        kinds: &kinds,
     };
+    let mut jobs = Vec::new();
+    for (i, e) in f.scenarios.iter().enumerate() {
+        matrix.entry_jobs(i, e, &base.join(e.file()), &mut jobs)?;
+    }
+    debug_assert_eq!(
+        count_runs(&f, kinds.len()),
+        Some(jobs.len() as u64),
+        "the count is the matrix's"
+    );
+    Ok(Study {
+        name: f.name,
+        description: f.description,
+        jobs,
+    })
+}
+
+/// Errors of the spec file at this path.
+#[derive(Clone, Copy)]
+struct At<'a>(&'a Path);
+
+impl At<'_> {
+    fn err(self, key: &str, reason: String) -> StudyError {
+        StudyError {
+            file: self.0.to_path_buf(),
+            key: key.to_string(),
+            reason,
+        }
+    }
+}
+
+/// The spec's TOML into its tables, the key of any mistake named.
+fn read_spec(at: At<'_>, text: &str) -> Result<SpecFile, StudyError> {
     let table: toml::Table = text
         .parse()
-        .map_err(|e: toml::de::Error| err("(syntax)", e.message().replace('\n', "; ")))?;
-    let f: SpecFile = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
+        .map_err(|e: toml::de::Error| at.err("(syntax)", e.message().replace('\n', "; ")))?;
+    serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
         let key = e.path().to_string();
-        err(
+        at.err(
             if key.is_empty() || key == "." {
                 "(top level)"
             } else {
@@ -209,21 +254,26 @@ pub fn parse(path: &Path, text: &str) -> Result<Study, StudyError> {
             },
             e.inner().to_string(),
         )
-    })?;
-    if f.name.is_empty()
-        || !f
-            .name
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
-        || f.name.len() > 64
-    {
-        return Err(err(
+    })
+}
+
+/// The spec's own limits (name, seeds, controllers, scenarios, cases, the size of the
+/// matrix), before any scenario is loaded; its controllers, each once, in order.
+fn check_spec(at: At<'_>, f: &SpecFile) -> Result<Vec<ControllerKind>, StudyError> {
+    let name_ok = |n: &str| {
+        !n.is_empty()
+            && n.len() <= 64
+            && n.chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    };
+    if !name_ok(&f.name) {
+        return Err(at.err(
             "name",
             "must be 1 to 64 ASCII letters, digits, '-' or '_' (it names the output folder)".into(),
         ));
     }
     if !(1..=MAX_SEEDS).contains(&f.seeds) {
-        return Err(err(
+        return Err(at.err(
             "seeds",
             format!("must be 1 to {MAX_SEEDS}, got {}", f.seeds),
         ));
@@ -231,63 +281,72 @@ pub fn parse(path: &Path, text: &str) -> Result<Study, StudyError> {
     let mut kinds = Vec::new();
     for (i, c) in f.controllers.iter().enumerate() {
         let kind: ControllerKind = c.parse().map_err(|e: asv_controller::UnknownController| {
-            err(&format!("controllers[{i}]"), e.to_string())
+            at.err(&format!("controllers[{i}]"), e.to_string())
         })?;
         if !kinds.contains(&kind) {
             kinds.push(kind);
         }
     }
-    if kinds.is_empty() {
-        return Err(err(
+    let empty = [
+        (
+            kinds.is_empty(),
             "controllers",
-            "must name at least one controller".into(),
-        ));
-    }
-    if f.scenarios.is_empty() {
-        return Err(err(
+            "must name at least one controller",
+        ),
+        (
+            f.scenarios.is_empty(),
             "scenarios",
-            "must name at least one scenario file".into(),
-        ));
+            "must name at least one scenario file",
+        ),
+        (f.case.is_empty(), "case", "must have at least one [[case]]"),
+    ];
+    if let Some((_, key, why)) = empty.iter().find(|(is, _, _)| *is) {
+        return Err(at.err(key, (*why).into()));
     }
-    if f.case.is_empty() {
-        return Err(err("case", "must have at least one [[case]]".into()));
-    }
-    let mut names = Vec::new();
     for (i, c) in f.case.iter().enumerate() {
-        if names.contains(&&c.name) {
-            return Err(err(
+        if f.case[..i].iter().any(|o| o.name == c.name) {
+            return Err(at.err(
                 &format!("case[{i}].name"),
                 format!("`{}` is used twice", c.name),
             ));
         }
-        names.push(&c.name);
     }
-    let runs = count_runs(&f, kinds.len());
-    match runs {
-        Some(n) if n <= MAX_RUNS as u64 => {}
-        _ => {
+    match count_runs(f, kinds.len()) {
+        Some(n) if n <= MAX_RUNS as u64 => Ok(kinds),
+        runs => {
             let n = runs.map_or("more than 2^64".into(), |n| n.to_string());
-            return Err(err(
-                "runs",
-                format!("{n} runs exceed the limit of {MAX_RUNS}"),
-            ));
+            Err(at.err("runs", format!("{n} runs exceed the limit of {MAX_RUNS}")))
         }
     }
-    let base = path.parent().unwrap_or(Path::new("."));
-    let mut jobs = Vec::new();
-    for (i, e) in f.scenarios.iter().enumerate() {
-        let (file, controller, label) = match e {
-            Entry::File(file) => (file, None, None),
+}
+
+/// The checked spec and its controllers, which every scenario entry is multiplied by.
+struct Matrix<'a> {
+    at: At<'a>,
+    f: &'a SpecFile,
+    kinds: &'a [ControllerKind],
+}
+
+impl Matrix<'_> {
+    /// The jobs of scenario entry `i` (its file at `scenario_path`): its laws × every case × its
+    /// seeds, each disturbance applied and validated.
+    fn entry_jobs(
+        &self,
+        i: usize,
+        entry: &Entry,
+        scenario_path: &Path,
+        jobs: &mut Vec<Job>,
+    ) -> Result<(), StudyError> {
+        let (at, f, kinds) = (self.at, self.f, self.kinds);
+        let (controller, label) = match entry {
+            Entry::File(_) => (None, None),
             Entry::Bound {
-                file,
-                controller,
-                label,
-            } => (file, controller.as_ref(), label.as_ref()),
+                controller, label, ..
+            } => (controller.as_ref(), label.as_ref()),
         };
         let key = format!("scenarios[{i}]");
-        let scenario_path = base.join(file);
-        let s = Scenario::load(&scenario_path).map_err(|e| {
-            err(
+        let s = Scenario::load(scenario_path).map_err(|e| {
+            at.err(
                 &key,
                 format!("{}: {}: {}", e.file.display(), e.key, e.reason),
             )
@@ -295,15 +354,15 @@ pub fn parse(path: &Path, text: &str) -> Result<Study, StudyError> {
         let s = match f.duration {
             Some(d) => s
                 .with_duration(d)
-                .map_err(|e| err("duration", e.reason.clone()))?,
+                .map_err(|e| at.err("duration", e.reason.clone()))?,
             None => s,
         };
         let s = s.without_swaps();
         let laws: Vec<ControllerKind> = match controller {
             Some(c) => vec![c.parse().map_err(|e: asv_controller::UnknownController| {
-                err(&format!("{key}.controller"), e.to_string())
+                at.err(&format!("{key}.controller"), e.to_string())
             })?],
-            None => kinds.clone(),
+            None => kinds.to_vec(),
         };
         let label = label.cloned().unwrap_or_else(|| s.name.clone());
         for (ci, case) in f.case.iter().enumerate() {
@@ -313,7 +372,7 @@ pub fn parse(path: &Path, text: &str) -> Result<Study, StudyError> {
             };
             for seed in seeds {
                 let run = with_disturbance(&s, &case.disturbance, seed)
-                    .map_err(|(k, reason)| err(&format!("case[{ci}].{k}"), reason))?;
+                    .map_err(|(k, reason)| at.err(&format!("case[{ci}].{k}"), reason))?;
                 for law in &laws {
                     jobs.push(Job {
                         label: label.clone(),
@@ -326,13 +385,8 @@ pub fn parse(path: &Path, text: &str) -> Result<Study, StudyError> {
                 }
             }
         }
+        Ok(())
     }
-    debug_assert_eq!(runs, Some(jobs.len() as u64), "the count is the matrix's");
-    Ok(Study {
-        name: f.name,
-        description: f.description,
-        jobs,
-    })
 }
 
 /// The runs of the matrix, from the spec's sizes alone (before any scenario is loaded or any
