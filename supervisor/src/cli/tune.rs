@@ -12,6 +12,7 @@ use asv::tune::{
     tune, tuned_scenario, TuneError, TuneOptions, TuneResult, LAMBDA_TV, MU_SATURATION,
 };
 use asv_controller::ControllerKind;
+use asv_node::scenario::Scenario;
 
 use super::{load_scenario, KindParser};
 
@@ -48,6 +49,68 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let stamp = Stamp::now();
+    let (scenarios, opts) = check(&args)?;
+    let bar = progress_bar(
+        args.output.quiet,
+        opts.budget as u64,
+        "tune {msg} [{bar:30}] {pos}/{len} evaluations, {per_sec}",
+    );
+    let started = Instant::now();
+    let result = tune(&scenarios, &opts, &|n, best| {
+        if let Some(pb) = &bar {
+            pb.set_position(n as u64);
+            pb.set_message(format!("{} · best {best:.4}", opts.kind));
+        }
+    })
+    .map_err(|e| match e {
+        TuneError::Budget(_) | TuneError::Scenarios(_) => {
+            anyhow::Error::from(BadInput(e.to_string()))
+        }
+        TuneError::Solver(_) => e.into(),
+    })?;
+    let wall = started.elapsed().as_secs_f64();
+    if let Some(pb) = bar {
+        pb.finish_and_clear();
+    }
+    let text = tuned_scenario(
+        scenarios[0].text(),
+        &result,
+        &header(&args, &scenarios, &result),
+    )
+    .map_err(|e| anyhow::Error::from(BadInput(e.to_string())))?;
+    let json = TuneJson {
+        result: result.clone(),
+        lambda_total_variation: LAMBDA_TV,
+        mu_saturation: MU_SATURATION,
+        wall_time_s: wall,
+        evaluations_per_s: result.evaluations as f64 / wall.max(1e-9),
+        threads: rayon::current_num_threads(),
+    };
+    let written = match &args.output.out {
+        Some(out) => {
+            let (dir, name) = split(out)?;
+            output::write_file(&dir, &name, text.as_bytes())?;
+            out.clone()
+        }
+        None => write_folder(stamp, &scenarios[0], &opts, &json, &text)?,
+    };
+    if args.output.quiet {
+        outln!("{}", written.display());
+        return Ok(());
+    }
+    out!("{}", table(&result));
+    outln!(
+        "{} evaluations in {wall:.1} s ({:.0}/s on {} threads); wrote {}",
+        result.evaluations,
+        json.evaluations_per_s,
+        json.threads,
+        written.display()
+    );
+    Ok(())
+}
+
+/// The flags and the scenarios, checked before anything runs.
+fn check(args: &Args) -> Result<(Vec<Scenario>, TuneOptions)> {
     let budget = asv::tune::check_budget(args.budget).map_err(|e| BadInput(e.to_string()))?;
     let seed = u64::try_from(args.seed).map_err(|_| {
         BadInput(format!(
@@ -74,30 +137,13 @@ pub fn run(args: Args) -> Result<()> {
         budget,
         seed,
     };
-    let bar = progress_bar(
-        args.output.quiet,
-        opts.budget as u64,
-        "tune {msg} [{bar:30}] {pos}/{len} evaluations, {per_sec}",
-    );
-    let started = Instant::now();
-    let result = tune(&scenarios, &opts, &|n, best| {
-        if let Some(pb) = &bar {
-            pb.set_position(n as u64);
-            pb.set_message(format!("{} · best {best:.4}", opts.kind));
-        }
-    })
-    .map_err(|e| match e {
-        TuneError::Budget(_) | TuneError::Scenarios(_) => {
-            anyhow::Error::from(BadInput(e.to_string()))
-        }
-        TuneError::Solver(_) => e.into(),
-    })?;
-    let wall = started.elapsed().as_secs_f64();
-    if let Some(pb) = bar {
-        pb.finish_and_clear();
-    }
-    let names: Vec<String> = scenarios.iter().map(|s| s.name.clone()).collect();
-    let header = format!(
+    Ok((scenarios, opts))
+}
+
+/// The comment that heads the tuned file: what tuned it, on what, with which cost.
+fn header(args: &Args, scenarios: &[Scenario], result: &TuneResult) -> String {
+    let names: Vec<&str> = scenarios.iter().map(|s| s.name.as_str()).collect();
+    format!(
         "# Tuned by `asv tune` (asv {}{}): the {} parameters of\n\
          # `{}`, optimised by particle swarm (argmin; {} particles, {} iterations,\n\
          # {} evaluations, seed {}) on the trajectories of {}.\n\
@@ -120,51 +166,29 @@ pub fn run(args: Args) -> Result<()> {
         names.join(", "),
         result.start_cost,
         result.best_cost,
-    );
-    let text = tuned_scenario(scenarios[0].text(), &result, &header)
-        .map_err(|e| anyhow::Error::from(BadInput(e.to_string())))?;
-    let json = TuneJson {
-        result: result.clone(),
-        lambda_total_variation: LAMBDA_TV,
-        mu_saturation: MU_SATURATION,
-        wall_time_s: wall,
-        evaluations_per_s: result.evaluations as f64 / wall.max(1e-9),
-        threads: rayon::current_num_threads(),
+    )
+}
+
+/// Without `--out`: a folder of its own under `runs/` with run.json, the scenario, tune.json
+/// and tuned.toml; the path of tuned.toml.
+fn write_folder(
+    stamp: Stamp,
+    scenario: &Scenario,
+    opts: &TuneOptions,
+    json: &TuneJson,
+    text: &str,
+) -> Result<PathBuf> {
+    let dir = output::prepare_named_dir(stamp, &["tune", &scenario.name, opts.kind.name()])?;
+    let info = RunInfo {
+        scenario: Some(ScenarioRef::of(scenario)),
+        controller: Some(opts.kind.name().into()),
+        mode: Some("simulate".into()),
+        ..RunInfo::new("tune", stamp, &dir)
     };
-    let written = match &args.output.out {
-        Some(out) => {
-            let (dir, name) = split(out)?;
-            output::write_file(&dir, &name, text.as_bytes())?;
-            out.clone()
-        }
-        None => {
-            let dir =
-                output::prepare_named_dir(stamp, &["tune", &scenarios[0].name, opts.kind.name()])?;
-            let info = RunInfo {
-                scenario: Some(ScenarioRef::of(&scenarios[0])),
-                controller: Some(opts.kind.name().into()),
-                mode: Some("simulate".into()),
-                ..RunInfo::new("tune", stamp, &dir)
-            };
-            output::describe_dir(&dir, &info, Some(scenarios[0].text()))?;
-            json.write(&dir)?;
-            output::write_file(&dir, "tuned.toml", text.as_bytes())?;
-            dir.join("tuned.toml")
-        }
-    };
-    if args.output.quiet {
-        outln!("{}", written.display());
-        return Ok(());
-    }
-    out!("{}", table(&result));
-    outln!(
-        "{} evaluations in {wall:.1} s ({:.0}/s on {} threads); wrote {}",
-        result.evaluations,
-        json.evaluations_per_s,
-        json.threads,
-        written.display()
-    );
-    Ok(())
+    output::describe_dir(&dir, &info, Some(scenario.text()))?;
+    json.write(&dir)?;
+    output::write_file(&dir, "tuned.toml", text.as_bytes())?;
+    Ok(dir.join("tuned.toml"))
 }
 
 fn split(path: &std::path::Path) -> Result<(PathBuf, String)> {
