@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use asv::registry::{self, SessionInfo};
+use asv::live::registry::{self, SessionInfo};
 use asv_ipc::samples::{SwapReply, SwapRequest};
 use support::{asv_run, repo, run_files, spawn_loop, KillOnDrop};
 
@@ -269,7 +269,7 @@ fn raw_swap(prefix: &str, bin: &str) -> String {
     let requests = session.sender::<SwapRequest>().expect("requests");
     let mut req = SwapRequest {
         id: 0x5eed ^ asv_ipc::monotonic_ns(),
-        kind: asv::swap::kind_to_wire(asv_controller::ControllerKind::FuzzyPid),
+        kind: asv::live::swap::kind_to_wire(asv_controller::ControllerKind::FuzzyPid),
         ..SwapRequest::default()
     };
     req.bin[..bin.len()].copy_from_slice(bin.as_bytes());

@@ -45,7 +45,7 @@ fn replay_rows(dir: &Path) -> Vec<csv::StringRecord> {
             .iter()
             .collect::<Vec<_>>()
             .join(","),
-        asv::replay::REPLAY_HEADER
+        asv::offline::replay::REPLAY_HEADER
     );
     r.records().map(|r| r.expect("a row")).collect()
 }
@@ -343,7 +343,7 @@ fn a_binary_that_goes_silent_after_its_hello_misses_the_reply_deadline() {
     let body = "printf 'ASVRPL01\\006silent'\nexec sleep 300";
     let says = format!(
         "tick 0: did not reply within {} s",
-        asv::replay::REPLY_WITHIN.as_secs()
+        asv::offline::replay::REPLY_WITHIN.as_secs()
     );
     assert_replay_fails("silent", body, &says, secs(12));
 }
@@ -363,14 +363,14 @@ fn a_binary_that_answers_but_ignores_the_end_of_its_input_misses_the_exit_deadli
     let body = format!("\"{}\" \"$@\"\nexec sleep 300", utf8(&real));
     let says = format!(
         "did not exit within {} s after the end of its input",
-        asv::replay::EXIT_WITHIN.as_secs()
+        asv::offline::replay::EXIT_WITHIN.as_secs()
     );
     assert_replay_fails("deaf", &body, &says, secs(15));
 }
 
 /// What a binary that says no hello in time is told.
 fn no_hello() -> String {
-    let limit = asv::replay::HELLO_WITHIN.as_secs();
+    let limit = asv::offline::replay::HELLO_WITHIN.as_secs();
     format!("did not say hello within {limit} s")
 }
 

@@ -52,7 +52,7 @@ fn one_row_per_run_the_summary_follows_and_the_same_spec_gives_the_same_bytes() 
         fs::read_to_string(b.join("study.csv")).expect("study.csv")
     );
     let lines: Vec<&str> = csv.lines().collect();
-    assert_eq!(lines[0], asv::study::STUDY_HEADER);
+    assert_eq!(lines[0], asv::offline::study::STUDY_HEADER);
     // 2 paths × 2 laws × (calm once + 3 wind seeds + 3 wave seeds).
     assert_eq!(lines.len() - 1, 2 * 2 * 7);
     let rows: Vec<Vec<&str>> = lines[1..].iter().map(|l| l.split(',').collect()).collect();
@@ -205,7 +205,7 @@ fn a_spec_over_the_run_limit_is_refused_at_once() {
         stderr(&o),
         format!(
             "error: huge.toml: runs: 120000 runs exceed the limit of {}\n",
-            asv::study::MAX_RUNS
+            asv::offline::study::MAX_RUNS
         )
     );
     assert!(!tmp.path().join("runs").exists(), "nothing written");

@@ -4,7 +4,7 @@
 //! (`asv-plant`, `asv-controller`, `asv-reference`, `asv-pingpong`), it is that process, from
 //! the same library function as the process's own binary. So `cargo install --path
 //! supervisor` alone gives a working `asv`: where the separate binaries are not beside it,
-//! `asv` starts itself under their names (`asv::children::Program`).
+//! `asv` starts itself under their names (`asv::live::children::Program`).
 
 mod cli;
 

@@ -32,7 +32,7 @@ pub struct Args {
     #[arg(long, default_value_t = 3)]
     repetitions: usize,
     /// Ticks of each whole `asv run --lockstep` command timed from spawn to exit.
-    #[arg(long, default_value_t = asv::bench::COMMAND_TICKS)]
+    #[arg(long, default_value_t = asv::offline::bench::COMMAND_TICKS)]
     command_ticks: u64,
     /// Pin the loop's processes to CPUs, as `asv run --cpu` (e.g. `plant=0,controller=1`).
     #[arg(long, value_name = "ROLE=CPU,...")]
@@ -79,7 +79,7 @@ pub fn run(args: Args) -> Result<()> {
         .with_duration(duration)
         .map_err(BadInput::from)?;
     let controller_bin = match &args.controller_bin {
-        Some(p) => Some(asv::swap::controller_bin(p, "--controller-bin")?),
+        Some(p) => Some(asv::live::swap::controller_bin(p, "--controller-bin")?),
         None => None,
     };
     let command_ticks = args.command_ticks.max(MIN_COMMAND_TICKS);
@@ -87,7 +87,7 @@ pub fn run(args: Args) -> Result<()> {
         .clone()
         .with_duration(command_ticks as f64 * scenario.dt)
         .map_err(|e| BadInput(format!("--command-ticks: {e}")))?;
-    let opts = asv::bench::BenchOptions {
+    let opts = asv::offline::bench::BenchOptions {
         scenario,
         duration,
         rt_priority: args.rt_priority,
@@ -97,13 +97,13 @@ pub fn run(args: Args) -> Result<()> {
         command_ticks,
         controller_bin,
         remote: args.remote,
-        tuning: asv::run::Tuning {
+        tuning: asv::live::run::Tuning {
             cpu: super::run::cpu_pins(args.cpu.as_deref())?,
             controller_wait: args.controller_wait,
         },
     };
-    let report = asv::bench::bench(&opts, |stage| eprintln!("asv bench: {stage}…"))?;
-    out!("{}", asv::bench::table(&report));
+    let report = asv::offline::bench::bench(&opts, |stage| eprintln!("asv bench: {stage}…"))?;
+    out!("{}", asv::offline::bench::table(&report));
     if let Some(path) = &args.json {
         output::write_json(path, &report)?;
     }
@@ -119,7 +119,7 @@ pub fn run(args: Args) -> Result<()> {
             dir
         }
     };
-    let files = asv::report::bench_plot(&report, &plot_dir)?;
+    let files = asv::offline::report::bench_plot(&report, &plot_dir)?;
     outln!(
         "wrote {}",
         files

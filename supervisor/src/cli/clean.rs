@@ -12,7 +12,7 @@ pub struct Args {
 
 /// Removes dead runs' files and says which.
 pub fn run(args: Args) -> Result<()> {
-    let removed = asv::registry::sweep_dead_runs();
+    let removed = asv::live::registry::sweep_dead_runs();
     if !args.quiet {
         for r in &removed {
             outln!("removed {} ({} files)", r.prefix, r.files);

@@ -37,14 +37,14 @@ pub fn run(args: Args) -> Result<()> {
         }
         None => output::prepare_named_dir(stamp, &["compare", &scenario.name])?,
     };
-    let c = asv::compare::compare(&scenario, &out)?;
+    let c = asv::offline::compare::compare(&scenario, &out)?;
     let info = RunInfo {
         scenario: Some(ScenarioRef::of(&scenario)),
         mode: Some("simulate".into()),
         ..RunInfo::new("compare", stamp, &out)
     };
     output::describe_dir(&out, &info, Some(scenario.text()))?;
-    out!("{}", asv::compare::compare_table(&c));
+    out!("{}", asv::offline::compare::compare_table(&c));
     outln!("wrote {}", out.display());
     Ok(())
 }

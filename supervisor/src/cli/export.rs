@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use asv::export::{export_mcap, ExportError};
+use asv::offline::export::{export_mcap, ExportError};
 use asv::output::BadInput;
 use asv::record::mcap_log::RUN_MCAP;
 

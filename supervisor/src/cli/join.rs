@@ -35,9 +35,9 @@ pub struct Args {
 
 /// Joins and keeps the controller in the run until it ends.
 pub fn run(args: Args) -> Result<()> {
-    let run = asv::swap::parse_run_id(&args.run)?;
+    let run = asv::live::swap::parse_run_id(&args.run)?;
     let controller_bin = match &args.controller_bin {
-        Some(p) => Some(asv::swap::controller_bin(p, "--controller-bin")?),
+        Some(p) => Some(asv::live::swap::controller_bin(p, "--controller-bin")?),
         None => None,
     };
     let default_name = match (&args.controller, &controller_bin) {
@@ -60,8 +60,8 @@ pub fn run(args: Args) -> Result<()> {
         .into());
     }
     let bin_dir = bin_dir_or_default(args.bin_dir)?;
-    let bridge = asv::run::remote::find_bridge(&bin_dir).map_err(BadInput)?;
-    let opts = asv::join::JoinOptions {
+    let bridge = asv::live::run::remote::find_bridge(&bin_dir).map_err(BadInput)?;
+    let opts = asv::live::join::JoinOptions {
         endpoint: args.endpoint,
         run,
         credentials: args.credentials,
@@ -71,5 +71,5 @@ pub fn run(args: Args) -> Result<()> {
         bin_dir,
         bridge,
     };
-    asv::join::join(&opts, &mut |line| eprintln!("asv join: {line}"))
+    asv::live::join::join(&opts, &mut |line| eprintln!("asv join: {line}"))
 }

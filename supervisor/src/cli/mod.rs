@@ -320,13 +320,13 @@ fn with_overrides(mut s: Scenario, duration: Option<f64>, swaps: &[String]) -> R
 fn bin_dir_or_default(bin_dir: Option<PathBuf>) -> Result<PathBuf> {
     match bin_dir {
         Some(d) => Ok(d),
-        None => asv::children::default_bin_dir(),
+        None => asv::live::children::default_bin_dir(),
     }
 }
 
 /// `--plots` of `asv simulate` and `asv run`: the figures of `dir` into `dir/plots`.
 fn draw_run_plots(dir: &Path, quiet: bool) -> Result<()> {
-    let opts = asv::report::ReportOptions::default();
+    let opts = asv::offline::report::ReportOptions::default();
     draw_plots(
         std::slice::from_ref(&dir.to_path_buf()),
         &dir.join("plots"),
@@ -339,10 +339,10 @@ fn draw_run_plots(dir: &Path, quiet: bool) -> Result<()> {
 fn draw_plots(
     dirs: &[PathBuf],
     out: &Path,
-    opts: &asv::report::ReportOptions,
+    opts: &asv::offline::report::ReportOptions,
     quiet: bool,
 ) -> Result<()> {
-    match asv::report::report_with(dirs, out, opts) {
+    match asv::offline::report::report_with(dirs, out, opts) {
         Ok(files) => {
             if !quiet {
                 outln!("wrote {} plot files to {}", files.len(), out.display());

@@ -7,11 +7,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use asv::folder::replay_json::ReplayJson;
 use asv::folder::run_json::{RunInfo, ScenarioRef, SCENARIO_COPY};
-use asv::output::{self, BadInput, OutPlan, REPLAY_CSV};
-use asv::record::{read_rows, LogReadError, RowWriter};
-use asv::replay::{
+use asv::offline::replay::{
     replay_into, ExternalLaw, Law, ReplayError, ReplayFormat, ReplaySummary, Summarizer,
 };
+use asv::output::{self, BadInput, OutPlan, REPLAY_CSV};
+use asv::record::{read_rows, LogReadError, RowWriter};
 use asv::table::{Align, Table};
 use asv_controller::ControllerKind;
 use asv_node::input::{open_regular, Links};
@@ -132,7 +132,7 @@ pub fn run(args: Args) -> Result<()> {
     source.check_recorded_laws(&args)?;
     let mut external = match &args.controller_bin {
         Some(p) => {
-            let bin = asv::swap::controller_bin(p, "--controller-bin")?;
+            let bin = asv::live::swap::controller_bin(p, "--controller-bin")?;
             Some(ExternalLaw::start(&bin, &source.scenario_path).map_err(bad_or_fail)?)
         }
         None => None,
@@ -244,7 +244,7 @@ fn bad_or_fail(e: ReplayError) -> anyhow::Error {
 }
 
 /// The summary as a table: per axis the largest and RMS difference, then the verdict.
-fn table(source: &Path, s: &asv::replay::ReplaySummary) -> String {
+fn table(source: &Path, s: &asv::offline::replay::ReplaySummary) -> String {
     let mut t = Table::new(
         &[Align::Left, Align::Right, Align::Right],
         &["axis", "max |Δτ|", "RMS Δτ"],

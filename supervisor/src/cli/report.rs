@@ -24,9 +24,9 @@ pub struct Args {
     size: Option<(u32, u32)>,
 }
 
-/// `WxH`, each within [`asv::report::SIZE_LIMITS`].
+/// `WxH`, each within [`asv::offline::report::SIZE_LIMITS`].
 fn figure_size(text: &str) -> Result<(u32, u32), String> {
-    let (lo, hi) = asv::report::SIZE_LIMITS;
+    let (lo, hi) = asv::offline::report::SIZE_LIMITS;
     let (w, h) = text
         .split_once(['x', 'X'])
         .ok_or("expected WIDTHxHEIGHT, e.g. 1600x1200")?;
@@ -56,7 +56,7 @@ pub fn run(args: Args) -> Result<()> {
         None if args.dirs.len() == 1 => (args.dirs[0].join("plots"), false),
         None => (output::prepare_named_dir(stamp, &["report"])?, true),
     };
-    let opts = asv::report::ReportOptions {
+    let opts = asv::offline::report::ReportOptions {
         degrees: args.degrees,
         size: args.size,
     };

@@ -2,9 +2,9 @@
 
 use anyhow::Result;
 use asv::folder::timing_json::timing_table;
+use asv::live::run::{run_into, CpuPins, RunOptions, Tuning};
 use asv::metrics;
 use asv::output::{BadInput, Interrupted, OutPlan, RunOutput};
-use asv::run::{run_into, CpuPins, RunOptions, Tuning};
 
 use super::{bin_dir_or_default, draw_run_plots, push_row, Described, ScenarioArgs};
 
@@ -71,7 +71,7 @@ pub(super) fn cpu_pins(text: Option<&str>) -> Result<CpuPins> {
 
 /// What a run stopped by a signal before its first tick says (it leaves no folder).
 fn interrupted_before_tick_0() -> anyhow::Error {
-    let why = asv::run::interrupted();
+    let why = asv::live::run::interrupted();
     Interrupted(format!("{why} before tick 0; nothing written")).into()
 }
 
@@ -79,7 +79,7 @@ fn interrupted_before_tick_0() -> anyhow::Error {
 /// message: a signal is exit 129/130 every time, never 1.
 fn after_signal(e: anyhow::Error, interrupted: bool) -> anyhow::Error {
     match interrupted && e.downcast_ref::<Interrupted>().is_none() {
-        true => Interrupted(format!("{}; then: {e:#}", asv::run::interrupted())).into(),
+        true => Interrupted(format!("{}; then: {e:#}", asv::live::run::interrupted())).into(),
         false => e,
     }
 }
@@ -90,7 +90,7 @@ pub fn run(args: Args) -> Result<()> {
     let cpu = cpu_pins(args.cpu.as_deref())?;
     let scenario = args.scenario.load()?;
     let controller_bin = match &args.controller_bin {
-        Some(p) => Some(asv::swap::controller_bin(p, "--controller-bin")?),
+        Some(p) => Some(asv::live::swap::controller_bin(p, "--controller-bin")?),
         None => None,
     };
     // An external binary names its own law; a kind is passed to it only when asked for.
@@ -105,7 +105,7 @@ pub fn run(args: Args) -> Result<()> {
                 .credentials
                 .clone()
                 .or_else(|| scenario.remote.credentials.clone());
-            let mut r = asv::run::remote::RemoteOptions::new(spec, credentials, &bin_dir)
+            let mut r = asv::live::run::remote::RemoteOptions::new(spec, credentials, &bin_dir)
                 .map_err(|e| BadInput(format!("--remote: {e}")))?;
             r.first = args.wait_for_join;
             Some(r)
@@ -131,7 +131,7 @@ pub fn run(args: Args) -> Result<()> {
     };
     let plan = args.scenario.out_plan(&scenario, &folder_name, mode)?;
     // The shared memory of runs killed whole before this one (asv clean does the same).
-    asv::registry::sweep_dead_runs();
+    asv::live::registry::sweep_dead_runs();
     let opts = RunOptions {
         scenario,
         controller: kind,

@@ -4,8 +4,8 @@ use std::io::Write;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
+use asv::live::registry::SessionInfo;
 use asv::output::BadInput;
-use asv::registry::SessionInfo;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -38,8 +38,8 @@ pub fn run(args: Args) -> Result<()> {
     let mut out = std::io::stdout().lock();
     loop {
         // Runs killed whole leave their shared memory: gone before they would be listed.
-        asv::registry::sweep_dead_runs();
-        let sessions = asv::registry::list()?;
+        asv::live::registry::sweep_dead_runs();
+        let sessions = asv::live::registry::list()?;
         let text = if args.json {
             let json = match period {
                 Some(_) => serde_json::to_string(&sessions),

@@ -1,4 +1,4 @@
-//! `asv study`: the matrix of a study spec, simulated in process (`asv::study`).
+//! `asv study`: the matrix of a study spec, simulated in process (`asv::offline::study`).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -6,8 +6,8 @@ use std::time::Instant;
 use anyhow::Result;
 use asv::folder::run_json::RunInfo;
 use asv::folder::summary_json::SummaryJson;
+use asv::offline::study::{Estimate, Group, Summary, METRICS, STUDY_HEADER};
 use asv::output::{self, BadInput};
-use asv::study::{Estimate, Group, Summary, METRICS, STUDY_HEADER};
 use asv::table::{Align, Table};
 
 /// The largest spec file read.
@@ -24,7 +24,8 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let text = read_spec(&args.spec)?;
-    let study = asv::study::parse(&args.spec, &text).map_err(|e| BadInput(e.to_string()))?;
+    let study =
+        asv::offline::study::parse(&args.spec, &text).map_err(|e| BadInput(e.to_string()))?;
     let plan = output::OutPlan::check(
         args.output.out.clone(),
         args.output.force,
@@ -36,7 +37,7 @@ pub fn run(args: Args) -> Result<()> {
         study.jobs.len() as u64,
         "study [{bar:30}] {pos}/{len} runs, {per_sec}, {eta} left",
     );
-    let rows = asv::study::run_with_progress(&study, &|| {
+    let rows = asv::offline::study::run_with_progress(&study, &|| {
         if let Some(pb) = &bar {
             pb.inc(1);
         }
@@ -45,7 +46,7 @@ pub fn run(args: Args) -> Result<()> {
         pb.finish_and_clear();
     }
     let wall = started.elapsed().as_secs_f64();
-    let summary = asv::study::summarize(&rows);
+    let summary = asv::offline::study::summarize(&rows);
     let dir = plan.create()?;
     let mut csv = String::with_capacity(rows.len() * 128);
     csv.push_str(STUDY_HEADER);
@@ -68,7 +69,7 @@ pub fn run(args: Args) -> Result<()> {
         summary: summary.clone(),
     }
     .write(&dir)?;
-    asv::report::study_plot(&rows, &summary, &dir)?;
+    asv::offline::report::study_plot(&rows, &summary, &dir)?;
     output::write_file(&dir, "study.csv", csv.as_bytes())?;
     if args.output.quiet {
         outln!("{}", dir.display());

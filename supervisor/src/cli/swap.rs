@@ -36,11 +36,13 @@ pub struct Args {
 /// scenario) is checked before the session is looked for.
 pub fn run(args: Args) -> Result<()> {
     let req = match &args.remote {
-        Some(name) => asv::join::remote_swap_request(name)?,
-        None => asv::swap::swap_request(args.kind, args.bin.as_deref(), args.scenario.as_deref())?,
+        Some(name) => asv::live::join::remote_swap_request(name)?,
+        None => {
+            asv::live::swap::swap_request(args.kind, args.bin.as_deref(), args.scenario.as_deref())?
+        }
     };
-    let session = asv::swap::find_session(args.run.as_deref())?;
-    let done = asv::swap::request_swap(&session, req, SWAP_TIMEOUT)?;
+    let session = asv::live::swap::find_session(args.run.as_deref())?;
+    let done = asv::live::swap::request_swap(&session, req, SWAP_TIMEOUT)?;
     outln!("{}: {}", session.run, done.message);
     Ok(())
 }

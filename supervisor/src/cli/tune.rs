@@ -1,4 +1,4 @@
-//! `asv tune`: a controller's parameters optimised in process (`asv::tune`).
+//! `asv tune`: a controller's parameters optimised in process (`asv::offline::tune`).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -6,11 +6,11 @@ use std::time::Instant;
 use anyhow::Result;
 use asv::folder::run_json::{RunInfo, ScenarioRef, Stamp};
 use asv::folder::tune_json::TuneJson;
-use asv::output::{self, BadInput};
-use asv::table::{Align, Table};
-use asv::tune::{
+use asv::offline::tune::{
     tune, tuned_scenario, TuneError, TuneOptions, TuneResult, LAMBDA_TV, MU_SATURATION,
 };
+use asv::output::{self, BadInput};
+use asv::table::{Align, Table};
 use asv_controller::ControllerKind;
 use asv_node::scenario::Scenario;
 
@@ -111,7 +111,8 @@ pub fn run(args: Args) -> Result<()> {
 
 /// The flags and the scenarios, checked before anything runs.
 fn check(args: &Args) -> Result<(Vec<Scenario>, TuneOptions)> {
-    let budget = asv::tune::check_budget(args.budget).map_err(|e| BadInput(e.to_string()))?;
+    let budget =
+        asv::offline::tune::check_budget(args.budget).map_err(|e| BadInput(e.to_string()))?;
     let seed = u64::try_from(args.seed).map_err(|_| {
         BadInput(format!(
             "--seed: must be 0 to {}, got {}",

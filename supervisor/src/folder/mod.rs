@@ -3,7 +3,7 @@
 //! ([`replay_json::ReplayJson`]), `summary.json` ([`summary_json::SummaryJson`]) and
 //! `tune.json` ([`tune_json::TuneJson`]). `log.csv`, `timing.csv`, `histograms/` and
 //! `run.mcap` are [`crate::record`]'s, `metrics.json` [`crate::metrics`]'s, the session
-//! registry [`crate::registry`]'s; [`atomic`] writes each of them.
+//! registry [`crate::live::registry`]'s; [`atomic`] writes each of them.
 //! Nothing here knows the live loop: the report, replay, compare and bench read a finished
 //! folder through these types alone. docs/file-formats.md lists them.
 

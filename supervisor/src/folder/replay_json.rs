@@ -1,11 +1,11 @@
 //! `replay.json`: what `asv replay` replayed, against what, and how far the replay's commands
-//! are from the recorded ones ([`crate::replay::ReplaySummary`]).
+//! are from the recorded ones ([`crate::offline::replay::ReplaySummary`]).
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::replay::ReplaySummary;
+use crate::offline::replay::ReplaySummary;
 
 /// Its name in a replay's folder.
 pub const REPLAY_JSON: &str = "replay.json";

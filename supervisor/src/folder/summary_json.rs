@@ -1,11 +1,11 @@
-//! `summary.json`: a study's size, cost and its [`crate::study::Summary`] (the paired
+//! `summary.json`: a study's size, cost and its [`crate::offline::study::Summary`] (the paired
 //! Fuzzy-PID − PID differences over the seeds).
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::study::Summary;
+use crate::offline::study::Summary;
 
 /// Its name in a study's folder.
 pub const SUMMARY_JSON: &str = "summary.json";

@@ -1,9 +1,9 @@
 use super::replay_json::ReplayJson;
 use super::summary_json::SummaryJson;
 use super::tune_json::TuneJson;
-use crate::replay::ReplaySummary;
-use crate::study::Summary;
-use crate::tune::{TuneResult, TunedParam};
+use crate::offline::replay::ReplaySummary;
+use crate::offline::study::Summary;
+use crate::offline::tune::{TuneResult, TunedParam};
 
 fn private_dir() -> tempfile::TempDir {
     tempfile::tempdir().expect("temp dir")

@@ -1,11 +1,11 @@
-//! `tune.json`: what `asv tune` found ([`crate::tune::TuneResult`]), under which cost, and how
+//! `tune.json`: what `asv tune` found ([`crate::offline::tune::TuneResult`]), under which cost, and how
 //! long it took.
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::tune::TuneResult;
+use crate::offline::tune::TuneResult;
 
 /// Its name in a tune's folder.
 pub const TUNE_JSON: &str = "tune.json";

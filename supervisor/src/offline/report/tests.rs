@@ -498,8 +498,8 @@ fn tick_labels_are_short() {
     );
 }
 
-fn bench_row(name: &str, samples: u64, p50: f64) -> crate::bench::BenchRow {
-    crate::bench::BenchRow {
+fn bench_row(name: &str, samples: u64, p50: f64) -> crate::offline::bench::BenchRow {
+    crate::offline::bench::BenchRow {
         name: name.to_string(),
         latency: crate::folder::timing_json::LatencyStats {
             samples,
@@ -516,7 +516,7 @@ fn bench_row(name: &str, samples: u64, p50: f64) -> crate::bench::BenchRow {
 #[test]
 fn bench_plot_draws_the_rows_with_samples() {
     let tmp = tempfile::tempdir().expect("temp dir");
-    let report = crate::bench::BenchReport {
+    let report = crate::offline::bench::BenchReport {
         machine: "Test CPU @ 3.0 GHz, 8 cores, Linux 6.1 ".repeat(5),
         policy: "SCHED_OTHER".into(),
         period_us: 10_000.0,

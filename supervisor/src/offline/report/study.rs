@@ -8,7 +8,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::draw::{header, stacked, text_style, tick_label, Entry, PALETTE};
 use super::Drawing;
-use crate::study::{Estimate, StudyRow, Summary};
+use crate::offline::study::{Estimate, StudyRow, Summary};
 
 /// Stem of the figure's files.
 pub(super) const STUDY_STEM: &str = "study";

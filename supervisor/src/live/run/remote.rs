@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 
 use super::Supervisor;
-use crate::children::{self, Program, Role};
+use crate::live::children::{self, Program, Role};
 
 /// The bridge's binary.
 pub const BRIDGE_BINARY: &str = "asv-bridge";
@@ -97,7 +97,7 @@ pub fn find_bridge(bin_dir: &Path) -> Result<Program, String> {
 
 /// Where the bridge of run `prefix` leaves its counters: the user's private registry folder.
 pub(super) fn stats_path(prefix: &str) -> Option<PathBuf> {
-    crate::registry::dir()
+    crate::live::registry::dir()
         .ok()
         .map(|d| d.join(format!("{prefix}.bridge.json")))
 }

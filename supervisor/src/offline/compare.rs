@@ -12,8 +12,8 @@ use asv_controller::ControllerKind;
 use serde::Serialize;
 
 use crate::metrics::{AxisMetrics, Metrics};
+use crate::offline::report::{report, ReportError};
 use crate::output::{write_json, RunOutput};
-use crate::report::{report, ReportError};
 use crate::sim::{simulate_into, SimOptions};
 use asv_node::scenario::Scenario;
 

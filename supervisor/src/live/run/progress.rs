@@ -74,7 +74,7 @@ impl Supervisor<'_> {
             let out = self.opts.out_dir.get().cloned();
             let (misses, p99) = (health.misses(), health.wake_p99_us());
             // asv status only: a failed update leaves the previous figures.
-            let _ = crate::registry::update(entry, |i| {
+            let _ = crate::live::registry::update(entry, |i| {
                 i.tick = applied;
                 i.deadline_misses = misses;
                 i.wake_p99_us = p99;

@@ -170,7 +170,7 @@ pub fn report_with(
 /// per row, p50/p90/p99/p99.9/max on a log latency axis, into `out/bench.svg` and
 /// `out/bench.png` (`out` is created if missing). Returns the files written.
 pub fn bench_plot(
-    report: &crate::bench::BenchReport,
+    report: &crate::offline::bench::BenchReport,
     out: &Path,
 ) -> Result<Vec<PathBuf>, ReportError> {
     draw::register_font()?;
@@ -184,8 +184,8 @@ pub fn bench_plot(
 /// Draws the study figure (every run's RMSE per path, axis and case, each law's mean with its
 /// 95 % interval) into `out/study.svg` and `out/study.png`. Returns the files written.
 pub fn study_plot(
-    rows: &[crate::study::StudyRow],
-    summary: &crate::study::Summary,
+    rows: &[crate::offline::study::StudyRow],
+    summary: &crate::offline::study::Summary,
     out: &Path,
 ) -> Result<Vec<PathBuf>, ReportError> {
     draw::register_font()?;

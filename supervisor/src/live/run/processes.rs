@@ -12,9 +12,9 @@ use asv_ipc::{monotonic_ns, termination_requested};
 use super::liveness::Liveness;
 use super::pins::wait_name;
 use super::Supervisor;
-use crate::children::{self, Child, Exit, Role};
 use crate::folder::timing_json::{ContextSwitches, CpuPercent, Memory, PerProcess};
-use crate::registry;
+use crate::live::children::{self, Child, Exit, Role};
+use crate::live::registry;
 
 /// How long a child left running when the supervisor leaves has to exit after SIGTERM before
 /// SIGKILL: the run is over by then, so only long enough to let it leave cleanly.

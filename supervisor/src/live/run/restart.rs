@@ -18,8 +18,8 @@ use asv_ipc::monotonic_ns;
 use super::processes::{Launch, Origin};
 use super::swap_server::Pending;
 use super::Supervisor;
-use crate::children::{Exit, Role};
 use crate::folder::timing_json::RestartRecord;
+use crate::live::children::{Exit, Role};
 
 /// First back-off; doubled per recent failure up to [`MAX_BACKOFF_DOUBLINGS`] times.
 pub const BASE_BACKOFF: Duration = Duration::from_millis(10);

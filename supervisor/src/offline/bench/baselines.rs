@@ -34,7 +34,7 @@ pub(super) fn pingpong(
     extra: &[String],
     rt: Option<i32>,
 ) -> Result<BenchRow> {
-    let program = crate::children::Program::find(bin_dir, "asv-pingpong")?;
+    let program = crate::live::children::Program::find(bin_dir, "asv-pingpong")?;
     let bin = program.path.clone();
     let mut cmd = program.command();
     if let Some(p) = rt {

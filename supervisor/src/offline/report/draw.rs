@@ -14,7 +14,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use super::ReportError;
 
 /// DejaVu Sans 2.37 (Bitstream Vera license, `assets/DejaVuSans-LICENSE.txt`).
-static FONT_TTF: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+static FONT_TTF: &[u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
 
 /// The family name the font is registered under (plotters' default family).
 pub(super) const FONT: &str = "sans-serif";

@@ -11,8 +11,8 @@ use asv_ipc::samples::{ControlSample, ReadySample, SwapReply, SwapRequest};
 use super::processes::{Launch, Origin};
 use super::recorder::Recorder;
 use super::Supervisor;
-use crate::children::Role;
-use crate::registry;
+use crate::live::children::Role;
+use crate::live::registry;
 use asv_node::scenario::Scenario;
 
 /// Shadow commands a swapped-in controller must have sent before it is activated.
@@ -172,7 +172,7 @@ impl Supervisor<'_> {
     /// A swap to a controller started on this host.
     fn serve_start(&mut self, r: SwapRequest, tick: u64) -> Result<()> {
         // Every request is checked first, whatever else is going on.
-        let (kind, launch) = match crate::swap::check_request(&r) {
+        let (kind, launch) = match crate::live::swap::check_request(&r) {
             Ok(c) => (
                 c.kind,
                 Launch {

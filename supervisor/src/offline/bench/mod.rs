@@ -14,7 +14,7 @@ use anyhow::{anyhow, Result};
 use asv_controller::ControllerKind;
 
 use crate::folder::timing_json::LatencyStats;
-use crate::run::{self, RunOptions};
+use crate::live::run::{self, RunOptions};
 use asv_node::scenario::Scenario;
 
 mod baselines;
@@ -48,7 +48,7 @@ pub struct BenchOptions {
     /// by 2× and more.
     pub repetitions: usize,
     /// CPU pins and the controller's wait for the loop runs (`--cpu`, `--controller-wait`).
-    pub tuning: crate::run::Tuning,
+    pub tuning: crate::live::run::Tuning,
     /// Ticks of each whole-command lockstep run ([`COMMAND_TICKS`] by default).
     pub command_ticks: u64,
     /// A controller binary to measure in the loop beside the built-in PID (e.g. the Python

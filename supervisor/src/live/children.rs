@@ -3,7 +3,7 @@
 //!
 //! Each child leads its own process group, which is what is signalled and what is ended
 //! when the child is reaped, so nothing a child started outlives it. A child dies with the
-//! supervisor (`PR_SET_PDEATHSIG`), and its group with it ([`crate::reaper`]).
+//! supervisor (`PR_SET_PDEATHSIG`), and its group with it ([`crate::live::reaper`]).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -99,7 +99,7 @@ impl Child {
         // SAFETY: kill has no memory preconditions; the group is our child's (its leader is
         // an unreaped zombie, so the id cannot have been reused).
         unsafe { libc::kill(-self.pid, libc::SIGKILL) };
-        crate::reaper::forget(self.pid);
+        crate::live::reaper::forget(self.pid);
         let mut status = 0;
         // SAFETY: rusage is plain data; wait4 writes it only on success.
         let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
@@ -332,7 +332,7 @@ fn start(
         .spawn()
         .with_context(|| format!("starting {}", path.display()))?;
     let pid = child.id() as i32;
-    crate::reaper::watch(pid);
+    crate::live::reaper::watch(pid);
     let out = child.stdout.take();
     let child = Child {
         role,

@@ -12,10 +12,10 @@ use asv_controller::ControllerKind;
 use asv_ipc::samples::{SwapReply, SwapRequest, SWAP_TEXT_LEN};
 use asv_ipc::{monotonic_ns, Session};
 
+use crate::live::registry::{self, SessionInfo};
 use crate::output::BadInput;
-use crate::registry::{self, SessionInfo};
 
-pub use crate::registry::RUN_TAG;
+pub use crate::live::registry::RUN_TAG;
 
 /// Checks a `--run` value: exactly a run id `asv run` makes (the trailing `_` optional);
 /// returns it normalised.

@@ -115,7 +115,7 @@ pub fn run_into(
     sink: &mut dyn FnMut(&TickRecord) -> Result<()>,
 ) -> Result<RunReport> {
     let t_run = monotonic_ns();
-    let prefix = asv_ipc::unique_prefix(crate::registry::RUN_TAG);
+    let prefix = asv_ipc::unique_prefix(crate::live::registry::RUN_TAG);
     let mut guard = RunGuard::new(&prefix);
     let report = {
         let session = Session::open(&prefix, "supervisor").context("joining the run")?;

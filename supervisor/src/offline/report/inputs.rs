@@ -258,8 +258,8 @@ fn read_log(path: &Path) -> Result<(Vec<Vec<f64>>, Timeline), ReportError> {
 mod tests {
     use super::*;
     use crate::folder::timing_json::Mode;
+    use crate::offline::report::tests::{stats, timing};
     use crate::output::write_json;
-    use crate::report::tests::{stats, timing};
     use std::fs;
 
     #[test]

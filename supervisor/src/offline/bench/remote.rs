@@ -13,9 +13,9 @@ use anyhow::{anyhow, Context, Result};
 use asv_controller::ControllerKind;
 
 use super::{pingpong_row, ratio, row, BenchOptions, BenchRatio, BenchRow};
-use crate::children::Program;
 use crate::folder::timing_json::Timing;
-use crate::run::{self, remote::RemoteOptions, RunOptions};
+use crate::live::children::Program;
+use crate::live::run::{self, remote::RemoteOptions, RunOptions};
 
 /// The remote loop's rows (loopback Zenoh, the controller ashore commanding every tick).
 pub const ASHORE_REALTIME: &str = "loop realtime, ashore over Zenoh: state→cmd";
@@ -174,7 +174,7 @@ fn listed_run(
     let me = std::process::id();
     let give_up = Instant::now() + LISTED_WITHIN;
     while Instant::now() < give_up && !running.is_finished() {
-        let found = crate::registry::list()
+        let found = crate::live::registry::list()
             .unwrap_or_default()
             .into_iter()
             .find(|s| s.pid == me && s.controller == "remote#1");

@@ -18,10 +18,10 @@ use asv_controller::ControllerKind;
 use asv_ipc::samples::{SwapRequest, SWAP_TEXT_LEN};
 use asv_ipc::{monotonic_ns, termination_requested};
 
-use crate::children::{self, Child, Exit, Program, Role};
+use crate::live::children::{self, Child, Exit, Program, Role};
+use crate::live::registry::{self, SessionInfo};
+use crate::live::run::restart::RestartPolicy;
 use crate::output::{BadInput, Interrupted};
-use crate::registry::{self, SessionInfo};
-use crate::run::restart::RestartPolicy;
 use asv_node::scenario::Scenario;
 
 /// How long the bridge has to reach the vessel and say `ready` (it tries for 10 s).
@@ -231,7 +231,7 @@ impl Joining {
         let session = SessionInfo::for_this_process(&self.prefix, "", &opts.name)
             .ok_or_else(|| anyhow!("cannot read this process's /proc entry"))?;
         let req = join_request(&opts.name)?;
-        let done = crate::swap::request_swap(&session, req, JOIN_ANSWER_WITHIN)
+        let done = crate::live::swap::request_swap(&session, req, JOIN_ANSWER_WITHIN)
             .map_err(|e| anyhow!("joining run {}: {e:#}", opts.run))?;
         Ok((done.epoch, done.tick == 1))
     }
