@@ -68,18 +68,18 @@ pub trait Controller {
     /// ([`Handover::freeze`] of a [`Freezable`](crate::Freezable) type), or the empty block.
     fn handover(&self) -> Handover;
 
-    /// Continues from a hand-over state of the same law (import); a block of another layout
-    /// or version is ignored ([`Handover::thaw`] refuses it).
-    fn restore(&mut self, handover: &Handover);
+    /// Continues from a hand-over state of the same law (import): whether the block was this
+    /// law's and is now its state. A block of another layout or version, or one that does not
+    /// thaw ([`Handover::thaw`]), is refused (`false`) and the state left as it was.
+    fn restore(&mut self, handover: &Handover) -> bool;
 
     /// Takes over the loop from `previous` at the first tick this instance commands, so that
     /// the command does not jump (bumpless transfer). The default continues from the same
-    /// law's state when `previous` has this law's name, and otherwise starts from its last
-    /// command as [`Controller::resume`] does.
+    /// law's state when `previous` has this law's name and its block restores, and otherwise
+    /// (another law, another version of this one's block) starts from its last command as
+    /// [`Controller::resume`] does.
     fn take_over(&mut self, previous: &Predecessor<'_>, input: &ControlInput) {
-        if previous.name == self.name() {
-            self.restore(&previous.handover);
-        } else {
+        if !(previous.name == self.name() && self.restore(&previous.handover)) {
             self.resume(input, &previous.tau);
         }
     }

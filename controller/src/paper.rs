@@ -251,10 +251,12 @@ impl Controller for PaperController {
         Handover::freeze(self.pid.state()).unwrap_or_default()
     }
 
-    fn restore(&mut self, handover: &Handover) {
-        if let Ok(state) = handover.thaw::<PidState>() {
-            self.pid.restore(state);
+    fn restore(&mut self, handover: &Handover) -> bool {
+        let state = handover.thaw::<PidState>();
+        if let Ok(s) = state {
+            self.pid.restore(s);
         }
+        state.is_ok()
     }
 
     /// A predecessor of either built-in kind is rebuilt from its hand-over state, so the first

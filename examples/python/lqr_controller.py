@@ -172,20 +172,21 @@ class LqrLaw(asv_node.Controller):
         state = self.thaw(handover)
         if state is not None:
             self.integral, self.bias = state
+        return state is not None
 
     def seed(self, k, handover):
-        """Keeps the newest of this law's states the plant applied (a failed instance's),
-        so that a restart continues its integral."""
-        state = self.thaw(handover)
-        if state is not None and (self.seeded is None or self.seeded[0] < k):
-            self.seeded = (k, state[0])
+        """Follows the newest command the plant applied: its tick, and its integral when it
+        was this law's (a failed instance's), so that a restart continues it; a newer
+        command of another law forgets it."""
+        if self.seeded is None or self.seeded[0] < k:
+            state = self.thaw(handover)
+            self.seeded = (k, None if state is None else state[0])
 
     def resume(self, input, tau_applied):
         """After this law's own failure the integral continues (from `seed`); a foreign
         predecessor's is not taken over. The first command is `tau_applied`."""
-        seeded, self.seeded = self.seeded, None
-        own = seeded is not None and seeded[0] < input.k
-        self.integral = seeded[1].copy() if own else np.zeros(3)
+        own = self.seeded is not None and self.seeded[1] is not None and self.seeded[0] < input.k
+        self.integral = self.seeded[1].copy() if own else np.zeros(3)
         self.bias = np.zeros(3)
         tau, _ = self.demand(input)
         self.bias = np.array(tau_applied) - tau

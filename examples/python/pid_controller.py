@@ -159,6 +159,7 @@ class PidLaw(asv_node.Controller):
         state = PidState.thaw(handover)
         if state is not None:
             self.pid.state = state
+        return state is not None
 
     def preview_unsaturated(self, eta_ref, eta):
         probe = self.pid.clone()

@@ -154,7 +154,9 @@ mod tests {
         fn handover(&self) -> asv_controller::Handover {
             Default::default()
         }
-        fn restore(&mut self, _: &asv_controller::Handover) {}
+        fn restore(&mut self, _: &asv_controller::Handover) -> bool {
+            false
+        }
         fn resume(&mut self, _: &ControlInput, _: &[f64; 3]) {}
     }
 

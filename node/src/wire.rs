@@ -6,6 +6,9 @@ use asv_ipc::samples::{AppliedSample, CommandSample, ControllerName, HandoverSta
 
 use crate::gate::IncomingCommand;
 
+// A law's block always fits the wire's.
+const _: () = assert!(asv_controller::HANDOVER_CAPACITY == HandoverState::CAPACITY);
+
 /// The law's hand-over block on the wire.
 pub fn handover_to_wire(h: &Handover) -> HandoverState {
     let mut out = HandoverState {
@@ -18,10 +21,15 @@ pub fn handover_to_wire(h: &Handover) -> HandoverState {
     out
 }
 
-/// The hand-over block back; `None` when its length is beyond the block (a malformed
-/// command).
+/// The hand-over block back; `None` when it is not one [`handover_to_wire`] writes (a
+/// length beyond the block, padding or bytes after its length that are not zero): a
+/// malformed command, as the bridge judges it too.
 pub fn handover_from_wire(h: &HandoverState) -> Option<Handover> {
-    let bytes = h.bytes.get(..usize::try_from(h.len).ok()?)?;
+    let len = usize::try_from(h.len).ok()?;
+    let (bytes, rest) = (h.bytes.get(..len)?, h.bytes.get(len..)?);
+    if h._pad != 0 || rest.iter().any(|b| *b != 0) {
+        return None;
+    }
     Handover::from_parts(h.layout, h.version, bytes)
 }
 
@@ -116,6 +124,20 @@ mod tests {
         assert!(command_from_wire(&c).tau.iter().all(|t| t.is_nan()));
         c.handover.len = u32::MAX;
         assert!(command_from_wire(&c).tau.iter().all(|t| t.is_nan()));
+        c.handover.len = 3;
+        c.handover.bytes[3] = 1;
+        assert!(
+            command_from_wire(&c).tau.iter().all(|t| t.is_nan()),
+            "a byte after len"
+        );
+        c.handover.bytes[3] = 0;
+        c.handover._pad = 1;
+        assert!(
+            command_from_wire(&c).tau.iter().all(|t| t.is_nan()),
+            "padding"
+        );
+        c.handover._pad = 0;
+        assert!(command_from_wire(&c).tau.iter().all(|t| t.is_finite()));
     }
 
     #[test]

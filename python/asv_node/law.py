@@ -96,12 +96,19 @@ class Handover:
     __slots__ = ("layout", "version", "data")
 
     def __init__(self, layout=0, version=0, data=b""):
-        data = bytes(data)
-        if len(data) > HANDOVER_CAPACITY:
-            raise ValueError(f"a hand-over block holds at most {HANDOVER_CAPACITY} bytes")
         self.layout = int(layout)
         self.version = int(version)
-        self.data = data
+        self.data = bytes(data)
+        self.check()
+
+    def check(self):
+        """Raises `ValueError` unless the block fits the wire: at most `HANDOVER_CAPACITY`
+        bytes, a layout and a version of 32 bits."""
+        if len(self.data) > HANDOVER_CAPACITY:
+            raise ValueError(f"a hand-over block holds at most {HANDOVER_CAPACITY} bytes")
+        for what in ("layout", "version"):
+            if not 0 <= getattr(self, what) < 1 << 32:
+                raise ValueError(f"a hand-over block's {what} is a 32-bit unsigned number")
 
     @classmethod
     def pack(cls, layout, version, fmt, *values):
@@ -218,16 +225,17 @@ class Controller:
         return Handover()
 
     def restore(self, handover):
-        """Continues from a hand-over state of the same law (import); ignore a block of
-        another layout or version (`Handover.unpack` gives `None`)."""
+        """Continues from a hand-over state of the same law (import). Return `False` for a
+        block of another layout or version (`Handover.unpack` gives `None`), leaving the
+        state as it was: `take_over` then starts from the predecessor's last command.
+        Returning nothing counts as restored."""
+        return False
 
     def take_over(self, previous, input):
         """Takes over the loop from `previous` (a `Predecessor`) at the first tick this
         instance commands. Default: continue the same law's state when the name is this
-        law's, else start from its last command as `resume` does."""
-        if previous.name == self.name:
-            self.restore(previous.handover)
-        else:
+        law's and its block restores, else start from its last command as `resume` does."""
+        if not (previous.name == self.name and self.restore(previous.handover) is not False):
             self.resume(input, previous.tau)
 
     def seed(self, k, handover):

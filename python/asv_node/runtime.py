@@ -87,7 +87,9 @@ def handover_from_wire(h):
 
 
 def handover_to_wire(h, out):
-    """Writes block `h` into the wire `HandoverState` `out`, zeros after its bytes."""
+    """Writes block `h` into the wire `HandoverState` `out`, zeros after its bytes; a block
+    that does not fit (a law changed it after building it) raises `ValueError`."""
+    h.check()
     out.layout = h.layout
     out.version = h.version
     out.len = len(h.data)

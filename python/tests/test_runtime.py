@@ -401,3 +401,10 @@ def test_a_block_round_trips_through_the_wire_and_an_overlong_one_is_refused():
     assert handover_from_wire(w) is None
     with pytest.raises(ValueError):
         Handover(1, 1, bytes(241))
+    with pytest.raises(ValueError):
+        Handover(1 << 32, 1)
+    grown = Handover(7, 1, b"")
+    grown.data = bytes(300)  # changed by a law after it was built
+    with pytest.raises(ValueError):
+        handover_to_wire(grown, w)
+    assert handover_from_wire(w) is None, "w still says 241 bytes: untouched by the refusal"

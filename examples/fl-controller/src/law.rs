@@ -26,9 +26,9 @@ pub struct FeedbackLinearization {
     tau_max: [f64; 3],
     settings: Settings,
     state: FlState,
-    /// The newest state of this law the plant applied, while waiting to take over after a
-    /// failure: its tick and state (from [`Controller::seed`]).
-    seeded: Option<(u64, FlState)>,
+    /// The newest command the plant applied, while waiting to take over after a failure: its
+    /// tick, and its state if it was this law's (from [`Controller::seed`]).
+    seeded: Option<(u64, Option<FlState>)>,
 }
 
 /// What the law hands over, to a successor of the same law or to its own restarted
@@ -177,20 +177,21 @@ impl Controller for FeedbackLinearization {
         Handover::freeze(&self.state).unwrap_or_default()
     }
 
-    /// A block of another law (or another version of this one) is ignored.
-    fn restore(&mut self, handover: &Handover) {
-        if let Ok(state) = handover.thaw::<FlState>() {
-            self.state = state;
+    /// A block of another law (or another version of this one) is refused.
+    fn restore(&mut self, handover: &Handover) -> bool {
+        let state = handover.thaw::<FlState>();
+        if let Ok(s) = state {
+            self.state = s;
         }
+        state.is_ok()
     }
 
-    /// Keeps the newest of this law's states the plant applied (the failed instance's), so
-    /// that a restart continues its integral.
+    /// Follows the newest command the plant applied: its tick, and its state when it was this
+    /// law's (the failed instance's), so that a restart continues its integral; a newer
+    /// command of another law forgets it.
     fn seed(&mut self, k: u64, handover: &Handover) {
         if self.seeded.is_none_or(|(j, _)| j < k) {
-            if let Ok(state) = handover.thaw::<FlState>() {
-                self.seeded = Some((k, state));
-            }
+            self.seeded = Some((k, handover.thaw::<FlState>().ok()));
         }
     }
 
@@ -204,8 +205,8 @@ impl Controller for FeedbackLinearization {
     /// difference between `tau_applied` and the law's own command becomes the decaying
     /// offset, so the first command is `tau_applied`.
     fn resume(&mut self, input: &ControlInput, tau_applied: &[f64; 3]) {
-        let integral = match self.seeded.take() {
-            Some((j, s)) if j < input.k => s.integral,
+        let integral = match self.seeded {
+            Some((j, Some(s))) if j < input.k => s.integral,
             _ => [0.0; 3],
         };
         self.state = FlState {

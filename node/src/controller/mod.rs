@@ -10,7 +10,7 @@
 //! #     fn name(&self) -> &str { "my-law" }
 //! #     fn step(&mut self, _: &ControlInput) -> Command { unimplemented!() }
 //! #     fn handover(&self) -> Handover { Handover::default() }
-//! #     fn restore(&mut self, _: &Handover) {}
+//! #     fn restore(&mut self, _: &Handover) -> bool { false }
 //! #     fn resume(&mut self, _: &ControlInput, _: &[f64; 3]) {}
 //! # }
 //! fn main() -> std::process::ExitCode {

@@ -192,7 +192,7 @@ impl Controller for Odd {
     fn handover(&self) -> Handover {
         self.pid.handover()
     }
-    fn restore(&mut self, handover: &Handover) {
+    fn restore(&mut self, handover: &Handover) -> bool {
         self.pid.restore(handover)
     }
     fn resume(&mut self, input: &ControlInput, tau: &[f64; 3]) {

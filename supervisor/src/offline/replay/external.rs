@@ -408,7 +408,9 @@ impl Controller for ExternalLaw {
         asv_controller::Handover::default()
     }
 
-    fn restore(&mut self, _: &asv_controller::Handover) {}
+    fn restore(&mut self, _: &asv_controller::Handover) -> bool {
+        false
+    }
 
     fn resume(&mut self, _: &ControlInput, _: &[f64; 3]) {}
 }
