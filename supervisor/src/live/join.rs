@@ -20,7 +20,7 @@ use asv_ipc::{monotonic_ns, termination_requested};
 
 use crate::live::children::{self, Child, Exit, Program, Role};
 use crate::live::registry::{self, SessionInfo};
-use crate::live::run::restart::RestartPolicy;
+use crate::live::run::policy::RestartPolicy;
 use crate::output::{BadInput, Interrupted};
 use asv_node::scenario::Scenario;
 

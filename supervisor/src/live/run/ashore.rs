@@ -8,31 +8,16 @@
 //! until this supervisor activates that epoch.
 
 use crate::folder::timing_json::FailoverRecord;
-use std::time::Duration;
 
 use anyhow::Result;
 use asv_controller::ControllerKind;
 use asv_ipc::monotonic_ns;
 use asv_ipc::samples::{ReadySample, SwapRequest, SWAP_TEXT_LEN};
 
-use super::processes::{Epoch, Launch, Origin};
-use super::swap_server::Pending;
-use super::Supervisor;
-
-/// Remote controllers a run grants epochs to over its life (each join is one): a bound on
-/// what an authenticated peer can make the supervisor keep.
-pub const MAX_JOINS: usize = 256;
-/// How long tick 0 waits for the first remote controller (`asv run --wait-for-join`): less
-/// than the loop processes wait for START (30 s).
-pub const JOIN_WAIT: Duration = Duration::from_secs(25);
-
-/// A remote controller that joined: its name and the epoch it was granted.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub(super) struct Joined {
-    /// `None`: epoch 1 reserved for the first join (`--wait-for-join`), not yet taken.
-    pub(super) name: Option<String>,
-    pub(super) epoch: u32,
-}
+use super::epochs::{Epoch, Launch, Origin};
+use super::joins::{Joined, MAX_JOINS};
+use super::pending::Pending;
+use super::supervisor::Supervisor;
 
 /// The name in a JOIN or REMOTE request (the `bin` field), checked.
 fn requested_name(r: &SwapRequest) -> Result<String, String> {

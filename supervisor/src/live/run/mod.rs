@@ -6,36 +6,44 @@
 //! This file is the supervision loop; each concern it polls lives in its own module.
 
 mod ashore;
+mod bridge;
+mod epochs;
+mod guard;
+mod joins;
 mod liveness;
+mod options;
+mod pending;
 mod pins;
+pub mod policy;
 mod processes;
 mod progress;
 mod recorder;
 pub mod remote;
 pub mod restart;
+mod slots;
+mod supervisor;
 mod swap_server;
 mod tally;
 mod timing;
 
-use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
-use asv_controller::ControllerKind;
 use asv_ipc::samples::{ControlSample, ReadySample, RecorderProgress, SwapReply, SwapRequest};
 use asv_ipc::{monotonic_ns, termination_requested, Session};
 
-use crate::folder::timing_json::{FailoverRecord, HostNoise, RestartRecord, StartupMs, Timing};
+use crate::folder::timing_json::{HostNoise, StartupMs};
 use crate::record::{ControllerLabel, TickRecord};
-pub use ashore::{JOIN_WAIT, MAX_JOINS};
-use asv_node::scenario::Scenario;
+use guard::RunGuard;
+pub use joins::{JOIN_WAIT, MAX_JOINS};
 use liveness::{Health, Liveness};
+pub use options::{RunOptions, RunReport};
 pub use pins::{wait_name, CpuPins, CpuPinsError, Tuning};
-use processes::{Epoch, RunGuard};
+use policy::Restarts;
 use progress::Progress;
 use recorder::{Inputs, Recorder};
-use restart::Restarts;
-use swap_server::{Pending, SWAP_REQUEST_BUFFER};
+use supervisor::Supervisor;
+use swap_server::SWAP_REQUEST_BUFFER;
 use tally::RecordContext;
 
 /// How far ahead of the START sample tick 0 is set in realtime, so that every process has
@@ -56,52 +64,6 @@ const FAILURE_GRACE: Duration = Duration::from_millis(150);
 /// How long children have to leave after a complete run: they saw the final state and are
 /// already leaving.
 const COMPLETE_GRACE: Duration = Duration::from_secs(1);
-
-/// Options of a multi-process run.
-#[derive(Debug, Clone)]
-pub struct RunOptions {
-    /// The validated scenario.
-    pub scenario: Scenario,
-    /// Built-in law of epoch 1 (`--kind` for its binary); `None` with an external
-    /// `controller_bin`, which names its own law.
-    pub controller: Option<ControllerKind>,
-    /// Another controller binary for epoch 1 and its replacements (`asv run
-    /// --controller-bin`), speaking the protocol in `docs/controller-protocol.md`.
-    pub controller_bin: Option<PathBuf>,
-    /// Lockstep (as fast as possible) instead of realtime.
-    pub lockstep: bool,
-    /// SCHED_FIFO priority for the loop processes, where permitted.
-    pub rt_priority: Option<i32>,
-    /// Where `asv-plant`, `asv-controller` and `asv-reference` are.
-    pub bin_dir: PathBuf,
-    /// Show a progress bar on stderr.
-    pub progress: bool,
-    /// Never busy-poll (the blocking baseline).
-    pub no_spin: bool,
-    /// CPU pins and the controller's wait (`--cpu`, `--controller-wait`).
-    pub tuning: Tuning,
-    /// `--remote`: the run's services over Zenoh, for a controller on another host.
-    pub remote: Option<remote::RemoteOptions>,
-    /// The run's output folder once the sink has created it, for `asv status` (never set
-    /// where rows are not written, e.g. by `asv bench`).
-    pub out_dir: std::sync::Arc<std::sync::OnceLock<PathBuf>>,
-}
-
-/// What a run produced; `failure` is set (and the log partial) when it did not complete.
-#[derive(Debug)]
-pub struct RunReport {
-    /// The run's iceoryx2 prefix (its id).
-    pub prefix: String,
-    /// Rows handed to the sink: one per complete tick, in order.
-    pub ticks: u64,
-    /// Timing and incident counts.
-    pub timing: Timing,
-    /// Why the run ended early, if it did.
-    pub failure: Option<String>,
-    /// The plant's scheduling policy, as seen while it ran (the loop's; `None` if it was
-    /// never sampled).
-    pub scheduling: Option<crate::host::Scheduling>,
-}
 
 /// Runs the loop across processes, keeping no rows (benchmarks want only the timing).
 pub fn run(opts: &RunOptions) -> Result<RunReport> {
@@ -132,56 +94,6 @@ pub fn interrupted() -> &'static str {
         true => "interrupted (SIGHUP: the terminal hung up)",
         false => "interrupted (SIGINT/SIGTERM)",
     }
-}
-
-/// The supervisor of one run.
-struct Supervisor<'a> {
-    opts: &'a RunOptions,
-    prefix: &'a str,
-    session: &'a Session,
-    guard: &'a mut RunGuard,
-    /// The arguments every loop process gets.
-    common: Vec<String>,
-    epochs: Vec<Epoch>,
-    pending: Option<Pending>,
-    /// Swap candidates given up on: killed, never restarted, never counted as failures.
-    refused: Vec<u32>,
-    /// Controller epochs that exited with code 0, judged at the next poll (after the states
-    /// in flight, which may say the run is over or the epoch superseded, are read).
-    clean_exits: Vec<u32>,
-    /// The plant's final state has been received: the run is over for the controllers.
-    final_seen: bool,
-    /// States received so far, and as of the last look at the children: in lockstep the
-    /// plant may run far ahead of the recorder, and a clean exit is judged only once the
-    /// states have caught up (stopped arriving).
-    states_seen: u64,
-    states_at_last_check: u64,
-    /// `(k, epoch)` of the newest state received: the epoch the plant asks a command of.
-    newest_state: Option<(u64, u32)>,
-    restarts: Vec<RestartRecord>,
-    policy: Restarts,
-    /// Remote controllers granted an epoch (`asv join`).
-    joined: Vec<ashore::Joined>,
-    /// The local fallback shadowing a remote controller in command, if started.
-    fallback: Option<u32>,
-    failovers: Vec<FailoverRecord>,
-    ready: Vec<ReadySample>,
-    /// When each process last showed it is alive (a command, a tick or a heartbeat).
-    alive: Liveness,
-    tx_control: asv_ipc::Sender<ControlSample>,
-    /// Lockstep: the recorder's drain mark, for the plant's back-pressure.
-    tx_recorder: asv_ipc::Sender<RecorderProgress>,
-    rx_ready: asv_ipc::Receiver<ReadySample>,
-    rx_swap: asv_ipc::Poller<SwapRequest>,
-    tx_swap: asv_ipc::Sender<SwapReply>,
-    /// Tick 0's absolute time, once started.
-    t0: Option<u64>,
-    /// The machine's CPU times at tick 0, for the steal over the run.
-    cpu_at_t0: Option<crate::host::CpuTimes>,
-    /// When `asv run` began the run (CLOCK_MONOTONIC ns), and where the time until tick 0
-    /// went.
-    t_run: u64,
-    startup: StartupMs,
 }
 
 impl<'a> Supervisor<'a> {

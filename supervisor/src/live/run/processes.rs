@@ -1,7 +1,7 @@
-//! The run's processes: started with the run's arguments, waited for until ready, reaped, and
-//! stopped with their iceoryx2 files removed whatever way the supervisor leaves.
+//! The run's processes: started with the run's arguments, waited for until ready, and reaped
+//! (`guard.rs`'s `RunGuard` stops them and removes their files whatever way the supervisor
+//! leaves).
 
-use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
@@ -9,19 +9,13 @@ use asv_controller::ControllerKind;
 use asv_ipc::samples::{ControlSample, ReadySample};
 use asv_ipc::{monotonic_ns, termination_requested};
 
+use super::epochs::{Epoch, Launch, Origin};
 use super::liveness::Liveness;
 use super::pins::wait_name;
-use super::Supervisor;
-use crate::folder::timing_json::{ContextSwitches, CpuPercent, Memory, PerProcess};
-use crate::live::children::{self, Child, Exit, Role};
+use super::supervisor::Supervisor;
+use crate::live::children::{self, Exit, Role};
 use crate::live::registry;
 
-/// How long a child left running when the supervisor leaves has to exit after SIGTERM before
-/// SIGKILL: the run is over by then, so only long enough to let it leave cleanly.
-const LEAVING_GRACE: Duration = Duration::from_millis(200);
-/// How long the bridge has to leave after the stop before SIGTERM (it writes its counters,
-/// `timing.json`'s `remote`, after closing its session).
-const BRIDGE_GRACE: Duration = Duration::from_secs(5);
 /// How long the loop processes have to say "ready" before tick 0: starting a process and
 /// opening its iceoryx2 services takes well under a second; 20 s covers a loaded host.
 const READY_TIMEOUT: Duration = Duration::from_secs(20);
@@ -29,165 +23,8 @@ const READY_TIMEOUT: Duration = Duration::from_secs(20);
 /// process that dies during start-up is reported at once.
 const READY_POLL: Duration = Duration::from_millis(20);
 
-/// How a controller epoch came to be.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) enum Origin {
-    /// Epoch 1.
-    Initial,
-    /// A scheduled or requested swap.
-    Swap,
-    /// A restart after the previous instance failed.
-    Restart,
-    /// A controller on another host (`asv join`): no child of this supervisor.
-    Remote,
-    /// The local fallback that shadows a remote controller in command.
-    Fallback,
-}
-
-/// One controller epoch of the run.
-#[derive(Debug, Clone)]
-pub(super) struct Epoch {
-    pub(super) epoch: u32,
-    /// The built-in law it runs (`--kind`); `None` for an external binary's own law.
-    pub(super) kind: Option<ControllerKind>,
-    pub(super) origin: Origin,
-    /// A scheduled swap's standby: the tick it takes over at (`--activate-at`).
-    pub(super) activate_at: Option<u64>,
-    /// Settings a restart keeps: another binary (`asv swap --bin`) and another scenario file
-    /// for its settings (`asv swap --scenario`).
-    pub(super) launch: Launch,
-}
-
-/// How a controller instance was started, so that its replacement is started the same way.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub(super) struct Launch {
-    pub(super) bin: Option<PathBuf>,
-    pub(super) scenario: Option<String>,
-}
-
-/// The run's processes and iceoryx2 files; dropping it stops every child and removes the
-/// files, whatever path the supervisor leaves by.
-pub(super) struct RunGuard {
-    pub(super) prefix: String,
-    pub(super) children: Vec<Child>,
-    pub(super) registry: Option<PathBuf>,
-    /// When the run began (before its first process), CLOCK_MONOTONIC ns, and the
-    /// supervisor's CPU time then: the span CPU use is a share of.
-    started_ns: u64,
-    own_cpu_at_start_ns: u64,
-    /// The CPUs the supervisor ran on before it pinned itself, to return to when the run
-    /// ends (`asv bench` runs more after it).
-    pub(super) unpin_to: Option<Vec<usize>>,
-}
-
-impl RunGuard {
-    pub(super) fn new(prefix: &str) -> Self {
-        Self {
-            prefix: prefix.to_string(),
-            children: Vec::new(),
-            registry: None,
-            started_ns: monotonic_ns(),
-            own_cpu_at_start_ns: crate::host::own_cpu_ns(),
-            unpin_to: None,
-        }
-    }
-
-    pub(super) fn stop_all(&mut self, grace: Duration) {
-        for c in &mut self.children {
-            c.sample_memory();
-        }
-        for c in &mut self.children {
-            // The bridge closes its Zenoh session and then writes its counters: on a loaded
-            // host that takes longer than a loop process's exit.
-            let grace = match c.role {
-                Role::Bridge => grace.max(BRIDGE_GRACE),
-                _ => grace,
-            };
-            c.stop(grace);
-        }
-    }
-
-    /// The plant's scheduling policy, as last sampled.
-    pub(super) fn plant_scheduling(&self) -> Option<crate::host::Scheduling> {
-        self.children
-            .iter()
-            .find(|c| c.role == Role::Plant)
-            .and_then(|c| c.scheduling.clone())
-    }
-
-    /// Involuntary context switches per role (controller instances together), and the
-    /// supervisor's own.
-    pub(super) fn involuntary_switches(&self) -> ContextSwitches {
-        let own = crate::host::own_involuntary_switches();
-        self.per_role(own, |c| c.involuntary_switches, |a, b| a + b)
-    }
-
-    /// Peak memory per role, and the supervisor's own.
-    pub(super) fn peak_memory(&self) -> Memory {
-        let own = children::peak_rss_kib(std::process::id() as i32).unwrap_or(0);
-        self.per_role(own, |c| c.max_rss_kib, u64::max)
-    }
-
-    /// CPU time per role from the run's start until now, % of one core (controller
-    /// instances together), and the supervisor's own.
-    pub(super) fn cpu_percent(&self) -> CpuPercent {
-        let own = crate::host::own_cpu_ns().saturating_sub(self.own_cpu_at_start_ns);
-        let wall = monotonic_ns().saturating_sub(self.started_ns).max(1);
-        self.per_role(own, |c| c.cpu_ns, |a, b| a + b)
-            .map(|ns| 100.0 * ns as f64 / wall as f64)
-    }
-
-    /// `value` of every child, combined per role (several controller instances), beside the
-    /// supervisor's `own`.
-    fn per_role(
-        &self,
-        own: u64,
-        value: impl Fn(&Child) -> u64,
-        combine: impl Fn(u64, u64) -> u64,
-    ) -> PerProcess {
-        let mut p = PerProcess {
-            supervisor: own,
-            ..PerProcess::default()
-        };
-        for c in &self.children {
-            let slot = match c.role {
-                Role::Plant => &mut p.plant,
-                Role::Controller => &mut p.controller,
-                Role::Reference => &mut p.reference,
-                // Not a loop process: its cost is the link's, reported with it.
-                Role::Bridge => continue,
-            };
-            *slot = combine(*slot, value(c));
-        }
-        p
-    }
-}
-
-impl Drop for RunGuard {
-    fn drop(&mut self) {
-        self.stop_all(LEAVING_GRACE);
-        if let Some(r) = &self.registry {
-            let _ = std::fs::remove_file(r);
-        }
-        if let Some(cpus) = self.unpin_to.take() {
-            if let Err(e) = asv_node::process::pin_to_cpus(&cpus) {
-                tracing::warn!("could not return the supervisor to CPUs {cpus:?}: {e}");
-            }
-        }
-        if let Err(e) = asv_ipc::cleanup_dead_nodes(&self.prefix) {
-            tracing::debug!("dead-node cleanup: {e}");
-        }
-        match asv_ipc::remove_prefix_files(&self.prefix) {
-            Ok(n) => tracing::debug!(prefix = %self.prefix, files = n, "removed the run's files"),
-            Err(e) => {
-                tracing::warn!(prefix = %self.prefix, "could not remove the run's files: {e}")
-            }
-        }
-    }
-}
-
 /// The arguments every loop process of the run gets.
-pub(super) fn common_args(opts: &super::RunOptions, prefix: &str) -> Vec<String> {
+pub(super) fn common_args(opts: &super::options::RunOptions, prefix: &str) -> Vec<String> {
     let s = &opts.scenario;
     let mut common = vec![
         "--prefix".to_string(),
@@ -367,7 +204,7 @@ impl Supervisor<'_> {
     /// Waits until plant, reference and every controller started so far have said "ready".
     fn wait_ready(&mut self) -> Result<()> {
         let patience = match self.opts.remote.as_ref().is_some_and(|r| r.first) {
-            true => super::ashore::JOIN_WAIT,
+            true => super::joins::JOIN_WAIT,
             false => READY_TIMEOUT,
         };
         let give_up = monotonic_ns() + patience.as_nanos() as u64;

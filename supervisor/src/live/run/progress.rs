@@ -6,7 +6,7 @@ use std::time::Duration;
 use asv_ipc::monotonic_ns;
 
 use super::liveness::Health;
-use super::Supervisor;
+use super::supervisor::Supervisor;
 
 /// How often the status is brought up to date: often enough to watch, rarely enough that a
 /// warning cannot flood a stderr pipe nobody drains quickly.

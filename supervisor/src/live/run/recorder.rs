@@ -4,23 +4,13 @@
 
 use std::collections::HashMap;
 
-use crate::record::ControllerLabel;
 use anyhow::Result;
 use asv_ipc::samples::{AppliedSample, CommandSample, ReferenceSample, StateSample};
 use asv_ipc::RECORDER_BUFFER;
 
+use super::slots::{CommandSlot, Slot};
 use super::tally::{RecordContext, Tally};
-use crate::record::TickRecord;
-
-/// What the recorder keeps of a command: who produced it and with which gains.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct CommandSlot {
-    pub(super) epoch: u32,
-    pub(super) name: asv_ipc::samples::ControllerName,
-    pub(super) gains: [f64; 9],
-    pub(super) t_receive_ns: u64,
-    pub(super) t_publish_ns: u64,
-}
+use crate::record::{ControllerLabel, TickRecord};
 
 /// Ticks the recorder holds before writing them: a few of the 4096-sample buffers it drains,
 /// so every sample still in flight for a tick has a slot, and memory is bounded whatever the
@@ -30,34 +20,6 @@ const WINDOW: u64 = 4 * RECORDER_BUFFER as u64;
 /// tick `k` is published before `applied_k`, but a publisher preempted half-way through
 /// delivering to its subscribers may reach the recorder late; in realtime this is 10 s.
 const SETTLE_TICKS: u64 = 1024;
-
-/// Commands one tick keeps: the active controller's, the one a swap or a failover hands the
-/// loop to, and two more (a second controller ashore, a restarted one). Any further standby's
-/// shadow command replaces an unprotected one: it is counted, but never applied.
-pub(super) const COMMANDS_PER_TICK: usize = 4;
-
-/// What has been received of one tick.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Slot {
-    /// The tick this slot holds (slots are reused every [`WINDOW`] ticks).
-    pub(super) k: u64,
-    pub(super) state: Option<StateSample>,
-    pub(super) reference: Option<ReferenceSample>,
-    pub(super) applied: Option<AppliedSample>,
-    pub(super) commands: [Option<CommandSlot>; COMMANDS_PER_TICK],
-}
-
-impl Slot {
-    fn empty(k: u64) -> Self {
-        Self {
-            k,
-            state: None,
-            reference: None,
-            applied: None,
-            commands: [None; COMMANDS_PER_TICK],
-        }
-    }
-}
 
 /// Everything received, in a ring of [`WINDOW`] ticks: a tick is written to the log (or
 /// counted as lost) once the drain after its applied command has passed, since every sample

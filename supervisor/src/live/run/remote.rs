@@ -7,8 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 
-use super::Supervisor;
-use crate::live::children::{self, Program, Role};
+use crate::live::children::Program;
 
 /// The bridge's binary.
 pub const BRIDGE_BINARY: &str = "asv-bridge";
@@ -110,35 +109,6 @@ pub(super) fn read_stats(prefix: &str) -> Option<serde_json::Value> {
         asv_node::input::read_text(&path, MAX_STATS_BYTES, asv_node::input::Links::Follow).ok();
     let _ = std::fs::remove_file(&path);
     serde_json::from_str(&text?).ok()
-}
-
-impl Supervisor<'_> {
-    /// Starts the bridge (`asv run --remote`); nothing without `--remote`.
-    pub(super) fn spawn_bridge(&mut self) -> Result<()> {
-        let Some(remote) = &self.opts.remote else {
-            return Ok(());
-        };
-        let mut args = vec![
-            "vessel".to_string(),
-            "--run".into(),
-            self.prefix.to_string(),
-            "--prefix".into(),
-            self.prefix.to_string(),
-            "--listen".into(),
-            remote.listen.clone(),
-            "--scenario".into(),
-            self.opts.scenario.source.display().to_string(),
-        ];
-        if let Some(c) = &remote.credentials {
-            args.extend(["--credentials".into(), c.display().to_string()]);
-        }
-        if let Some(p) = stats_path(self.prefix) {
-            args.extend(["--stats".into(), p.display().to_string()]);
-        }
-        let child = children::spawn_program(&remote.bridge, Role::Bridge, 0, &args)?;
-        self.guard.children.push(child);
-        Ok(())
-    }
 }
 
 #[cfg(test)]

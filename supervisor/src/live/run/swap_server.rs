@@ -7,13 +7,14 @@ use std::time::Duration;
 use anyhow::Result;
 use asv_ipc::monotonic_ns;
 use asv_ipc::samples::{ControlSample, ReadySample, SwapReply, SwapRequest};
+use asv_node::scenario::Scenario;
 
-use super::processes::{Launch, Origin};
+use super::epochs::{Launch, Origin};
+use super::pending::Pending;
 use super::recorder::Recorder;
-use super::Supervisor;
+use super::supervisor::Supervisor;
 use crate::live::children::Role;
 use crate::live::registry;
-use asv_node::scenario::Scenario;
 
 /// Shadow commands a swapped-in controller must have sent before it is activated.
 const SHADOW_TICKS_BEFORE_SWAP: u64 = 20;
@@ -23,30 +24,6 @@ const TAKE_OVER_TIMEOUT: Duration = Duration::from_secs(10);
 /// `asv swap` requests held between two supervisor polls (one a person types is enough; a
 /// script may send a few at once).
 pub(super) const SWAP_REQUEST_BUFFER: usize = 16;
-
-/// A controller started but not yet active.
-#[derive(Debug, Clone)]
-pub(super) struct Pending {
-    pub(super) epoch: u32,
-    /// When it was started (for the time-out).
-    started_ns: u64,
-    /// ACTIVATE_EPOCH has been sent.
-    activated: bool,
-    /// The `asv swap` request to answer, if any.
-    pub(super) request: Option<u64>,
-}
-
-impl Pending {
-    /// Controller `epoch`, started now, for `request` (none for a restart).
-    pub(super) fn new(epoch: u32, request: Option<u64>) -> Self {
-        Self {
-            epoch,
-            started_ns: monotonic_ns(),
-            activated: false,
-            request,
-        }
-    }
-}
 
 impl Supervisor<'_> {
     /// Activates a started controller once it is ready; answers its swap request once the

@@ -3,8 +3,8 @@
 
 use asv_node::tick::TickSchedule;
 
-use super::processes::{Epoch, Origin};
-use super::recorder::Slot;
+use super::epochs::{Epoch, Origin};
+use super::slots::Slot;
 use crate::folder::timing_json::SwapRecord;
 use crate::record::timing_csv::verdict_of_status;
 use crate::record::{ControllerLabel, TickRecord, TickTiming, TimingHistograms, Verdict};
@@ -193,7 +193,7 @@ fn jump(previous: Option<[f64; 3]>, tau: [f64; 3]) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use super::super::recorder::CommandSlot;
+    use super::super::slots::CommandSlot;
     use super::*;
     use asv_ipc::samples::{AppliedSample, ControllerName, ReferenceSample, StateSample};
     use std::path::Path;
