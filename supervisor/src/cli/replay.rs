@@ -128,7 +128,7 @@ pub fn run(args: Args) -> Result<()> {
             );
         }
     }
-    let source = Source::open(&args)?;
+    let mut source = Source::open(&args)?;
     source.check_recorded_laws(&args)?;
     let mut external = match &args.controller_bin {
         Some(p) => {
@@ -159,9 +159,9 @@ pub fn run(args: Args) -> Result<()> {
     let law = match (args.controller, external.as_mut()) {
         (Some(kind), _) => Law::Kind(kind),
         (None, Some(e)) => Law::Other(e),
-        (None, None) => Law::Recorded(source.timeline.clone()),
+        (None, None) => Law::Recorded(source.timeline.take()),
     };
-    let result = replay_to_csv(&source, law, &dir);
+    let result = replay_to_csv(source, law, &dir);
     if let Some(e) = external.take() {
         e.finish().map_err(bad_or_fail)?;
     }
@@ -177,9 +177,8 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 /// Replays the source's log through `law` into `DIR/replay.csv.partial`; the summary.
-fn replay_to_csv(source: &Source, law: Law<'_>, dir: &Path) -> Result<ReplaySummary> {
-    let log_file = source.log_file.try_clone().context("log.csv")?;
-    let rows = read_rows(BufReader::with_capacity(1 << 16, log_file));
+fn replay_to_csv(source: Source, law: Law<'_>, dir: &Path) -> Result<ReplaySummary> {
+    let rows = read_rows(BufReader::with_capacity(1 << 16, source.log_file));
     let (csv_path, csv_file) = output::create_partial(dir, REPLAY_CSV)?;
     let mut csv = RowWriter::<_, ReplayFormat>::new(BufWriter::with_capacity(1 << 16, csv_file))
         .with_context(|| format!("{}: writing", csv_path.display()))?;

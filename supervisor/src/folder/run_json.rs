@@ -226,12 +226,7 @@ impl RunInfo {
     /// Reads `DIR/run.json` (at most [`MAX_RUN_JSON_BYTES`]); the error reads
     /// `DIR/run.json: reason`.
     pub fn read(dir: &Path) -> Result<Self, String> {
-        let path = dir.join(RUN_JSON);
-        let err = |why: String| format!("{}: {why}", path.display());
-        let text =
-            asv_node::input::read_text(&path, MAX_RUN_JSON_BYTES, asv_node::input::Links::Refuse)
-                .map_err(err)?;
-        serde_json::from_str(&text).map_err(|e| err(e.to_string()))
+        super::json::read(&dir.join(RUN_JSON), MAX_RUN_JSON_BYTES)
     }
 }
 

@@ -15,9 +15,10 @@ pub mod timing_csv;
 
 pub use column::{Column, LOG_HEADER};
 pub use histograms::TimingHistograms;
+pub use lines::LogReadError;
 pub use log_writer::{write_log, write_row, LogFormat, LogWriter};
 pub use number::{write_f64, write_u64};
-pub use reader::{count_rows, read_rows, LogReadError, LogReader, LogRow};
+pub use reader::{count_rows, read_rows, LogReader, LogRow};
 pub use rows::{RowFormat, RowWriter};
 pub use tick::{ControllerLabel, TickRecord};
 pub use timing_csv::{TickTiming, TimingReader, TimingWriter, Verdict};

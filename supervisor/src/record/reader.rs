@@ -6,7 +6,7 @@ use std::io::{self, BufRead};
 
 use super::column::{Column, LOG_HEADER};
 use super::lines::read_line;
-pub use super::lines::LogReadError;
+use super::lines::LogReadError;
 use super::tick::{ControllerLabel, TickRecord};
 
 /// One row of `log.csv` as read: its numbers and the `controller` column's text, which is
