@@ -241,7 +241,7 @@ fn a_controller_that_exits_0_mid_run_is_restarted_at_once() {
     assert_eq!(ticks.len(), 600, "every tick");
     let last_command = ticks
         .iter()
-        .filter(|k| k.verdict == asv_node::gate::Verdict::Applied && k.epoch == 1)
+        .filter(|k| k.verdict == asv_run_folder::record::Verdict::Applied && k.epoch == 1)
         .map(|k| k.tick)
         .max()
         .expect("the first instance commanded");

@@ -96,7 +96,7 @@ fn a_simulated_run_replays_to_the_bit_and_another_controller_does_not() {
         format!("{}\n", own.display())
     );
     assert_reproduced(&run, &own);
-    let info = asv::folder::run_json::RunInfo::read(&own).expect("the replay's run.json");
+    let info = asv_run_folder::run_json::RunInfo::read(&own).expect("the replay's run.json");
     assert_eq!(info.command, "replay");
     assert!(own.join("scenario.toml").is_file());
 

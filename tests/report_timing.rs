@@ -8,8 +8,8 @@ use std::fs;
 use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
 
-use asv::record::histograms::from_hdr;
-use asv::record::{TickTiming, Verdict};
+use asv_run_folder::record::histograms::from_hdr;
+use asv_run_folder::record::{TickTiming, Verdict};
 use asv_testkit::log::read_timing;
 use support::{asv, read_log, run_to_end, timing};
 

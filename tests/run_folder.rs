@@ -8,7 +8,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-use asv::folder::run_json::RunInfo;
+use asv_run_folder::run_json::RunInfo;
 use support::{asv_command, repo, repo_file};
 
 fn stderr(o: &Output) -> String {

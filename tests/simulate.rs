@@ -5,10 +5,10 @@
 mod support;
 
 use asv::metrics::axis_metrics;
-use asv::record::LOG_HEADER;
 use asv_controller::{ssa, ControllerKind};
 use asv_node::scenario::Scenario;
 use asv_plant::{DisturbanceSpec, Plant, PlantOptions, VesselState};
+use asv_run_folder::record::LOG_HEADER;
 use support::{asv, read_log, repo_file};
 
 fn run(scenario: &str, controller: &str, extra: &[&str]) -> (tempfile::TempDir, support::Log) {

@@ -520,7 +520,7 @@ fn a_killed_standby_is_replaced_and_the_swap_happens_at_its_tick() {
     // A tick whose command was late (a loaded host) holds the last one applied and keeps
     // its label: judge the ticks the plant applied a command at.
     let ticks = support::read_timing(&out.path().join("timing.csv"));
-    let applied = |k: usize| ticks[k].verdict == asv_node::gate::Verdict::Applied;
+    let applied = |k: usize| ticks[k].verdict == asv_run_folder::record::Verdict::Applied;
     for (k, r) in log.rows.iter().enumerate().filter(|(k, _)| applied(*k)) {
         let want = if k < 400 { "pid#1" } else { "fuzzy-pid#3" };
         assert_eq!(r.controller, want, "tick {k}");

@@ -2,6 +2,8 @@
 //! finite and within `±τ_max`), or which failsafe, and why. Pure logic, no clock.
 
 use asv_controller::Handover;
+/// The gate's decisions; the plant's crate defines them so that the run folder records the same.
+pub use asv_plant::Verdict;
 
 use crate::scenario::Failsafe;
 
@@ -18,21 +20,6 @@ pub struct IncomingCommand {
     pub gains: [f64; 9],
     /// The controller's state after computing it (what a restarted instance resumes from).
     pub handover: Handover,
-}
-
-/// Why the plant applied what it applied over a tick.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Verdict {
-    /// `cmd_k` of the active epoch, accepted.
-    Applied,
-    /// No acceptable `cmd_k` by the deadline: the failsafe was applied.
-    DeadlineMiss,
-    /// `cmd_k` was non-finite or outside `±τ_max`: refused, failsafe applied.
-    Rejected,
-    /// The plant was behind its schedule (stopped or starved) and skipped the tick: the
-    /// failsafe was applied without waiting, so the loop resynchronises instead of replaying
-    /// the missed ticks in a burst.
-    Skipped,
 }
 
 /// What the plant applies over tick `k`, with the gains and producer it is logged with.

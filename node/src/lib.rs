@@ -21,7 +21,6 @@ pub mod args;
 pub mod controller;
 pub mod gate;
 pub mod handshake;
-pub mod input;
 pub mod plant;
 pub mod process;
 pub mod reference;

@@ -4,7 +4,7 @@
 use asv_controller::{Command, Handover};
 use asv_ipc::samples::{AppliedSample, CommandSample, ControllerName, HandoverState};
 
-use crate::gate::IncomingCommand;
+use crate::gate::{IncomingCommand, Verdict};
 
 // A law's block always fits the wire's.
 const _: () = assert!(asv_controller::HANDOVER_CAPACITY == HandoverState::CAPACITY);
@@ -62,15 +62,28 @@ pub fn command_to_wire(
     }
 }
 
+/// The applied sample's `status` for each verdict of the plant, both ways.
+const STATUSES: [(Verdict, u32); 4] = [
+    (Verdict::Applied, AppliedSample::STATUS_APPLIED),
+    (
+        Verdict::DeadlineMiss,
+        AppliedSample::STATUS_FAILSAFE_DEADLINE_MISS,
+    ),
+    (Verdict::Rejected, AppliedSample::STATUS_FAILSAFE_REJECTED),
+    (Verdict::Skipped, AppliedSample::STATUS_SKIPPED),
+];
+
 /// The applied sample's `status` for the plant's verdict.
-pub fn status_to_wire(verdict: crate::gate::Verdict) -> u32 {
-    use crate::gate::Verdict;
-    match verdict {
-        Verdict::Applied => AppliedSample::STATUS_APPLIED,
-        Verdict::DeadlineMiss => AppliedSample::STATUS_FAILSAFE_DEADLINE_MISS,
-        Verdict::Rejected => AppliedSample::STATUS_FAILSAFE_REJECTED,
-        Verdict::Skipped => AppliedSample::STATUS_SKIPPED,
-    }
+pub fn status_to_wire(verdict: Verdict) -> u32 {
+    STATUSES
+        .iter()
+        .find(|(v, _)| *v == verdict)
+        .map_or(u32::MAX, |(_, s)| *s)
+}
+
+/// The verdict an applied sample's `status` carries (`None`: not a status the plant sends).
+pub fn status_from_wire(status: u32) -> Option<Verdict> {
+    STATUSES.iter().find(|(_, s)| *s == status).map(|(v, _)| *v)
 }
 
 /// A received command as the plant's gate sees it. A command without a valid controller name
@@ -92,6 +105,21 @@ pub fn command_from_wire(c: &CommandSample) -> IncomingCommand {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_verdict_has_its_own_status_and_reads_back_from_it() {
+        let all = [
+            Verdict::Applied,
+            Verdict::DeadlineMiss,
+            Verdict::Rejected,
+            Verdict::Skipped,
+        ];
+        for v in all {
+            assert_ne!(status_to_wire(v), u32::MAX, "{v:?}");
+            assert_eq!(status_from_wire(status_to_wire(v)), Some(v));
+        }
+        assert_eq!(status_from_wire(4), None);
+    }
 
     #[test]
     fn handover_round_trips() {

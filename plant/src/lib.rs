@@ -6,12 +6,14 @@
 
 pub mod disturbance;
 pub mod model;
+pub mod verdict;
 
 pub use disturbance::{
     jonswap, Disturbance, DisturbanceSpec, DEFAULT_GAMMA, DEFAULT_WAVE_COMPONENTS,
     MAX_WAVE_COMPONENTS,
 };
 pub use model::{rotation, AddedMass, Damping, ModelError, VesselModel, VesselParams, VesselState};
+pub use verdict::Verdict;
 
 use nalgebra::Vector3;
 

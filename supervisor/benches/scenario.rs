@@ -3,10 +3,10 @@
 
 use std::path::Path;
 
-use asv::record::write_log;
 use asv::sim::{simulate, SimOptions};
 use asv_controller::ControllerKind;
 use asv_node::scenario::Scenario;
+use asv_run_folder::record::write_log;
 use criterion::{criterion_group, criterion_main, Criterion};
 
 fn scenario(name: &str) -> Scenario {

@@ -1,6 +1,9 @@
 //! Host noise over a run: the CPU time the hypervisor stole (`/proc/stat`) and the involuntary
 //! context switches of each process (`/proc/<pid>/status`, or `wait4`'s rusage once reaped),
-//! so that a bad tail can be told apart from a bad loop.
+//! so that a bad tail can be told apart from a bad loop; and the machine and scheduling a run
+//! records in `run.json`.
+
+use asv_run_folder::run_json::{Machine, Scheduling};
 
 /// The machine's CPU time so far, in clock ticks (`USER_HZ`), summed over all CPUs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -119,25 +122,6 @@ pub fn own_cpu_ns() -> u64 {
     }
 }
 
-/// A process's scheduling policy and priority (`run.json`), as `sched_getscheduler` gives it.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct Scheduling {
-    /// `SCHED_OTHER`, `SCHED_FIFO`, `SCHED_RR`, `SCHED_BATCH`, `SCHED_IDLE` or
-    /// `SCHED_DEADLINE`.
-    pub policy: String,
-    /// The static priority: 1–99 for `SCHED_FIFO`/`SCHED_RR`, 0 otherwise.
-    pub priority: i32,
-}
-
-impl Default for Scheduling {
-    fn default() -> Self {
-        Self {
-            policy: "SCHED_OTHER".into(),
-            priority: 0,
-        }
-    }
-}
-
 /// The name of a policy number of `sched_getscheduler` (`SCHED_RESET_ON_FORK` masked).
 pub fn policy_name(policy: i32) -> String {
     match policy & !libc::SCHED_RESET_ON_FORK {
@@ -169,46 +153,31 @@ pub fn scheduling_of(pid: i32) -> Option<Scheduling> {
     })
 }
 
-/// The machine a run ran on (`run.json`).
-#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-pub struct Machine {
-    /// Host name (`uname -n`).
-    pub name: String,
-    /// Kernel release (`uname -r`).
-    pub kernel: String,
-    /// CPU model (`model name` of `/proc/cpuinfo`; empty where it has none).
-    pub cpu_model: String,
-    /// CPUs this process may run on.
-    pub cpus: usize,
-}
-
-impl Machine {
-    /// This machine.
-    pub fn this() -> Self {
-        // SAFETY: utsname is plain data; uname only writes it.
-        let mut uts: libc::utsname = unsafe { std::mem::zeroed() };
-        // SAFETY: a valid pointer to a utsname.
-        let ok = unsafe { libc::uname(&mut uts) } == 0;
-        let text = |field: &[libc::c_char]| -> String {
-            let bytes: Vec<u8> = field
-                .iter()
-                .take_while(|&&c| c != 0)
-                .map(|&c| c as u8)
-                .collect();
-            String::from_utf8_lossy(&bytes).into_owned()
-        };
-        let (name, kernel) = match ok {
-            true => (text(&uts.nodename), text(&uts.release)),
-            false => Default::default(),
-        };
-        Self {
-            name,
-            kernel,
-            cpu_model: std::fs::read_to_string("/proc/cpuinfo")
-                .map(|c| parse_cpu_model(&c))
-                .unwrap_or_default(),
-            cpus: std::thread::available_parallelism().map_or(0, |n| n.get()),
-        }
+/// This machine.
+pub fn this_machine() -> Machine {
+    // SAFETY: utsname is plain data; uname only writes it.
+    let mut uts: libc::utsname = unsafe { std::mem::zeroed() };
+    // SAFETY: a valid pointer to a utsname.
+    let ok = unsafe { libc::uname(&mut uts) } == 0;
+    let text = |field: &[libc::c_char]| -> String {
+        let bytes: Vec<u8> = field
+            .iter()
+            .take_while(|&&c| c != 0)
+            .map(|&c| c as u8)
+            .collect();
+        String::from_utf8_lossy(&bytes).into_owned()
+    };
+    let (name, kernel) = match ok {
+        true => (text(&uts.nodename), text(&uts.release)),
+        false => Default::default(),
+    };
+    Machine {
+        name,
+        kernel,
+        cpu_model: std::fs::read_to_string("/proc/cpuinfo")
+            .map(|c| parse_cpu_model(&c))
+            .unwrap_or_default(),
+        cpus: std::thread::available_parallelism().map_or(0, |n| n.get()),
     }
 }
 
@@ -296,7 +265,7 @@ mod tests {
             "SCHED_FIFO"
         );
         assert_eq!(scheduling_of(i32::MAX), None, "no such process");
-        let m = Machine::this();
+        let m = this_machine();
         assert!(!m.kernel.is_empty() && m.cpus > 0, "{m:?}");
     }
 }

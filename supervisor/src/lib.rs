@@ -1,14 +1,13 @@
-//! The ASV loop's supervisor library: the live run, the in-process simulation, the run folder's
-//! formats, the metrics and the offline tools; the scenario, the tick and the wire are the node
-//! runtime's (`asv_node`). The binaries in `src/bin` and `src/main.rs` are thin layers over it.
+//! The ASV loop's supervisor library: the live run, the in-process simulation, the metrics and
+//! the offline tools. The run folder's formats are `asv_run_folder`'s; the scenario, the tick
+//! and the wire are the node runtime's (`asv_node`). The binaries in `src/bin` and `src/main.rs` are thin layers over it.
 
-pub mod folder;
+pub mod describe;
 pub mod host;
 pub mod live;
 pub mod metrics;
 pub mod offline;
 pub mod output;
-pub mod record;
 pub mod shipped;
 pub mod sim;
 pub mod table;

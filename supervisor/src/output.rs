@@ -21,20 +21,21 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use crate::folder::run_json::{folder_name, timeline, RunInfo, Stamp, RUN_JSON, SCENARIO_COPY};
-use crate::folder::timing_json::Timing;
-use crate::metrics::{Accumulator, Metrics};
-use crate::record::histograms::{to_hdr, HDR_SUFFIX, HISTOGRAMS_DIR};
-use crate::record::mcap_log::{McapError, McapLog, RUN_MCAP};
-use crate::record::{
+use crate::metrics::Accumulator;
+use crate::writeback::Writeback;
+use asv_run_folder::metrics_json::Metrics;
+use asv_run_folder::record::histograms::{to_hdr, HDR_SUFFIX, HISTOGRAMS_DIR};
+use asv_run_folder::record::mcap_log::{McapError, McapLog, RUN_MCAP};
+use asv_run_folder::record::{
     read_rows, write_log, LogWriter, TickRecord, TickTiming, TimingHistograms, TimingWriter,
 };
-use crate::writeback::Writeback;
+use asv_run_folder::run_json::{folder_name, timeline, RunInfo, Stamp, RUN_JSON, SCENARIO_COPY};
+use asv_run_folder::timing_json::Timing;
 
-pub use crate::folder::atomic::{commit, create_partial, write_file, write_json, WriteError};
-use crate::folder::atomic::{partial_path, write_err};
+use asv_files::{commit, create_partial, partial_path, write_err, write_file, WriteError};
 /// Input the user must fix (a bad scenario or argument): `asv` exits with code 2.
 pub use asv_node::BadInput;
+use asv_run_folder::json::write as write_json;
 
 /// The run was stopped by SIGINT or SIGTERM: `asv` exits with 130, as shells expect.
 #[derive(Debug, thiserror::Error)]
@@ -47,7 +48,7 @@ const RUN_FILES: [&str; 14] = [
     "study.svg",
     "study.png",
     "study.toml",
-    crate::folder::summary_json::SUMMARY_JSON,
+    asv_run_folder::summary_json::SUMMARY_JSON,
     "log.csv",
     "metrics.json",
     "timing.json",
@@ -61,7 +62,7 @@ const RUN_FILES: [&str; 14] = [
 /// `asv replay`'s per-tick file.
 pub const REPLAY_CSV: &str = "replay.csv";
 /// Its summary.
-pub use crate::folder::replay_json::REPLAY_JSON;
+pub use asv_run_folder::replay_json::REPLAY_JSON;
 /// Where default folders go, relative to the working directory.
 pub const RUNS_DIR: &str = "runs";
 /// The link in [`RUNS_DIR`] to the newest folder created there.
@@ -71,7 +72,7 @@ const PLOTS: &str = "plots";
 /// `asv run`'s per-tick timing.
 pub const TIMING_CSV: &str = "timing.csv";
 /// Suffix of a file still being written.
-use crate::folder::atomic::PARTIAL;
+use asv_files::atomic::PARTIAL;
 /// Default folder names tried before giving up (`runs/NAME`, `runs/NAME-2`, …): a counter
 /// only breaks ties of commands started in the same second.
 const NAME_ATTEMPTS: u32 = 10_000;
@@ -295,7 +296,7 @@ pub fn describe_dir(dir: &Path, info: &RunInfo, scenario_text: Option<&str>) -> 
     if let Some(text) = scenario_text {
         write_file(dir, SCENARIO_COPY, text.as_bytes())?;
     }
-    write_json(&dir.join(RUN_JSON), info)
+    Ok(write_json(&dir.join(RUN_JSON), info)?)
 }
 
 /// Creates a new folder `runs/<UTC time>_<parts joined by _>` (with `-2`, `-3`, … only to

@@ -63,7 +63,7 @@ pub fn default_scenario() -> Result<ShippedScenario> {
     let dir = std::env::temp_dir().join(format!("asv-{uid}"));
     asv_ipc::ensure_private_dir(&dir).with_context(|| format!("{}", dir.display()))?;
     let name = format!("{}-{DEFAULT_SCENARIO}", std::process::id());
-    crate::output::write_file(&dir, &name, CIRCULAR.as_bytes())?;
+    asv_files::write_file(&dir, &name, CIRCULAR.as_bytes())?;
     Ok(ShippedScenario {
         path: dir.join(name),
         temporary: true,

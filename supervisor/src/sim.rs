@@ -3,8 +3,8 @@
 
 use asv_controller::{ControlInput, Controller, ControllerKind, Predecessor};
 
-use crate::record::{ControllerLabel, TickRecord};
 use asv_node::scenario::Scenario;
+use asv_run_folder::record::{ControllerLabel, TickRecord};
 
 pub use asv_node::scenario::ScheduledSwap;
 
@@ -47,7 +47,7 @@ pub fn simulate_metrics(
     scenario: &Scenario,
     kind: ControllerKind,
     each: &mut dyn FnMut(&TickRecord),
-) -> Option<crate::metrics::Metrics> {
+) -> Option<asv_run_folder::metrics_json::Metrics> {
     let mut acc = crate::metrics::Accumulator::new(scenario.dt, scenario.ticks());
     let never: Result<(), std::convert::Infallible> =
         simulate_into(scenario, &SimOptions::single(kind), &mut |r| {

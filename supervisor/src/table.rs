@@ -1,7 +1,9 @@
 //! Text tables for the terminal: every column as wide as its widest cell, two spaces between
 //! columns, so a large value never runs into its neighbour (fixed widths printed
 //! `432013.31330642.9` for an ITAE beside an effort). Widths count characters, not bytes
-//! (`ψ`, `τ`, `µ`).
+//! (`ψ`, `τ`, `µ`). [`timing_table`] is `timing.json` in words.
+
+use asv_run_folder::timing_json::{LatencyStats, Timing};
 
 /// How a column's cells line up.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,6 +75,67 @@ impl Table {
         }
         out
     }
+}
+
+/// A short human summary of the timing.
+pub fn timing_table(t: &Timing) -> String {
+    let mut latencies = Table::new(
+        &[[Align::Left].as_slice(), &[Align::Right; 6]].concat(),
+        &[
+            "latency [µs]",
+            "samples",
+            "p50",
+            "p90",
+            "p99",
+            "p99.9",
+            "max",
+        ],
+    );
+    let mut row = |name: &str, l: &LatencyStats| {
+        latencies.row(vec![
+            name.to_string(),
+            l.samples.to_string(),
+            format!("{:.1}", l.p50),
+            format!("{:.1}", l.p90),
+            format!("{:.1}", l.p99),
+            format!("{:.1}", l.p999),
+            format!("{:.1}", l.max),
+        ])
+    };
+    let mut s = format!(
+        "{} run: {} ticks in {:.2} s ({:.0} ticks/s), deadline misses {}, skipped ticks {}, lost samples {}, rejected commands {}\n",
+        t.mode, t.ticks, t.wall_time_s, t.ticks_per_second, t.deadline_misses, t.skipped_ticks, t.lost_samples, t.rejected_commands
+    );
+    if t.wake_lateness_us.samples > 0 {
+        row("wake-up lateness", &t.wake_lateness_us);
+    }
+    row("loop (state→cmd)", &t.loop_latency_us);
+    row("  state→controller", &t.breakdown_us.state_to_controller);
+    row("  controller compute", &t.breakdown_us.controller_compute);
+    row("  command→plant", &t.breakdown_us.command_to_plant);
+    s.push_str(&latencies.render());
+    let m = &t.memory_kib;
+    s.push_str(&format!(
+        "peak RSS [KiB]: plant {}, controller {}, reference {}, supervisor {}\n",
+        m.plant, m.controller, m.reference, m.supervisor
+    ));
+    let c = &t.cpu_percent;
+    s.push_str(&format!(
+        "CPU [% of a core]: plant {:.1}, controller {:.1}, reference {:.1}, supervisor {:.1}\n",
+        c.plant, c.controller, c.reference, c.supervisor
+    ));
+    let h = &t.host;
+    let c = &h.involuntary_context_switches;
+    s.push_str(&format!(
+        "host: steal {:.1} % of CPU time; involuntary context switches: plant {}, controller {}, reference {}, supervisor {}\n",
+        h.steal_percent, c.plant, c.controller, c.reference, c.supervisor
+    ));
+    let u = &t.startup_ms;
+    s.push_str(&format!(
+        "start-up [ms]: spawn {:.1}, node creation {:.1}, connection {:.1}, handshake {:.1}, total {:.1}\n",
+        u.spawn, u.node_creation, u.connection, u.handshake, u.total
+    ));
+    s
 }
 
 #[cfg(test)]

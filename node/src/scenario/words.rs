@@ -33,9 +33,9 @@ pub(super) fn quoted(s: &str) -> String {
 }
 
 /// The text of a scenario file: only a regular file (a FIFO, device, socket or folder could
-/// block or never end) of at most [`MAX_FILE_BYTES`], in UTF-8, read by [`crate::input`].
+/// block or never end) of at most [`MAX_FILE_BYTES`], in UTF-8, read by [`asv_files::read`].
 pub(super) fn read_limited(path: &Path) -> Result<String, String> {
-    use crate::input::{open_regular, read_bounded, Links};
+    use asv_files::read::{open_regular, read_bounded, Links};
     use std::io::ErrorKind;
     let too_big = |len: String| {
         format!("is {len} bytes; a scenario file may have at most {MAX_FILE_BYTES} bytes (1 MiB)")

@@ -2,7 +2,6 @@
 //! zenoh. `asv-bridge vessel` runs beside the plant, `asv-bridge shore` beside the
 //! controllers. See `docs/remote.md`.
 
-use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::mpsc::SyncSender;
@@ -161,23 +160,16 @@ fn common(c: &Common) -> Result<(Keys, Option<credentials::Credentials>)> {
     Ok((keys, creds))
 }
 
-/// The scenario file's text: at most 1 MiB of UTF-8.
+/// The scenario file's text: a regular file of at most 1 MiB of UTF-8 (read as every other
+/// input is, [`asv_files::read_text`]).
 fn read_scenario(path: &Path) -> Result<String> {
-    let bad = |reason: String| BadInput(format!("{}: {reason}", path.display()));
-    let f = std::fs::File::open(path).map_err(|e| bad(format!("cannot open: {e}")))?;
-    let mut text = String::new();
-    f.take(MAX_SCENARIO + 1)
-        .read_to_string(&mut text)
-        .map_err(|e| bad(format!("cannot read as UTF-8 text: {e}")))?;
-    if text.len() as u64 > MAX_SCENARIO {
-        return Err(bad(format!("larger than {MAX_SCENARIO} bytes")).into());
-    }
-    Ok(text)
+    asv_files::read_text(path, MAX_SCENARIO, asv_files::Links::Follow)
+        .map_err(|reason| BadInput(format!("{}: {reason}", path.display())).into())
 }
 
 fn write_stats(path: Option<&PathBuf>, counts: &Counts) -> Result<()> {
     if let Some(p) = path {
-        files::write_private_atomic(p, counts.to_json().as_bytes())
+        asv_files::replace_file(p, counts.to_json().as_bytes())
             .with_context(|| format!("{}: cannot write the stats", p.display()))?;
     }
     Ok(())
@@ -219,7 +211,7 @@ fn run_shore(a: &ShoreArgs) -> Result<()> {
     let session = shore::connect(config, &a.connect)?;
     let scenario = shore::fetch_scenario(&session, &keys)?;
     if let Some(p) = &a.scenario_out {
-        files::write_private_atomic(p, scenario.as_bytes())
+        asv_files::replace_file(p, scenario.as_bytes())
             .with_context(|| format!("{}: cannot write the scenario", p.display()))?;
     }
     let opts = shore::ShoreOptions {

@@ -105,16 +105,16 @@ pub fn run(args: Args) -> Result<()> {
     let report = asv::offline::bench::bench(&opts, |stage| eprintln!("asv bench: {stage}…"))?;
     out!("{}", asv::offline::bench::table(&report));
     if let Some(path) = &args.json {
-        output::write_json(path, &report)?;
+        asv_run_folder::json::write(path, &report)?;
     }
     // The percentile plot beside the JSON (or under runs/ without --json).
     let plot_dir = match args.json.as_ref().and_then(|p| p.parent()) {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         Some(_) => PathBuf::from("."),
         None => {
-            let stamp = asv::folder::run_json::Stamp::now();
+            let stamp = asv_run_folder::run_json::Stamp::now();
             let dir = output::prepare_named_dir(stamp, &["bench"])?;
-            let info = asv::folder::run_json::RunInfo::new("bench", stamp, &dir);
+            let info = asv::describe::run_info("bench", stamp, &dir);
             output::describe_dir(&dir, &info, None)?;
             dir
         }

@@ -3,9 +3,9 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use asv::folder::run_json::{RunInfo, ScenarioRef, Stamp};
 use asv::output::{self, BadInput};
 use asv_node::scenario::Scenario;
+use asv_run_folder::run_json::{RunInfo, Stamp};
 
 use super::with_overrides;
 
@@ -39,9 +39,9 @@ pub fn run(args: Args) -> Result<()> {
     };
     let c = asv::offline::compare::compare(&scenario, &out)?;
     let info = RunInfo {
-        scenario: Some(ScenarioRef::of(&scenario)),
+        scenario: Some(asv::describe::scenario_ref(&scenario)),
         mode: Some("simulate".into()),
-        ..RunInfo::new("compare", stamp, &out)
+        ..asv::describe::run_info("compare", stamp, &out)
     };
     output::describe_dir(&out, &info, Some(scenario.text()))?;
     out!("{}", asv::offline::compare::compare_table(&c));

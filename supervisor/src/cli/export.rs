@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use asv::offline::export::{export_mcap, ExportError};
 use asv::output::BadInput;
-use asv::record::mcap_log::RUN_MCAP;
+use asv_run_folder::record::mcap_log::RUN_MCAP;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

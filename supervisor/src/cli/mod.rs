@@ -39,11 +39,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Result;
-use asv::folder::run_json::{RunInfo, ScenarioRef, Stamp};
 use asv::output::{BadInput, Interrupted, OutPlan, RunOutput};
-use asv::record::TickRecord;
 use asv_controller::{ControllerKind, UnknownController};
 use asv_node::scenario::Scenario;
+use asv_run_folder::record::TickRecord;
+use asv_run_folder::run_json::{RunInfo, Stamp};
 use clap::builder::{PossibleValue, TypedValueParser};
 use clap::{Parser, Subcommand};
 
@@ -370,10 +370,10 @@ struct Described<'a> {
 impl Described<'_> {
     fn info(&self, stamp: Stamp, dir: &Path) -> RunInfo {
         RunInfo {
-            scenario: Some(ScenarioRef::of(self.scenario)),
+            scenario: Some(asv::describe::scenario_ref(self.scenario)),
             controller: Some(self.controller.to_string()),
             mode: Some(self.mode.to_string()),
-            ..RunInfo::new(self.command, stamp, dir)
+            ..asv::describe::run_info(self.command, stamp, dir)
         }
     }
 }

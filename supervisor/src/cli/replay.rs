@@ -5,17 +5,17 @@ use std::io::{BufReader, BufWriter};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use asv::folder::replay_json::ReplayJson;
-use asv::folder::run_json::{RunInfo, ScenarioRef, SCENARIO_COPY};
 use asv::offline::replay::{
     replay_into, ExternalLaw, Law, ReplayError, ReplayFormat, ReplaySummary, Summarizer,
 };
 use asv::output::{self, BadInput, OutPlan, REPLAY_CSV};
-use asv::record::{read_rows, LogReadError, RowWriter};
 use asv::table::{Align, Table};
 use asv_controller::ControllerKind;
-use asv_node::input::{open_regular, Links};
+use asv_files::read::{open_regular, Links};
 use asv_node::scenario::Scenario;
+use asv_run_folder::record::{read_rows, LogReadError, RowWriter};
+use asv_run_folder::replay_json::ReplayJson;
+use asv_run_folder::run_json::{RunInfo, SCENARIO_COPY};
 
 use super::KindParser;
 
@@ -50,7 +50,7 @@ struct Source {
     log_file: std::fs::File,
     scenario_path: PathBuf,
     scenario: Scenario,
-    timeline: Option<Vec<asv::folder::run_json::TimelineEntry>>,
+    timeline: Option<Vec<asv_run_folder::run_json::TimelineEntry>>,
 }
 
 impl Source {
@@ -82,7 +82,7 @@ impl Source {
             .into());
         }
         let scenario = Scenario::load(&scenario_path).map_err(BadInput::from)?;
-        let timeline = match source.join(asv::folder::run_json::RUN_JSON).exists() {
+        let timeline = match source.join(asv_run_folder::run_json::RUN_JSON).exists() {
             true => Some(
                 RunInfo::read(&source)
                     .map_err(BadInput)?
@@ -150,10 +150,10 @@ pub fn run(args: Args) -> Result<()> {
     )?;
     let dir = plan.create()?;
     let info = RunInfo {
-        scenario: Some(ScenarioRef::of(scenario)),
+        scenario: Some(asv::describe::scenario_ref(scenario)),
         controller: Some(who.clone()),
         mode: Some("replay".into()),
-        ..RunInfo::new("replay", plan.stamp(), &dir)
+        ..asv::describe::run_info("replay", plan.stamp(), &dir)
     };
     output::describe_dir(&dir, &info, Some(scenario.text()))?;
     let law = match (args.controller, external.as_mut()) {
@@ -172,14 +172,14 @@ pub fn run(args: Args) -> Result<()> {
         tolerance: args.tolerance,
     }
     .write(&dir)?;
-    output::commit(&dir, REPLAY_CSV)?;
+    asv_files::commit(&dir, REPLAY_CSV)?;
     finish(&args, &dir, &s)
 }
 
 /// Replays the source's log through `law` into `DIR/replay.csv.partial`; the summary.
 fn replay_to_csv(source: Source, law: Law<'_>, dir: &Path) -> Result<ReplaySummary> {
     let rows = read_rows(BufReader::with_capacity(1 << 16, source.log_file));
-    let (csv_path, csv_file) = output::create_partial(dir, REPLAY_CSV)?;
+    let (csv_path, csv_file) = asv_files::create_partial(dir, REPLAY_CSV)?;
     let mut csv = RowWriter::<_, ReplayFormat>::new(BufWriter::with_capacity(1 << 16, csv_file))
         .with_context(|| format!("{}: writing", csv_path.display()))?;
     let mut summary = Summarizer::default();

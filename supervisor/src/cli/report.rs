@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use asv::folder::run_json::{RunInfo, Stamp};
 use asv::output;
+use asv_run_folder::run_json::Stamp;
 
 use super::draw_plots;
 
@@ -63,7 +63,7 @@ pub fn run(args: Args) -> Result<()> {
     draw_plots(&args.dirs, &out, &opts, false)?;
     if new_folder {
         // A folder of its own says what it overlays; DIR/plots belongs to DIR's run.
-        output::describe_dir(&out, &RunInfo::new("report", stamp, &out), None)?;
+        output::describe_dir(&out, &asv::describe::run_info("report", stamp, &out), None)?;
     }
     Ok(())
 }

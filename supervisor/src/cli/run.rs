@@ -1,10 +1,10 @@
 //! `asv run`: the loop as three processes over iceoryx2, supervised.
 
 use anyhow::Result;
-use asv::folder::timing_json::timing_table;
 use asv::live::run::{run_into, CpuPins, RunOptions, Tuning};
 use asv::metrics;
 use asv::output::{BadInput, Interrupted, OutPlan, RunOutput};
+use asv::table::timing_table;
 
 use super::{bin_dir_or_default, draw_run_plots, push_row, Described, ScenarioArgs};
 

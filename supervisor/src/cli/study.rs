@@ -4,11 +4,11 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Result;
-use asv::folder::run_json::RunInfo;
-use asv::folder::summary_json::SummaryJson;
 use asv::offline::study::{Estimate, Group, Summary, METRICS, STUDY_HEADER};
 use asv::output::{self, BadInput};
 use asv::table::{Align, Table};
+use asv_run_folder::run_json::RunInfo;
+use asv_run_folder::summary_json::SummaryJson;
 
 /// The largest spec file read.
 const MAX_SPEC_BYTES: u64 = 1 << 20;
@@ -55,10 +55,10 @@ pub fn run(args: Args) -> Result<()> {
         csv.push_str(&r.csv_line());
         csv.push('\n');
     }
-    output::write_file(&dir, "study.toml", text.as_bytes())?;
+    asv_files::write_file(&dir, "study.toml", text.as_bytes())?;
     let info = RunInfo {
         mode: Some("simulate".into()),
-        ..RunInfo::new("study", plan.stamp(), &dir)
+        ..asv::describe::run_info("study", plan.stamp(), &dir)
     };
     output::describe_dir(&dir, &info, None)?;
     SummaryJson {
@@ -70,7 +70,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     .write(&dir)?;
     asv::offline::report::study_plot(&rows, &summary, &dir)?;
-    output::write_file(&dir, "study.csv", csv.as_bytes())?;
+    asv_files::write_file(&dir, "study.csv", csv.as_bytes())?;
     if args.output.quiet {
         outln!("{}", dir.display());
         return Ok(());
@@ -86,7 +86,7 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 fn read_spec(path: &std::path::Path) -> Result<String> {
-    asv_node::input::read_text(path, MAX_SPEC_BYTES, asv_node::input::Links::Follow)
+    asv_files::read::read_text(path, MAX_SPEC_BYTES, asv_files::read::Links::Follow)
         .map_err(|why| BadInput(format!("{}: (file): {why}", path.display())).into())
 }
 

@@ -4,8 +4,6 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Result;
-use asv::folder::run_json::{RunInfo, ScenarioRef, Stamp};
-use asv::folder::tune_json::TuneJson;
 use asv::offline::tune::{
     tune, tuned_scenario, TuneError, TuneOptions, TuneResult, LAMBDA_TV, MU_SATURATION,
 };
@@ -13,6 +11,8 @@ use asv::output::{self, BadInput};
 use asv::table::{Align, Table};
 use asv_controller::ControllerKind;
 use asv_node::scenario::Scenario;
+use asv_run_folder::run_json::{RunInfo, Stamp};
+use asv_run_folder::tune_json::TuneJson;
 
 use super::{load_scenario, KindParser};
 
@@ -89,7 +89,7 @@ pub fn run(args: Args) -> Result<()> {
     let written = match &args.output.out {
         Some(out) => {
             let (dir, name) = split(out)?;
-            output::write_file(&dir, &name, text.as_bytes())?;
+            asv_files::write_file(&dir, &name, text.as_bytes())?;
             out.clone()
         }
         None => write_folder(stamp, &scenarios[0], &opts, &json, &text)?,
@@ -181,14 +181,14 @@ fn write_folder(
 ) -> Result<PathBuf> {
     let dir = output::prepare_named_dir(stamp, &["tune", &scenario.name, opts.kind.name()])?;
     let info = RunInfo {
-        scenario: Some(ScenarioRef::of(scenario)),
+        scenario: Some(asv::describe::scenario_ref(scenario)),
         controller: Some(opts.kind.name().into()),
         mode: Some("simulate".into()),
-        ..RunInfo::new("tune", stamp, &dir)
+        ..asv::describe::run_info("tune", stamp, &dir)
     };
     output::describe_dir(&dir, &info, Some(scenario.text()))?;
     json.write(&dir)?;
-    output::write_file(&dir, "tuned.toml", text.as_bytes())?;
+    asv_files::write_file(&dir, "tuned.toml", text.as_bytes())?;
     Ok(dir.join("tuned.toml"))
 }
 

@@ -82,7 +82,7 @@ pub struct Child {
     /// User plus system CPU time so far, ns (likewise).
     pub cpu_ns: u64,
     /// Its scheduling policy, as last seen while it ran.
-    pub scheduling: Option<crate::host::Scheduling>,
+    pub scheduling: Option<asv_run_folder::run_json::Scheduling>,
 }
 
 impl Child {

@@ -8,11 +8,8 @@
 //! following symlinks. An entry names a live session only if its pid is a real pid and that
 //! process is the very one that wrote it (same start time, same executable): pids are reused.
 
-use std::fs::OpenOptions;
-use std::io::{Read, Write};
-use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
+use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use serde::{Deserialize, Serialize};
 
@@ -217,38 +214,21 @@ pub fn update_controller(path: &Path, controller: &str) -> Result<(), RegistryEr
     update(path, |info| info.controller = controller.to_string())
 }
 
-/// Writes `info` as `<dir>/<run>.json`, atomically: a new 0600 temp file (never an existing
-/// file or a symlink) renamed over the entry, so readers see the old entry or the new one.
+/// Writes `info` as `<dir>/<run>.json`, atomically ([`asv_files::replace_file`]: a new 0600
+/// file of this writer's own, never a symlink, renamed over the entry), so readers see the old
+/// entry or the new.
 pub fn write_entry(dir: &Path, info: &SessionInfo) -> Result<PathBuf, RegistryError> {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
     // The run id becomes a file name: no '/', no "..".
     asv_ipc::validate_prefix(&info.run)?;
     let entry = dir.join(format!("{}.json", info.run));
-    let tmp = dir.join(format!(
-        ".{}.{}.{}.tmp",
-        info.run,
-        std::process::id(),
-        COUNTER.fetch_add(1, Ordering::Relaxed)
-    ));
     let text = serde_json::to_string(info).map_err(|e| RegistryError::Entry {
         path: entry.clone(),
         reason: e.to_string(),
     })?;
-    let written = OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .mode(0o600)
-        .custom_flags(libc::O_NOFOLLOW)
-        .open(&tmp)
-        .and_then(|mut f| f.write_all(text.as_bytes()))
-        .and_then(|()| std::fs::rename(&tmp, &entry));
-    if let Err(source) = written {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(RegistryError::Io {
-            path: tmp,
-            cause: source,
-        });
-    }
+    asv_files::replace_file(&entry, text.as_bytes()).map_err(|e| RegistryError::Io {
+        path: e.path,
+        cause: e.cause,
+    })?;
     Ok(entry)
 }
 
@@ -259,22 +239,23 @@ pub fn read_entry(path: &Path) -> Result<Option<SessionInfo>, RegistryError> {
         path: path.to_owned(),
         cause,
     };
-    let file = OpenOptions::new()
-        .read(true)
-        .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK)
-        .open(path)
-        .map_err(io)?;
-    if !file.metadata().map_err(io)?.is_file() {
-        return Ok(None);
+    let file = match asv_files::open_regular(path, asv_files::Links::Refuse) {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::InvalidInput => return Ok(None),
+        Err(e) => return Err(io(e)),
+    };
+    match asv_files::read_bounded(file, MAX_ENTRY_BYTES) {
+        Ok(text) => Ok(serde_json::from_str(&text).ok()),
+        Err(e)
+            if matches!(
+                e.kind(),
+                std::io::ErrorKind::FileTooLarge | std::io::ErrorKind::InvalidData
+            ) =>
+        {
+            Ok(None)
+        }
+        Err(e) => Err(io(e)),
     }
-    let mut text = String::new();
-    file.take(MAX_ENTRY_BYTES + 1)
-        .read_to_string(&mut text)
-        .map_err(io)?;
-    if text.len() as u64 > MAX_ENTRY_BYTES {
-        return Ok(None);
-    }
-    Ok(serde_json::from_str(&text).ok())
 }
 
 /// The live sessions in `dir`, oldest first; entries that are not live sessions (dead or

@@ -112,7 +112,7 @@ pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
 /// file (a FIFO or device is refused without waiting on it) of at most
 /// [`MAX_SCENARIO_BYTES`]. `Err` is the reason, for the user or the reply.
 pub fn check_scenario(path: &Path) -> Result<(), String> {
-    use asv_node::input::{read_text, Links};
+    use asv_files::read::{read_text, Links};
     let text = read_text(path, MAX_SCENARIO_BYTES, Links::Follow)
         .map_err(|e| format!("--scenario {}: {e}", path.display()))?;
     asv_node::scenario::Scenario::parse(path, &text).map_err(|e| e.to_string())?;

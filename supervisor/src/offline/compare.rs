@@ -11,11 +11,12 @@ use std::path::{Path, PathBuf};
 use asv_controller::ControllerKind;
 use serde::Serialize;
 
-use crate::metrics::{AxisMetrics, Metrics};
 use crate::offline::report::{report, ReportError};
-use crate::output::{write_json, RunOutput};
+use crate::output::RunOutput;
 use crate::sim::{simulate_into, SimOptions};
 use asv_node::scenario::Scenario;
+use asv_run_folder::json::write as write_json;
+use asv_run_folder::metrics_json::{AxisMetrics, Metrics};
 
 /// Why a comparison could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -213,7 +214,10 @@ pub fn compare(scenario: &Scenario, out: &Path) -> Result<Comparison, CompareErr
         })
         .collect();
     let path = out.join("compare.json");
-    write_json(&path, &c).map_err(|e| anyhow_err(&path, e))?;
+    write_json(&path, &c).map_err(|e| CompareError::Write {
+        path: path.clone(),
+        reason: e.cause.to_string(),
+    })?;
     Ok(c)
 }
 
@@ -243,13 +247,6 @@ fn run_one(scenario: &Scenario, kind: ControllerKind, dir: &Path) -> Result<Metr
         .finish(&scenario.name, true, None)
         .map_err(|e| write(&e))?
         .ok_or_else(|| write(&"the run has no ticks"))
-}
-
-fn anyhow_err(path: &Path, e: anyhow::Error) -> CompareError {
-    CompareError::Write {
-        path: path.to_path_buf(),
-        reason: format!("{:#}", e.root_cause()),
-    }
 }
 
 /// The comparison of two runs' metrics (no files; `files.plots` empty).

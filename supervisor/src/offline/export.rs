@@ -6,10 +6,11 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter};
 use std::path::Path;
 
-use crate::output::{create_partial, BadInput, WriteError};
-use crate::record::mcap_log::{McapError, McapLog};
-use crate::record::{count_rows, read_rows, TimingReader, LOG_HEADER};
-use asv_node::input::{open_regular, Links};
+use crate::output::BadInput;
+use asv_files::read::{open_regular, Links};
+use asv_files::{create_partial, WriteError};
+use asv_run_folder::record::mcap_log::{McapError, McapLog};
+use asv_run_folder::record::{count_rows, read_rows, TimingReader, LOG_HEADER};
 
 /// Why an export failed.
 #[derive(Debug, thiserror::Error)]

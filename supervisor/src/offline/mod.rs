@@ -2,7 +2,7 @@
 //! `compare`, `replay`, `export`, `tune`, `study` and `bench` (which starts live runs only
 //! through [`crate::live::run`]'s public API and lists sessions through the registry). They
 //! read a folder only through the formats at the crate root ([`crate::folder`],
-//! [`crate::record`], [`crate::metrics`]), never the live loop's internals.
+//! [`asv_run_folder::record`], [`crate::metrics`]), never the live loop's internals.
 
 pub mod bench;
 pub mod compare;

@@ -19,9 +19,10 @@ mod external;
 pub use error::ReplayError;
 pub use external::{ExternalLaw, EXIT_WITHIN, HELLO_WITHIN, REPLY_WITHIN};
 
-use crate::folder::run_json::TimelineEntry;
-use crate::record::{write_f64, write_u64, ControllerLabel, RowFormat, TickRecord};
 use asv_node::scenario::Scenario;
+use asv_run_folder::record::{write_f64, write_u64, ControllerLabel, RowFormat, TickRecord};
+pub use asv_run_folder::replay_json::ReplaySummary;
+use asv_run_folder::run_json::TimelineEntry;
 
 /// One replayed tick: the recorded command beside the replayed one.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -92,25 +93,6 @@ pub enum Law<'a> {
     Kind(ControllerKind),
     /// One law from tick 0, under its own name (an external binary's proxy).
     Other(&'a mut dyn Controller),
-}
-
-/// Per-axis summary of a replay (`replay.json`).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct ReplaySummary {
-    /// Ticks replayed.
-    pub ticks: u64,
-    /// Ticks whose replayed command equals the recorded one to the bit, on every axis.
-    pub identical_ticks: u64,
-    /// The first tick that differs.
-    pub first_difference: Option<u64>,
-    /// `max |Δτ|` per axis (N, N, N·m); infinite where either side was not a number.
-    pub max_abs_difference: [f64; 3],
-    /// RMS of `Δτ` per axis.
-    pub rms_difference: [f64; 3],
-    /// The recorded controllers, e.g. `pid#1 → fuzzy-pid#2`.
-    pub recorded: String,
-    /// The replayed ones.
-    pub replayed: String,
 }
 
 /// Accumulates the summary from the rows, in constant memory (bar the controller changes).

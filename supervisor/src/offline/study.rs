@@ -13,6 +13,7 @@ use asv_controller::ControllerKind;
 
 use crate::sim::simulate_metrics;
 use asv_node::scenario::Scenario;
+pub use asv_run_folder::summary_json::{Estimate, Group, Summary};
 
 /// The most runs a study may have.
 pub const MAX_RUNS: usize = 100_000;
@@ -503,64 +504,22 @@ pub fn t975(dof: u64) -> f64 {
     }
 }
 
-/// A mean with its 95 % confidence interval (`half_width` NaN with fewer than two values).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Estimate {
-    /// Values.
-    pub n: u64,
-    /// Their mean.
-    pub mean: f64,
-    /// Half the width of the 95 % interval of the mean, `t_{0.975,n−1}·s/√n`.
-    pub half_width: f64,
-}
-
-impl Estimate {
-    /// Of `values`.
-    pub fn of(values: &[f64]) -> Self {
-        let n = values.len() as u64;
-        let mean = values.iter().sum::<f64>() / n.max(1) as f64;
-        let half_width = match n {
-            0 | 1 => f64::NAN,
-            _ => {
-                let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
-                t975(n - 1) * (var / n as f64).sqrt()
-            }
-        };
-        Self {
-            n,
-            mean,
-            half_width,
+/// The [`Estimate`] of `values`: their mean and its 95 % interval (Student's t).
+pub fn estimate(values: &[f64]) -> Estimate {
+    let n = values.len() as u64;
+    let mean = values.iter().sum::<f64>() / n.max(1) as f64;
+    let half_width = match n {
+        0 | 1 => f64::NAN,
+        _ => {
+            let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+            t975(n - 1) * (var / n as f64).sqrt()
         }
+    };
+    Estimate {
+        n,
+        mean,
+        half_width,
     }
-
-    /// Whether the interval holds 0 (so the sign is not established); true without one.
-    pub fn includes_zero(&self) -> bool {
-        !(self.half_width.is_finite()
-            && (self.mean - self.half_width > 0.0 || self.mean + self.half_width < 0.0))
-    }
-}
-
-/// A group's estimates: one per metric of [`METRICS`].
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Group {
-    /// The path's label.
-    pub label: String,
-    /// The case.
-    pub case: String,
-    /// The controller (a summary), or `fuzzy-pid − pid` (a paired difference).
-    pub controller: String,
-    /// One per metric.
-    pub metrics: BTreeMap<String, Estimate>,
-}
-
-/// The summary: each (path, case, controller)'s means, and each (path, case)'s paired
-/// difference Fuzzy-PID − PID over the seeds both have.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Summary {
-    /// Means with their intervals.
-    pub groups: Vec<Group>,
-    /// Paired differences with their intervals.
-    pub differences: Vec<Group>,
 }
 
 /// The summary of `rows`, groups in their first row's order.
@@ -590,7 +549,7 @@ pub fn summarize(rows: &[StudyRow]) -> Summary {
             .enumerate()
             .map(|(m, name)| {
                 let v: Vec<f64> = vals.iter().map(|x| x[m]).collect();
-                (name.to_string(), Estimate::of(&v))
+                (name.to_string(), estimate(&v))
             })
             .collect()
     };
@@ -640,16 +599,13 @@ mod tests {
 
     #[test]
     fn intervals_follow_students_t() {
-        let e = Estimate::of(&[1.0, 2.0, 3.0, 4.0]);
+        let e = estimate(&[1.0, 2.0, 3.0, 4.0]);
         // mean 2.5, s = sqrt(5/3), t_{0.975,3} = 3.182
         assert_eq!(e.mean, 2.5);
         assert!((e.half_width - 3.182 * (5.0f64 / 3.0 / 4.0).sqrt()).abs() < 1e-12);
         assert!(!e.includes_zero());
-        assert!(Estimate::of(&[-1.0, 1.0, 0.5]).includes_zero());
-        assert!(
-            Estimate::of(&[3.0]).includes_zero(),
-            "one value: no interval"
-        );
+        assert!(estimate(&[-1.0, 1.0, 0.5]).includes_zero());
+        assert!(estimate(&[3.0]).includes_zero(), "one value: no interval");
         assert!((t975(31) - 2.040).abs() < 0.002 && (t975(120) - 1.980).abs() < 0.002);
         assert!((t975(1000) - 1.962).abs() < 0.002);
     }

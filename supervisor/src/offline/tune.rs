@@ -30,9 +30,10 @@ use asv_controller::{ControllerConfig, ControllerKind};
 use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use crate::metrics::AxisMetrics;
 use crate::sim::simulate_metrics;
 use asv_node::scenario::Scenario;
+use asv_run_folder::metrics_json::AxisMetrics;
+pub use asv_run_folder::tune_json::{TrajectoryResult, TuneResult, TunedParam};
 
 /// Weight of the actuator total variation in the cost.
 pub const LAMBDA_TV: f64 = 0.1;
@@ -164,7 +165,8 @@ pub fn outcome(scenario: &Scenario, kind: ControllerKind, config: &ControllerCon
             .count() as u64;
     });
     let ticks = s.ticks().max(1);
-    let axes = |m: &crate::metrics::Metrics| -> [AxisMetrics; 3] { [m.x, m.y, m.psi] };
+    let axes =
+        |m: &asv_run_folder::metrics_json::Metrics| -> [AxisMetrics; 3] { [m.x, m.y, m.psi] };
     match m {
         Some(m) => {
             let a = axes(&m);
@@ -290,55 +292,6 @@ pub struct TuneOptions {
     pub budget: usize,
     /// Seed of the swarm's random numbers.
     pub seed: u64,
-}
-
-/// What tuning found.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct TuneResult {
-    /// The law tuned.
-    pub controller: String,
-    /// The parameters, in order, with their start and tuned values.
-    pub parameters: Vec<TunedParam>,
-    /// The cost at the start (the scenarios' own values for this law).
-    pub start_cost: f64,
-    /// The cost of the tuned values.
-    pub best_cost: f64,
-    /// Each trajectory's IAE per axis, at the start and tuned.
-    pub trajectories: Vec<TrajectoryResult>,
-    /// Cost evaluations made.
-    pub evaluations: usize,
-    /// Particles and iterations of the swarm.
-    pub particles: usize,
-    /// Swarm iterations after the first population.
-    pub iterations: u64,
-    /// The seed.
-    pub seed: u64,
-}
-
-/// A tuned parameter.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct TunedParam {
-    /// Its key, e.g. `controller.gains.kp[0]`.
-    pub name: String,
-    /// Its starting value.
-    pub start: f64,
-    /// Its tuned value.
-    pub tuned: f64,
-}
-
-/// A trajectory's IAE per axis `[x, y, ψ]` before and after.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct TrajectoryResult {
-    /// The scenario's name.
-    pub scenario: String,
-    /// IAE at the start.
-    pub start_iae: [f64; 3],
-    /// IAE tuned.
-    pub tuned_iae: [f64; 3],
-    /// The cost of this trajectory alone at the start and tuned.
-    pub start_cost: f64,
-    /// ... and tuned.
-    pub tuned_cost: f64,
 }
 
 /// Tunes `opts.kind` on `scenarios` (the first one's controller settings are the start; the

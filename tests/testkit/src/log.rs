@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use asv::record::{Column, LogReader, LogRow};
+use asv_run_folder::record::{Column, LogReader, LogRow};
 
 /// A parsed `log.csv`: the header line as written and each row.
 pub struct Log {
@@ -52,9 +52,9 @@ pub fn read_log(path: &Path) -> Log {
 }
 
 /// Reads `timing.csv` through its own reader; panics naming the file and line of any fault.
-pub fn read_timing(path: &Path) -> Vec<asv::record::TickTiming> {
+pub fn read_timing(path: &Path) -> Vec<asv_run_folder::record::TickTiming> {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    asv::record::TimingReader::new(text.as_bytes())
+    asv_run_folder::record::TimingReader::new(text.as_bytes())
         .map(|r| r.unwrap_or_else(|e| panic!("{}: {e}", path.display())))
         .collect()
 }

@@ -7,7 +7,7 @@
 //! shadows the loop like any standby; the plant's epoch fence keeps its commands unused
 //! until this supervisor activates that epoch.
 
-use crate::folder::timing_json::FailoverRecord;
+use asv_run_folder::timing_json::FailoverRecord;
 
 use anyhow::Result;
 use asv_controller::ControllerKind;

@@ -6,9 +6,9 @@ use std::time::Duration;
 
 use asv_ipc::monotonic_ns;
 
-use crate::folder::timing_json::{ContextSwitches, CpuPercent, Memory, PerProcess};
 use crate::live::children;
 use crate::live::children::{Child, Role};
+use asv_run_folder::timing_json::{ContextSwitches, CpuPercent, Memory, PerProcess};
 
 /// How long a child left running when the supervisor leaves has to exit after SIGTERM before
 /// SIGKILL: the run is over by then, so only long enough to let it leave cleanly.
@@ -61,7 +61,7 @@ impl RunGuard {
     }
 
     /// The plant's scheduling policy, as last sampled.
-    pub(super) fn plant_scheduling(&self) -> Option<crate::host::Scheduling> {
+    pub(super) fn plant_scheduling(&self) -> Option<asv_run_folder::run_json::Scheduling> {
         self.children
             .iter()
             .find(|c| c.role == Role::Plant)

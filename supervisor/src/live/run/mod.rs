@@ -32,8 +32,8 @@ use anyhow::{Context, Result};
 use asv_ipc::samples::{ControlSample, ReadySample, RecorderProgress, SwapReply, SwapRequest};
 use asv_ipc::{monotonic_ns, termination_requested, Session};
 
-use crate::folder::timing_json::{HostNoise, StartupMs};
-use crate::record::{ControllerLabel, TickRecord};
+use asv_run_folder::record::{ControllerLabel, TickRecord};
+use asv_run_folder::timing_json::{HostNoise, StartupMs};
 use guard::RunGuard;
 pub use joins::{JOIN_WAIT, MAX_JOINS};
 use liveness::{Health, Liveness};

@@ -8,7 +8,7 @@ use asv_node::scenario::Scenario;
 
 use super::pins::Tuning;
 use super::remote;
-use crate::folder::timing_json::Timing;
+use asv_run_folder::timing_json::Timing;
 
 /// Options of a multi-process run.
 #[derive(Debug, Clone)]
@@ -53,5 +53,5 @@ pub struct RunReport {
     pub failure: Option<String>,
     /// The plant's scheduling policy, as seen while it ran (the loop's; `None` if it was
     /// never sampled).
-    pub scheduling: Option<crate::host::Scheduling>,
+    pub scheduling: Option<asv_run_folder::run_json::Scheduling>,
 }

@@ -2,8 +2,8 @@
 //! `--controller-wait`, parsed, checked against the CPUs this process may use, and turned
 //! into each process's arguments.
 
-use crate::folder::timing_json::PerProcess;
 use crate::live::children::Role;
+use asv_run_folder::timing_json::PerProcess;
 
 /// The roles `--cpu` pins, in the order the supervisor names them.
 const CPU_ROLES: [&str; 4] = ["plant", "controller", "reference", "supervisor"];

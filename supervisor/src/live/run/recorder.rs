@@ -10,7 +10,7 @@ use asv_ipc::RECORDER_BUFFER;
 
 use super::slots::{CommandSlot, Slot};
 use super::tally::{RecordContext, Tally};
-use crate::record::{ControllerLabel, TickRecord};
+use asv_run_folder::record::{ControllerLabel, TickRecord};
 
 /// Ticks the recorder holds before writing them: a few of the 4096-sample buffers it drains,
 /// so every sample still in flight for a tick has a slot, and memory is bounded whatever the

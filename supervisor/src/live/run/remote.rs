@@ -106,7 +106,7 @@ pub(super) fn stats_path(prefix: &str) -> Option<PathBuf> {
 pub(super) fn read_stats(prefix: &str) -> Option<serde_json::Value> {
     let path = stats_path(prefix)?;
     let text =
-        asv_node::input::read_text(&path, MAX_STATS_BYTES, asv_node::input::Links::Follow).ok();
+        asv_files::read::read_text(&path, MAX_STATS_BYTES, asv_files::read::Links::Follow).ok();
     let _ = std::fs::remove_file(&path);
     serde_json::from_str(&text?).ok()
 }

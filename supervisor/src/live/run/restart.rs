@@ -17,8 +17,8 @@ use asv_ipc::monotonic_ns;
 use super::epochs::{Launch, Origin};
 use super::pending::Pending;
 use super::supervisor::Supervisor;
-use crate::folder::timing_json::RestartRecord;
 use crate::live::children::{Exit, Role};
+use asv_run_folder::timing_json::RestartRecord;
 
 /// How long a killed controller has to be reaped before its replacement starts: SIGKILL
 /// cannot be caught, so this only bounds the wait for the kernel.

@@ -12,7 +12,7 @@ use super::liveness::Liveness;
 use super::options::RunOptions;
 use super::pending::Pending;
 use super::policy::Restarts;
-use crate::folder::timing_json::{FailoverRecord, RestartRecord, StartupMs};
+use asv_run_folder::timing_json::{FailoverRecord, RestartRecord, StartupMs};
 
 /// The supervisor of one run.
 pub(super) struct Supervisor<'a> {

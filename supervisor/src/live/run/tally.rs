@@ -5,10 +5,12 @@ use asv_node::tick::TickSchedule;
 
 use super::epochs::{Epoch, Origin};
 use super::slots::Slot;
-use crate::folder::timing_json::SwapRecord;
-use crate::record::timing_csv::verdict_of_status;
-use crate::record::{ControllerLabel, TickRecord, TickTiming, TimingHistograms, Verdict};
 use asv_node::scenario::Scenario;
+use asv_node::wire::status_from_wire;
+use asv_run_folder::record::{
+    ControllerLabel, LawName, TickRecord, TickTiming, TimingHistograms, Verdict,
+};
+use asv_run_folder::timing_json::SwapRecord;
 
 /// At most this many skipped ranges are listed in `timing.json` (a host that stalls all the
 /// time would otherwise grow the list with the run); the count is always exact.
@@ -86,7 +88,7 @@ impl Tally {
         };
         // Our plant sends no other status: an applied sample that says something else is
         // not one we can record.
-        let Some(verdict) = verdict_of_status(a.status) else {
+        let Some(verdict) = status_from_wire(a.status) else {
             self.lost += 1;
             return None;
         };
@@ -120,10 +122,9 @@ impl Tally {
             match slot.commands.iter().flatten().find(|c| c.epoch == a.epoch) {
                 Some(c) => {
                     self.last_gains = c.gains;
-                    // The supervisor checked nothing about the name: the plant applies only
-                    // named commands, so this is the law's own name.
+                    // The plant applies only named commands, so this is the law's own name.
                     let label = ControllerLabel {
-                        name: c.name,
+                        name: LawName::or_unknown(c.name.as_str()),
                         epoch: c.epoch,
                     };
                     let origin = ctx

@@ -1,7 +1,7 @@
 //! `timing.json` assembled from what the recorder tallied and how the run went as a whole
-//! (the file's format is [`crate::folder::timing_json`]).
+//! (the file's format is [`asv_run_folder::timing_json`]).
 
-use crate::folder::timing_json::{
+use asv_run_folder::timing_json::{
     Breakdown, CpuPercent, HostNoise, LatencyStats, Memory, Mode, RestartRecord, StartupMs, Timing,
 };
 
@@ -70,8 +70,9 @@ pub(super) fn assemble(tally: &Tally, run: &RunSummary<'_>) -> Timing {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::folder::timing_json::*;
+    use crate::table::timing_table;
     use asv_controller::ControllerKind;
+    use asv_run_folder::timing_json::*;
     use hdrhistogram::Histogram;
 
     const S: u64 = 1_000_000_000;
@@ -142,7 +143,7 @@ mod tests {
 
     #[test]
     fn counts_restarts_and_memory_are_carried_through() {
-        let mut tally = Tally::new(crate::record::ControllerLabel::builtin(
+        let mut tally = Tally::new(asv_run_folder::record::ControllerLabel::builtin(
             ControllerKind::Pid,
             1,
         ));
@@ -186,7 +187,7 @@ mod tests {
 
     #[test]
     fn host_noise_and_cpu_are_carried_through_and_older_files_read_them_as_zeros() {
-        let tally = Tally::new(crate::record::ControllerLabel::builtin(
+        let tally = Tally::new(asv_run_folder::record::ControllerLabel::builtin(
             ControllerKind::Pid,
             1,
         ));
@@ -234,7 +235,7 @@ mod tests {
         assert_eq!(early.total, 5.0);
         // Older files have no start-up: zeros.
         let t = assemble(
-            &Tally::new(crate::record::ControllerLabel::builtin(
+            &Tally::new(asv_run_folder::record::ControllerLabel::builtin(
                 ControllerKind::Pid,
                 1,
             )),
@@ -250,7 +251,7 @@ mod tests {
 
     #[test]
     fn a_run_that_ended_at_tick_zero_has_no_rate() {
-        let tally = Tally::new(crate::record::ControllerLabel::builtin(
+        let tally = Tally::new(asv_run_folder::record::ControllerLabel::builtin(
             ControllerKind::Pid,
             1,
         ));
@@ -267,7 +268,7 @@ mod tests {
 
     #[test]
     fn the_table_lists_every_latency_and_the_memory() {
-        let mut tally = Tally::new(crate::record::ControllerLabel::builtin(
+        let mut tally = Tally::new(asv_run_folder::record::ControllerLabel::builtin(
             ControllerKind::Pid,
             1,
         ));

@@ -8,7 +8,7 @@ use anyhow::{anyhow, Context, Result};
 use serde::{Deserialize, Serialize};
 
 use super::BenchRow;
-use crate::folder::timing_json::LatencyStats;
+use asv_run_folder::timing_json::LatencyStats;
 
 /// The parts of `asv-pingpong --json`'s line the bench uses (other keys are ignored).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -13,9 +13,9 @@ use std::path::PathBuf;
 use anyhow::{anyhow, Result};
 use asv_controller::ControllerKind;
 
-use crate::folder::timing_json::LatencyStats;
 use crate::live::run::{self, RunOptions};
 use asv_node::scenario::Scenario;
+use asv_run_folder::timing_json::LatencyStats;
 
 mod baselines;
 mod lockstep;
@@ -174,7 +174,7 @@ impl<'a> Ctx<'a> {
     }
 
     /// Runs `o`; a failed run fails the bench, named `what`.
-    fn run(&self, o: &RunOptions, what: &str) -> Result<crate::folder::timing_json::Timing> {
+    fn run(&self, o: &RunOptions, what: &str) -> Result<asv_run_folder::timing_json::Timing> {
         let r = run::run(o)?;
         match &r.failure {
             Some(f) => Err(anyhow!("{what} failed: {f}")),
@@ -256,7 +256,7 @@ pub fn bench(opts: &BenchOptions, mut progress: impl FnMut(&str)) -> Result<Benc
         ratios: out.ratios,
         notes: out.notes,
         controllers,
-        host: crate::folder::timing_json::HostNoise {
+        host: asv_run_folder::timing_json::HostNoise {
             steal_percent,
             involuntary_context_switches: rt.switches(),
         },
@@ -343,10 +343,10 @@ fn controller_rows(
 /// A controller's realtime runs and lockstep rates as one row of the comparison.
 fn controller_row(
     name: &str,
-    runs: &[crate::folder::timing_json::Timing],
+    runs: &[asv_run_folder::timing_json::Timing],
     lockstep: &[f64],
 ) -> ControllerRow {
-    let mut order: Vec<&crate::folder::timing_json::Timing> = runs.iter().collect();
+    let mut order: Vec<&asv_run_folder::timing_json::Timing> = runs.iter().collect();
     order.sort_by(|a, b| a.loop_latency_us.p99.total_cmp(&b.loop_latency_us.p99));
     let mid = order.get(order.len() / 2);
     ControllerRow {
@@ -368,7 +368,7 @@ fn controller_row(
 }
 
 fn machine() -> String {
-    let m = crate::host::Machine::this();
+    let m = crate::host::this_machine();
     let cpu = match m.cpu_model.as_str() {
         "" => "unknown CPU",
         model => model,

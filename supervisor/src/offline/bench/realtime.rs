@@ -9,7 +9,7 @@ use super::{median, row, BenchRatio, BenchRow, Ctx, Findings, WAKE_FIFO_PRIORITY
 /// One policy's interleaved pairs of (realtime loop, cyclictest).
 pub(super) struct WakePass {
     /// The realtime runs' timing, in order.
-    runs: Vec<crate::folder::timing_json::Timing>,
+    runs: Vec<asv_run_folder::timing_json::Timing>,
     /// cyclictest of each pair (`None`: not installed).
     cyclictest: Vec<BenchRow>,
 }
@@ -27,7 +27,7 @@ impl WakePass {
     }
 
     /// The run of median wake-up p99.9, for the rows.
-    fn median_run(&self) -> &crate::folder::timing_json::Timing {
+    fn median_run(&self) -> &asv_run_folder::timing_json::Timing {
         let mut i: Vec<usize> = (0..self.runs.len()).collect();
         i.sort_by(|a, b| {
             self.runs[*a]
@@ -59,7 +59,7 @@ pub(super) struct Realtime {
     /// The FIFO priority of the FIFO pass.
     pub(super) fifo_priority: i32,
     /// The `--controller-bin` runs under SCHED_OTHER, interleaved with the built-in's.
-    pub(super) external: Vec<crate::folder::timing_json::Timing>,
+    pub(super) external: Vec<asv_run_folder::timing_json::Timing>,
     cyclictest_missing: bool,
 }
 
@@ -155,7 +155,7 @@ impl Realtime {
     }
 
     /// The main pass's median run's involuntary context switches.
-    pub(super) fn switches(&self) -> crate::folder::timing_json::ContextSwitches {
+    pub(super) fn switches(&self) -> asv_run_folder::timing_json::ContextSwitches {
         self.passes[self.main]
             .1
             .median_run()
@@ -164,7 +164,7 @@ impl Realtime {
     }
 
     /// The built-in PID's SCHED_OTHER runs.
-    pub(super) fn builtin_runs(&self) -> &[crate::folder::timing_json::Timing] {
+    pub(super) fn builtin_runs(&self) -> &[asv_run_folder::timing_json::Timing] {
         &self.passes[0].1.runs
     }
 

@@ -13,9 +13,9 @@ use anyhow::{anyhow, Context, Result};
 use asv_controller::ControllerKind;
 
 use super::{pingpong_row, ratio, row, BenchOptions, BenchRatio, BenchRow};
-use crate::folder::timing_json::Timing;
 use crate::live::children::Program;
 use crate::live::run::{self, remote::RemoteOptions, RunOptions};
+use asv_run_folder::timing_json::Timing;
 
 /// The remote loop's rows (loopback Zenoh, the controller ashore commanding every tick).
 pub const ASHORE_REALTIME: &str = "loop realtime, ashore over Zenoh: state→cmd";

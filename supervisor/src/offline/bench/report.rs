@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::folder::timing_json::LatencyStats;
+use asv_run_folder::timing_json::LatencyStats;
 
 /// One controller in the loop, realtime under SCHED_OTHER (median of the runs) and lockstep.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -71,7 +71,7 @@ pub struct BenchReport {
     /// realtime loop's involuntary context switches per process: a bad tail with these high
     /// was the host's, not the loop's (absent from older reports: zeros).
     #[serde(default)]
-    pub host: crate::folder::timing_json::HostNoise,
+    pub host: asv_run_folder::timing_json::HostNoise,
 }
 
 /// serde_json writes a NaN as `null`; this reads it back as NaN, so a report round-trips.

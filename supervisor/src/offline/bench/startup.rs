@@ -32,7 +32,7 @@ pub(super) fn measure(
         )?;
         startups.push(t.startup_ms);
     }
-    let phase = |f: fn(&crate::folder::timing_json::StartupMs) -> f64| {
+    let phase = |f: fn(&asv_run_folder::timing_json::StartupMs) -> f64| {
         median(&startups.iter().map(f).collect::<Vec<_>>())
     };
     out.notes.push(format!(

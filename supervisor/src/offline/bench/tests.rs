@@ -3,7 +3,7 @@
 use super::baselines::{PingPongJson, PingPongRtt};
 use super::startup::startup_ratio;
 use super::*;
-use crate::folder::timing_json::LatencyStats;
+use asv_run_folder::timing_json::LatencyStats;
 
 fn stats(p50: f64) -> LatencyStats {
     LatencyStats {
@@ -49,9 +49,9 @@ fn report() -> BenchReport {
             controller_cpu_percent: 4.5,
             lockstep_ticks_per_s: 21_000.0,
         }],
-        host: crate::folder::timing_json::HostNoise {
+        host: asv_run_folder::timing_json::HostNoise {
             steal_percent: 3.25,
-            involuntary_context_switches: crate::folder::timing_json::ContextSwitches {
+            involuntary_context_switches: asv_run_folder::timing_json::ContextSwitches {
                 plant: 1,
                 controller: 2,
                 reference: 3,

@@ -12,7 +12,7 @@ use super::draw::{
 };
 use super::inputs::Run;
 use super::{latency, timeline, Drawing};
-use crate::record::Column;
+use asv_run_folder::record::Column;
 
 /// Largest number of points a path line gets (uniform stride beyond).
 const PATH_POINTS: usize = 4000;

@@ -6,10 +6,10 @@ use std::io;
 use std::path::Path;
 
 use super::ReportError;
-use crate::record::LogReadError;
+use asv_run_folder::record::LogReadError;
 
 /// Opens `path`, or `None` when it does not exist (an optional file of a run folder); a
-/// FIFO, folder or link is refused ([`asv_node::input::open_regular`]).
+/// FIFO, folder or link is refused ([`asv_files::read::open_regular`]).
 pub(super) fn open_optional(path: &Path) -> Result<Option<fs::File>, ReportError> {
     match open_run_file(path) {
         Ok(f) => Ok(Some(f)),
@@ -22,7 +22,7 @@ pub(super) fn open_optional(path: &Path) -> Result<Option<fs::File>, ReportError
 }
 
 pub(super) fn open_run_file(path: &Path) -> io::Result<fs::File> {
-    asv_node::input::open_regular(path, asv_node::input::Links::Refuse)
+    asv_files::read::open_regular(path, asv_files::read::Links::Refuse)
 }
 
 /// A fault reading `path` (`log.csv` or `timing.csv`), naming the file and the line.

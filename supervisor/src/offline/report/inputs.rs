@@ -12,12 +12,13 @@ use super::draw::PALETTE;
 use super::files::{line_error, open_optional, open_run_file};
 use super::ticks::{read_ticks, TickSeries};
 use super::ReportError;
-use crate::folder::run_json::{RunInfo, MAX_RUN_JSON_BYTES, RUN_JSON, SCENARIO_COPY};
-use crate::folder::timing_json::Timing;
-use crate::metrics::{self, Metrics};
+use crate::metrics;
 use crate::output::TIMING_CSV;
-use crate::record::{Column, LogReader};
 use asv_node::scenario::Scenario;
+use asv_run_folder::metrics_json::Metrics;
+use asv_run_folder::record::{Column, LogReader};
+use asv_run_folder::run_json::{RunInfo, MAX_RUN_JSON_BYTES, RUN_JSON, SCENARIO_COPY};
+use asv_run_folder::timing_json::Timing;
 
 /// One run folder, read.
 #[derive(Debug, Clone)]
@@ -200,7 +201,7 @@ pub(super) fn read_optional_json<T: DeserializeOwned>(
     let Some(file) = open_optional(path)? else {
         return Ok(None);
     };
-    let text = asv_node::input::read_bounded(file, MAX_RUN_JSON_BYTES).map_err(|source| {
+    let text = asv_files::read::read_bounded(file, MAX_RUN_JSON_BYTES).map_err(|source| {
         ReportError::Read {
             path: path.to_path_buf(),
             source,
@@ -216,7 +217,7 @@ pub(super) fn read_optional_json<T: DeserializeOwned>(
 
 /// Whole rows (lines after the header) of a log, counted without holding it.
 fn count_rows(path: &Path) -> Result<u64, ReportError> {
-    crate::record::count_rows(path).map_err(|source| ReportError::Read {
+    asv_run_folder::record::count_rows(path).map_err(|source| ReportError::Read {
         path: path.to_path_buf(),
         source,
     })
@@ -257,9 +258,9 @@ fn read_log(path: &Path) -> Result<(Vec<Vec<f64>>, Timeline), ReportError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::folder::timing_json::Mode;
     use crate::offline::report::tests::{stats, timing};
-    use crate::output::write_json;
+    use asv_run_folder::json::write as write_json;
+    use asv_run_folder::timing_json::Mode;
     use std::fs;
 
     #[test]

@@ -13,8 +13,8 @@ use super::inputs::Run;
 use super::ticks::{hist_edge, HIST_BINS};
 use super::timeline::FAILSAFE;
 use super::Drawing;
-use crate::folder::timing_json::{LatencyStats, Mode};
 use crate::offline::bench::{BenchReport, BenchRow};
+use asv_run_folder::timing_json::{LatencyStats, Mode};
 
 /// The percentiles a bar group shows, in order.
 const PERCENTILES: [&str; 5] = ["p50", "p90", "p99", "p99.9", "max"];

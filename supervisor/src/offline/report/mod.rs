@@ -269,7 +269,7 @@ fn save(path: &Path, content: &[u8]) -> Result<(), ReportError> {
         (Some(d), Some(n)) => (d, n.to_string_lossy().into_owned()),
         _ => return Err(write_err(path, "not a file path")),
     };
-    crate::output::write_file(dir, &name, content).map_err(|e| write_err(path, e))
+    asv_files::write_file(dir, &name, content).map_err(|e| write_err(path, e))
 }
 
 fn write_err(path: &Path, e: impl std::fmt::Display) -> ReportError {

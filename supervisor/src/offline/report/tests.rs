@@ -5,14 +5,15 @@ use super::figures::Figure;
 use super::latency::bench_size;
 use super::*;
 use crate::metrics;
-use crate::output::{write_json, write_log_file};
-use crate::record::Column;
+use crate::output::write_log_file;
 use crate::sim::{simulate, SimOptions};
 use asv_controller::ControllerKind;
 use asv_node::scenario::Scenario;
+use asv_run_folder::json::write as write_json;
+use asv_run_folder::record::Column;
 use std::collections::HashSet;
 
-use crate::folder::timing_json::{
+use asv_run_folder::timing_json::{
     Breakdown, LatencyStats, Memory, Mode, RestartRecord, SwapRecord, Timing,
 };
 
@@ -501,7 +502,7 @@ fn tick_labels_are_short() {
 fn bench_row(name: &str, samples: u64, p50: f64) -> crate::offline::bench::BenchRow {
     crate::offline::bench::BenchRow {
         name: name.to_string(),
-        latency: crate::folder::timing_json::LatencyStats {
+        latency: asv_run_folder::timing_json::LatencyStats {
             samples,
             p50,
             p90: p50 * 1.5,
@@ -576,7 +577,7 @@ fn bench_plot_draws_the_rows_with_samples() {
 /// Writes `timing.csv` into `dir` for ticks `0..n` of a realtime run: every 50th tick a
 /// deadline miss, every 70th skipped, the rest applied.
 fn write_timing_csv(dir: &Path, n: u64) {
-    use crate::record::{TickTiming, TimingWriter, Verdict};
+    use asv_run_folder::record::{TickTiming, TimingWriter, Verdict};
     let mut w = TimingWriter::new(Vec::new()).expect("a Vec accepts");
     for k in 0..n {
         let verdict = match k {
@@ -679,7 +680,7 @@ fn the_latency_figure_has_the_deadline_and_every_ticks_histogram() {
 /// `run.json` saying the second was a restart when `restart` (else no `run.json`), and the
 /// scenario kept beside it.
 fn write_run_with_events(root: &Path, s: &Scenario, run_json: bool) -> PathBuf {
-    use crate::folder::run_json::{timeline, RunInfo, Stamp};
+    use asv_run_folder::run_json::{timeline, RunInfo, Stamp};
     let dir = root.join("events");
     fs::create_dir_all(&dir).expect("creating the run folder");
     let swaps = vec![
@@ -720,7 +721,7 @@ fn write_run_with_events(root: &Path, s: &Scenario, run_json: bool) -> PathBuf {
         };
         let info = RunInfo {
             controller_timeline: timeline(acc.stretches(), Some((&[swap], &[restart], &[]))),
-            ..RunInfo::new("simulate", Stamp::now(), &dir)
+            ..crate::describe::run_info("simulate", Stamp::now(), &dir)
         };
         write_json(&dir.join("run.json"), &info).expect("writing run.json");
     }
@@ -778,7 +779,7 @@ fn legends_carry_the_rmse_and_heading_can_be_in_degrees() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let s = scenario();
     let dir = write_run(tmp.path(), &s, ControllerKind::Pid);
-    let m: crate::metrics::Metrics =
+    let m: asv_run_folder::metrics_json::Metrics =
         serde_json::from_str(&fs::read_to_string(dir.join("metrics.json")).expect("metrics"))
             .expect("metrics.json");
     let out = tmp.path().join("plots");

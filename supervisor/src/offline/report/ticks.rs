@@ -9,7 +9,7 @@ use std::path::Path;
 use super::draw::TIME_BUCKETS;
 use super::files::{line_error, open_optional};
 use super::ReportError;
-use crate::record::{TimingReader, Verdict};
+use asv_run_folder::record::{TimingReader, Verdict};
 
 /// A value at a tick.
 type At = (u64, f64);
@@ -179,7 +179,7 @@ mod tests {
 
     #[test]
     fn a_file_longer_than_its_log_is_read_into_bounded_buckets() {
-        use crate::record::{TickTiming, TimingWriter};
+        use asv_run_folder::record::{TickTiming, TimingWriter};
         let tmp = tempfile::tempdir().expect("temp dir");
         let path = tmp.path().join("timing.csv");
         let mut w = TimingWriter::new(Vec::new()).expect("a Vec accepts");

@@ -14,7 +14,7 @@ use super::draw::Entry;
 use super::draw::{centred_note, draw_lines, log_axis, stacked, text_style, tick_label, Line};
 use super::inputs::Run;
 use super::ticks::TickSeries;
-use crate::folder::timing_json::Mode;
+use asv_run_folder::timing_json::Mode;
 
 /// The deadline line and the marks of deadline misses and rejected commands.
 pub(super) const FAILSAFE: RGBColor = RGBColor(200, 0, 0);

@@ -1,9 +1,9 @@
 use super::replay_json::ReplayJson;
+use super::replay_json::ReplaySummary;
+use super::summary_json::Summary;
 use super::summary_json::SummaryJson;
 use super::tune_json::TuneJson;
-use crate::offline::replay::ReplaySummary;
-use crate::offline::study::Summary;
-use crate::offline::tune::{TuneResult, TunedParam};
+use super::tune_json::{TuneResult, TunedParam};
 
 fn private_dir() -> tempfile::TempDir {
     tempfile::tempdir().expect("temp dir")
@@ -69,6 +69,19 @@ fn each_summary_file_reads_back_what_it_wrote() {
     assert_eq!(TuneJson::read(dir.path()), Ok(t));
 }
 
+/// A replay whose side was not a number has an infinite `max |Δτ|`, which JSON writes as
+/// `null`: the folder still reads back what it wrote.
+#[test]
+fn an_infinite_difference_reads_back_as_infinite() {
+    let dir = private_dir();
+    let mut r = replay();
+    r.summary.max_abs_difference = [f64::INFINITY, 0.5, f64::INFINITY];
+    r.write(dir.path()).expect("written");
+    let text = std::fs::read_to_string(dir.path().join("replay.json")).expect("replay.json");
+    assert!(text.contains("null"), "{text}");
+    assert_eq!(ReplayJson::read(dir.path()), Ok(r));
+}
+
 #[test]
 fn a_summary_file_is_read_only_as_a_bounded_regular_file() {
     let dir = private_dir();
@@ -95,4 +108,27 @@ fn a_summary_file_is_read_only_as_a_bounded_regular_file() {
         e.starts_with(&format!("{}", big.path().join("tune.json").display())),
         "{e}"
     );
+}
+
+/// The formats stay a leaf that any tool can read a folder with: no iceoryx2 (nor the crates
+/// that bring it), no plotting, no command line among this crate's dependencies.
+#[test]
+fn the_formats_depend_on_no_transport_plotting_or_command_line() {
+    let manifest = include_str!("../Cargo.toml");
+    let deps = manifest
+        .split("[dependencies]")
+        .nth(1)
+        .expect("a [dependencies] table")
+        .split("\n[")
+        .next()
+        .expect("its lines");
+    for banned in [
+        "iceoryx2", "asv-ipc", "asv-node", "zenoh", "plotters", "png", "clap",
+    ] {
+        let named = deps
+            .lines()
+            .any(|l| l.split(['=', '.', ' ']).next() == Some(banned));
+        assert!(!named, "asv-run-folder depends on {banned}");
+    }
+    assert!(deps.lines().any(|l| l.starts_with("mcap")), "{deps}");
 }

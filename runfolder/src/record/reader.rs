@@ -203,7 +203,7 @@ impl<R: BufRead> Iterator for LogReader<R> {
 
 /// Whole rows (lines after the header) of a run folder's CSV file, counted without holding it.
 pub fn count_rows(path: &std::path::Path) -> io::Result<u64> {
-    let file = asv_node::input::open_regular(path, asv_node::input::Links::Refuse)?;
+    let file = asv_files::read::open_regular(path, asv_files::read::Links::Refuse)?;
     let mut r = io::BufReader::new(file);
     let mut lines = 0u64;
     loop {

@@ -5,9 +5,6 @@
 
 use std::io::{self, BufRead, Write};
 
-use asv_ipc::samples::AppliedSample;
-pub use asv_node::gate::Verdict;
-
 use super::lines::LogReadError;
 use super::number::write_u64;
 use super::rows::{RowFormat, RowWriter};
@@ -22,6 +19,10 @@ const FIELDS: usize = 8;
 /// Longest line the reader accepts, bytes (a row of ours is at most about 150): a file that
 /// is not ours is refused, never read whole into memory.
 const MAX_LINE: usize = 512;
+
+/// What the plant did with a tick: the plant's own [`Verdict`], recorded in the `verdict`
+/// column in the words of [`verdict_word`].
+pub use asv_plant::Verdict;
 
 /// The verdicts in the words `timing.csv` writes them, one per way the plant can treat a
 /// tick (the counts of `timing.json` say the same: `deadline_misses`, `rejected_commands`,
@@ -45,17 +46,6 @@ pub fn verdict_word(v: Verdict) -> &'static str {
 /// The verdict called `word` in `timing.csv`.
 pub fn verdict_from_word(word: &str) -> Option<Verdict> {
     VERDICTS.iter().find(|(_, s)| *s == word).map(|(v, _)| *v)
-}
-
-/// The verdict an applied sample's `status` carries (`None`: not a status the plant sends).
-pub fn verdict_of_status(status: u32) -> Option<Verdict> {
-    Some(match status {
-        AppliedSample::STATUS_APPLIED => Verdict::Applied,
-        AppliedSample::STATUS_FAILSAFE_DEADLINE_MISS => Verdict::DeadlineMiss,
-        AppliedSample::STATUS_FAILSAFE_REJECTED => Verdict::Rejected,
-        AppliedSample::STATUS_SKIPPED => Verdict::Skipped,
-        _ => return None,
-    })
 }
 
 /// The timing of tick `k` as the recorder measured it; `None` where a value does not exist.
@@ -295,12 +285,11 @@ mod tests {
     }
 
     #[test]
-    fn every_status_the_plant_sends_has_a_verdict_and_a_word_that_reads_back() {
-        for s in 0..4 {
-            let v = verdict_of_status(s).expect("a status of the plant");
+    fn every_verdict_has_a_word_that_reads_back() {
+        for (v, _) in VERDICTS {
             assert_eq!(verdict_from_word(verdict_word(v)), Some(v));
         }
-        assert_eq!(verdict_of_status(4), None);
+        assert_eq!(verdict_from_word("late"), None);
     }
 
     #[test]

@@ -8,7 +8,6 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use serde::{Deserialize, Serialize};
 
 use super::timing_json::{FailoverRecord, RestartRecord, SwapRecord};
-use crate::host::{Machine, Scheduling};
 use crate::record::ControllerLabel;
 
 /// The file's name in a run folder.
@@ -155,27 +154,6 @@ pub struct PlannedSwap {
     pub controller: String,
 }
 
-impl ScenarioRef {
-    /// The reference to `scenario`, whose copy is [`SCENARIO_COPY`].
-    pub fn of(scenario: &asv_node::scenario::Scenario) -> Self {
-        Self {
-            name: scenario.name.clone(),
-            source: scenario.source.display().to_string(),
-            copy: SCENARIO_COPY.into(),
-            dt: scenario.dt,
-            duration_s: scenario.duration,
-            scheduled_swaps: scenario
-                .swaps
-                .iter()
-                .map(|w| PlannedSwap {
-                    tick: w.tick,
-                    controller: w.kind.name().to_string(),
-                })
-                .collect(),
-        }
-    }
-}
-
 /// One controller instance's stretch of the run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TimelineEntry {
@@ -195,46 +173,50 @@ pub struct TimelineEntry {
 }
 
 impl RunInfo {
-    /// The description of a folder written by `command`, started at `stamp`, with this process's
-    /// command line, build, machine and scheduling; the caller fills in the rest.
-    pub fn new(command: &str, stamp: Stamp, folder: &Path) -> Self {
-        Self {
-            format: RUN_JSON_FORMAT,
-            command: command.to_string(),
-            command_line: std::env::args_os()
-                .map(|a| a.to_string_lossy().into_owned())
-                .collect(),
-            asv_version: env!("CARGO_PKG_VERSION").to_string(),
-            git_commit: option_env!("ASV_GIT_COMMIT")
-                .filter(|c| !c.is_empty())
-                .map(str::to_string),
-            started_utc: stamp.rfc3339(),
-            folder: folder
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default(),
-            run_id: None,
-            scenario: None,
-            controller: None,
-            mode: None,
-            host: Machine::this(),
-            scheduling: crate::host::scheduling_of(0).unwrap_or_default(),
-            controller_timeline: Vec::new(),
-        }
-    }
-
     /// Reads `DIR/run.json` (at most [`MAX_RUN_JSON_BYTES`]); the error reads
     /// `DIR/run.json: reason`.
     pub fn read(dir: &Path) -> Result<Self, String> {
-        super::json::read(&dir.join(RUN_JSON), MAX_RUN_JSON_BYTES)
+        crate::json::read(&dir.join(RUN_JSON), MAX_RUN_JSON_BYTES)
     }
+}
+
+/// A process's scheduling policy and priority (`run.json`), as `sched_getscheduler` gives it.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Scheduling {
+    /// `SCHED_OTHER`, `SCHED_FIFO`, `SCHED_RR`, `SCHED_BATCH`, `SCHED_IDLE` or
+    /// `SCHED_DEADLINE`.
+    pub policy: String,
+    /// The static priority: 1–99 for `SCHED_FIFO`/`SCHED_RR`, 0 otherwise.
+    pub priority: i32,
+}
+
+impl Default for Scheduling {
+    fn default() -> Self {
+        Self {
+            policy: "SCHED_OTHER".into(),
+            priority: 0,
+        }
+    }
+}
+
+/// The machine a run ran on (`run.json`).
+#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct Machine {
+    /// Host name (`uname -n`).
+    pub name: String,
+    /// Kernel release (`uname -r`).
+    pub kernel: String,
+    /// CPU model (`model name` of `/proc/cpuinfo`; empty where it has none).
+    pub cpu_model: String,
+    /// CPUs this process may run on.
+    pub cpus: usize,
 }
 
 /// What a run's `timing.json` says about its controller changes: swaps, restarts and
 /// failovers to the local fallback.
 pub type Events<'a> = (&'a [SwapRecord], &'a [RestartRecord], &'a [FailoverRecord]);
 
-/// The timeline of a run from its stretches ([`crate::metrics::Accumulator::stretches`]):
+/// The timeline of a run from its stretches (`asv::metrics::Accumulator::stretches`):
 /// each change named a swap when `swaps` lists it (or when there is no such list: in-process
 /// runs have no restarts), else a restart, with the reason of the last controller restart at
 /// or before it.

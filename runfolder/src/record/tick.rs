@@ -3,18 +3,56 @@
 
 use std::fmt;
 
-use asv_controller::{tracking_error, ControllerKind};
-use asv_ipc::samples::ControllerName;
+use asv_controller::{is_valid_name, tracking_error, ControllerKind, MAX_NAME_LEN};
 
 use super::column::Column;
 use super::timing_csv::TickTiming;
+
+/// A law's name as a label holds it: one [`is_valid_name`] accepts, in a fixed array so that
+/// recording a tick allocates nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LawName {
+    len: u8,
+    bytes: [u8; MAX_NAME_LEN],
+}
+
+impl LawName {
+    /// `name`, if it is a valid law name.
+    pub fn new(name: &str) -> Option<Self> {
+        if !is_valid_name(name) {
+            return None;
+        }
+        let mut bytes = [0; MAX_NAME_LEN];
+        bytes[..name.len()].copy_from_slice(name.as_bytes());
+        Some(Self {
+            len: name.len() as u8,
+            bytes,
+        })
+    }
+
+    /// `name` if it is a valid law name, else `?` (what a label of a name that is not a law's
+    /// reads as; the plant applies only named commands, so a run's log never holds one).
+    pub fn or_unknown(name: Option<&str>) -> Self {
+        name.and_then(Self::new).unwrap_or_else(|| {
+            let mut bytes = [0; MAX_NAME_LEN];
+            bytes[0] = b'?';
+            Self { len: 1, bytes }
+        })
+    }
+
+    /// The name.
+    pub fn as_str(&self) -> &str {
+        // ASCII by construction.
+        std::str::from_utf8(&self.bytes[..usize::from(self.len)]).unwrap_or("?")
+    }
+}
 
 /// The controller instance that produced a command: its law's name and its epoch
 /// (`pid#1`, `feedback-linearization#3`). Fixed-size, so recording it allocates nothing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ControllerLabel {
     /// The law's name, as it names itself (a built-in kind's name, or a user's law's).
-    pub name: ControllerName,
+    pub name: LawName,
     /// Its epoch: 1 for the first instance, incremented by every swap or restart.
     pub epoch: u32,
 }
@@ -23,23 +61,22 @@ impl ControllerLabel {
     /// Epoch `epoch` of a built-in law.
     pub fn builtin(kind: ControllerKind, epoch: u32) -> Self {
         Self {
-            name: ControllerName::new(kind.name()).expect("built-in names are valid and fit"),
+            name: LawName::new(kind.name()).expect("built-in names are valid"),
             epoch,
         }
     }
 
-    /// Epoch `epoch` of the law called `name`; `None` unless `name` is a valid controller
-    /// name ([`asv_node::wire::law_name`]).
+    /// Epoch `epoch` of the law called `name`; `None` unless `name` is a valid law name.
     pub fn named(name: &str, epoch: u32) -> Option<Self> {
         Some(Self {
-            name: asv_node::wire::law_name(name)?,
+            name: LawName::new(name)?,
             epoch,
         })
     }
 
     /// The law's name.
     pub fn name(&self) -> &str {
-        self.name.as_str().unwrap_or("?")
+        self.name.as_str()
     }
 }
 

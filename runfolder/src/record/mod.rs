@@ -20,7 +20,7 @@ pub use log_writer::{write_log, write_row, LogFormat, LogWriter};
 pub use number::{write_f64, write_u64};
 pub use reader::{count_rows, read_rows, LogReader, LogRow};
 pub use rows::{RowFormat, RowWriter};
-pub use tick::{ControllerLabel, TickRecord};
+pub use tick::{ControllerLabel, LawName, TickRecord};
 pub use timing_csv::{TickTiming, TimingReader, TimingWriter, Verdict};
 
 #[cfg(test)]
