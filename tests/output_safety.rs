@@ -376,3 +376,48 @@ fn report_figures_never_write_through_a_planted_symlink() {
         "no partial file is left"
     );
 }
+
+/// `asv compare --out` follows the rule of `run`, `study` and `tune`: a folder that is not
+/// empty is refused (exit 2, nothing written), `--force` replaces a compare's own files
+/// (its two run folders included), and a folder holding anything else is never emptied.
+#[test]
+fn compare_refuses_a_non_empty_out_and_force_replaces_only_a_compares_files() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = tmp.path().join("cmp");
+    let out_s = out.to_str().expect("utf-8 path");
+    let compare = |extra: &[&str]| {
+        let mut args = vec!["compare", "config/circular.toml", "--duration", "1", "-q"];
+        args.extend_from_slice(&["--out", out_s]);
+        args.extend_from_slice(extra);
+        support::asv(&args)
+    };
+    let first = compare(&[]);
+    assert!(first.status.success(), "{}", stderr(&first));
+    assert_eq!(String::from_utf8_lossy(&first.stdout).trim(), out_s);
+    let before = fs::read(out.join("pid/log.csv")).expect("pid/log.csv");
+    let o = compare(&[]);
+    assert_exit(
+        &o,
+        2,
+        &format!(
+            "error: --out: {}: not empty (pass --force to replace the run's files in it)\n",
+            out.display()
+        ),
+    );
+    let o = compare(&["--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        fs::read(out.join("pid/log.csv")).expect("pid/log.csv"),
+        before
+    );
+    assert!(out.join("compare.json").is_file());
+    // Something of the user's in a law's folder: --force refuses to empty the folder.
+    fs::write(out.join("fuzzy-pid/notes.txt"), "mine").expect("a file of the user's");
+    let o = compare(&["--force"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("holds `fuzzy-pid`"), "{}", stderr(&o));
+    assert_eq!(
+        fs::read_to_string(out.join("fuzzy-pid/notes.txt")).expect("left alone"),
+        "mine"
+    );
+}

@@ -66,7 +66,11 @@ fn entries(dir: &Path) -> Vec<String> {
 }
 
 fn latest(runs: &Path) -> PathBuf {
-    fs::read_link(runs.join("latest")).expect("runs/latest is a link")
+    link(runs, "latest")
+}
+
+fn link(runs: &Path, name: &str) -> PathBuf {
+    fs::read_link(runs.join(name)).unwrap_or_else(|e| panic!("runs/{name} is a link: {e}"))
 }
 
 #[test]
@@ -274,19 +278,30 @@ fn run_json_of_a_multiprocess_run_has_its_session_and_its_restart() {
     assert!(!reason.is_empty());
 }
 
+/// A tool's folder holds no run, so it moves its own link (`runs/latest-compare`,
+/// `runs/latest-report`, `runs/latest-replay`) and `runs/latest` stays the newest run: the
+/// commands a user types next (`asv report runs/latest`, `asv replay runs/latest`) still work
+/// after a compare, a report or a replay.
 #[test]
-fn compare_and_report_folders_follow_the_same_rule() {
+fn tool_folders_have_their_own_latest_and_runs_latest_stays_the_run() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let scenario = repo_file("config/circular.toml");
     let scenario = scenario.to_str().expect("utf-8 path");
-    asv_in(tmp.path(), &["compare", scenario, "--duration", "2"]);
+    asv_in(tmp.path(), &["simulate", scenario, "--duration", "2", "-q"]);
     let runs = tmp.path().join("runs");
-    let compare = latest(&runs);
+    let run = latest(&runs);
+    asv_in(tmp.path(), &["compare", scenario, "--duration", "2"]);
+    let compare = link(&runs, "latest-compare");
     let name = compare.to_str().expect("utf-8 name");
     assert!(is_named(name, "compare_circular"), "{name}");
     let info = RunInfo::read(&runs.join(&compare)).expect("run.json");
     assert_eq!(info.command, "compare");
     assert!(runs.join(&compare).join("scenario.toml").is_file());
+    assert_eq!(
+        latest(&runs),
+        run,
+        "a compare leaves runs/latest to the run"
+    );
     let pid = runs.join(&compare).join("pid");
     let fuzzy = runs.join(&compare).join("fuzzy-pid");
     asv_in(
@@ -297,7 +312,7 @@ fn compare_and_report_folders_follow_the_same_rule() {
             fuzzy.to_str().expect("utf-8"),
         ],
     );
-    let report = latest(&runs);
+    let report = link(&runs, "latest-report");
     let name = report.to_str().expect("utf-8 name");
     assert!(is_named(name, "report"), "{name}");
     assert_eq!(
@@ -306,4 +321,14 @@ fn compare_and_report_folders_follow_the_same_rule() {
             .command,
         "report"
     );
+    asv_in(tmp.path(), &["replay", "runs/latest", "-q"]);
+    let replay = link(&runs, "latest-replay");
+    assert!(is_named(
+        replay.to_str().expect("utf-8"),
+        "replay_circular_recorded"
+    ));
+    // Each of these failed while a tool's folder took `runs/latest`.
+    asv_in(tmp.path(), &["replay", "runs/latest", "-q"]);
+    asv_in(tmp.path(), &["report", "runs/latest"]);
+    assert_eq!(latest(&runs), run);
 }

@@ -43,7 +43,8 @@ use asv_run_folder::json::write as write_json;
 pub struct Interrupted(pub String);
 
 /// The files a run writes into its folder: all `--force` deletes.
-const RUN_FILES: [&str; 14] = [
+const RUN_FILES: [&str; 15] = [
+    "compare.json",
     "study.csv",
     "study.svg",
     "study.png",
@@ -67,12 +68,37 @@ pub use asv_run_folder::replay_json::REPLAY_JSON;
 pub const RUNS_DIR: &str = "runs";
 /// The link in [`RUNS_DIR`] to the newest folder created there.
 pub const LATEST: &str = "latest";
+/// `asv compare`'s run folders, named after the laws it runs.
+const COMPARED: [&str; 2] = ["pid", "fuzzy-pid"];
 /// The plots folder of `--plots`.
 const PLOTS: &str = "plots";
 /// `asv run`'s per-tick timing.
 pub const TIMING_CSV: &str = "timing.csv";
 /// Suffix of a file still being written.
 use asv_files::atomic::PARTIAL;
+/// Which `runs/latest…` link a command's default folder moves. `runs/latest` is the newest
+/// *run* (`simulate`, `run`), the folder every command that reads a run takes (`report`,
+/// `replay`, `export`, `tune --from`…); a tool's own folder, which holds no run of its own,
+/// moves `runs/latest-<tool>` (`latest-compare`, `latest-replay`, …), so that no command
+/// breaks the `runs/latest` the next one is given.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Latest {
+    /// `runs/latest`.
+    Run,
+    /// `runs/latest-<tool>`.
+    Tool(&'static str),
+}
+
+impl Latest {
+    /// The link's name in `runs/`.
+    pub fn name(self) -> String {
+        match self {
+            Latest::Run => LATEST.to_string(),
+            Latest::Tool(tool) => format!("{LATEST}-{tool}"),
+        }
+    }
+}
+
 /// Default folder names tried before giving up (`runs/NAME`, `runs/NAME-2`, …): a counter
 /// only breaks ties of commands started in the same second.
 const NAME_ATTEMPTS: u32 = 10_000;
@@ -89,14 +115,19 @@ pub struct OutPlan {
 enum Target {
     /// `--out DIR`; `force` empties the run files of an existing folder.
     Given { dir: PathBuf, force: bool },
-    /// A new folder `runs/BASE` (or `runs/BASE-n`), then `runs/latest` pointing to it.
-    Default { base: String },
+    /// A new folder `runs/BASE` (or `runs/BASE-n`), then `latest`'s link pointing to it.
+    Default { base: String, latest: Latest },
 }
 
 impl OutPlan {
     /// Checks `--out` (exit 2 if it cannot be used); without it, plans
-    /// `runs/<UTC time>_<parts joined by _>` ([`folder_name`]).
-    pub fn check(out: Option<PathBuf>, force: bool, parts: &[&str]) -> Result<Self> {
+    /// `runs/<UTC time>_<parts joined by _>` ([`folder_name`]) and the link `latest`.
+    pub fn check(
+        out: Option<PathBuf>,
+        force: bool,
+        latest: Latest,
+        parts: &[&str],
+    ) -> Result<Self> {
         let stamp = Stamp::now();
         let target = match out {
             Some(dir) => {
@@ -105,6 +136,7 @@ impl OutPlan {
             }
             None => Target::Default {
                 base: folder_name(stamp, parts),
+                latest,
             },
         };
         Ok(Self { target, stamp })
@@ -143,7 +175,7 @@ impl OutPlan {
                 }
                 Ok(dir.clone())
             }
-            Target::Default { base } => create_run_dir(base),
+            Target::Default { base, latest } => create_run_dir(base, *latest),
         }
     }
 }
@@ -217,9 +249,15 @@ fn is_run_entry(path: &Path, name: &OsStr) -> bool {
     if RUN_FILES.contains(&name.as_ref()) || name.ends_with(PARTIAL) {
         return !path.is_dir() || path.is_symlink();
     }
-    let suffixes: &[&str] = match name.as_ref() {
-        PLOTS => &[".svg", ".png", PARTIAL],
-        HISTOGRAMS_DIR => &[HDR_SUFFIX, PARTIAL],
+    let ends_with =
+        |suffixes: &'static [&'static str]| move |n: &str| suffixes.iter().any(|s| n.ends_with(s));
+    let allowed: Box<dyn Fn(&str) -> bool> = match name.as_ref() {
+        PLOTS => Box::new(ends_with(&[".svg", ".png", PARTIAL])),
+        HISTOGRAMS_DIR => Box::new(ends_with(&[HDR_SUFFIX, PARTIAL])),
+        // `asv compare`'s runs, one folder per law, each holding run files only.
+        n if COMPARED.contains(&n) => {
+            Box::new(|n: &str| RUN_FILES.contains(&n) || n.ends_with(PARTIAL))
+        }
         _ => return false,
     };
     match fs::symlink_metadata(path) {
@@ -227,8 +265,7 @@ fn is_run_entry(path: &Path, name: &OsStr) -> bool {
             entries.into_iter().all(|e| {
                 e.is_ok_and(|e| {
                     let n = e.file_name().to_string_lossy().into_owned();
-                    e.file_type().is_ok_and(|t| !t.is_dir())
-                        && suffixes.iter().any(|s| n.ends_with(s))
+                    e.file_type().is_ok_and(|t| !t.is_dir()) && allowed(&n)
                 })
             })
         }),
@@ -300,37 +337,38 @@ pub fn describe_dir(dir: &Path, info: &RunInfo, scenario_text: Option<&str>) -> 
 }
 
 /// Creates a new folder `runs/<UTC time>_<parts joined by _>` (with `-2`, `-3`, … only to
-/// break a tie) and points `runs/latest` to it: the rule of every command's default folder.
-pub fn prepare_named_dir(stamp: Stamp, parts: &[&str]) -> Result<PathBuf> {
-    create_run_dir(&folder_name(stamp, parts))
+/// break a tie) and points `latest`'s link to it: the rule of every command's default folder.
+pub fn prepare_named_dir(stamp: Stamp, latest: Latest, parts: &[&str]) -> Result<PathBuf> {
+    create_run_dir(&folder_name(stamp, parts), latest)
 }
 
-fn create_run_dir(base: &str) -> Result<PathBuf> {
+fn create_run_dir(base: &str, latest: Latest) -> Result<PathBuf> {
     let root = Path::new(RUNS_DIR);
     let dir = create_new_dir(root, |n| match n {
         1 => base.to_string(),
         _ => format!("{base}-{n}"),
     })?;
     if let Some(name) = dir.file_name() {
-        if let Err(e) = point_latest(root, Path::new(name)) {
-            tracing::warn!("{}: not updated: {e}", root.join(LATEST).display());
+        let link = latest.name();
+        if let Err(e) = point_latest(root, &link, Path::new(name)) {
+            tracing::warn!("{}: not updated: {e}", root.join(&link).display());
         }
     }
     Ok(dir)
 }
 
-/// Makes `root/latest` a symbolic link to `target` (a name in `root`): a new link beside it,
+/// Makes `root/LINK` a symbolic link to `target` (a name in `root`): a new link beside it,
 /// renamed over the old one, so that the link is replaced whole and never followed. A
-/// `latest` that is not a link (a folder or file the user made) is left alone.
-fn point_latest(root: &Path, target: &Path) -> io::Result<()> {
-    let latest = root.join(LATEST);
+/// `LINK` that is not a link (a folder or file the user made) is left alone.
+fn point_latest(root: &Path, link: &str, target: &Path) -> io::Result<()> {
+    let latest = root.join(link);
     match fs::symlink_metadata(&latest) {
         Ok(m) if !m.file_type().is_symlink() => {
             return Err(io::Error::other("it is not a symbolic link; left as it is"))
         }
         _ => {}
     }
-    let tmp = root.join(format!(".{LATEST}.{}", std::process::id()));
+    let tmp = root.join(format!(".{link}.{}", std::process::id()));
     let _ = fs::remove_file(&tmp);
     std::os::unix::fs::symlink(target, &tmp)?;
     fs::rename(&tmp, &latest).inspect_err(|_| {

@@ -113,7 +113,7 @@ pub fn run(args: Args) -> Result<()> {
         Some(_) => PathBuf::from("."),
         None => {
             let stamp = asv_run_folder::run_json::Stamp::now();
-            let dir = output::prepare_named_dir(stamp, &["bench"])?;
+            let dir = output::prepare_named_dir(stamp, output::Latest::Tool("bench"), &["bench"])?;
             let info = asv::describe::run_info("bench", stamp, &dir);
             output::describe_dir(&dir, &info, None)?;
             dir

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use asv::output::{self, BadInput};
 use asv_node::scenario::Scenario;
-use asv_run_folder::run_json::{RunInfo, Stamp};
+use asv_run_folder::run_json::RunInfo;
 
 use super::with_overrides;
 
@@ -17,9 +17,10 @@ pub struct Args {
     /// Run length in seconds (default: the scenario's).
     #[arg(long, allow_negative_numbers = true)]
     duration: Option<f64>,
-    /// Output folder (default: runs/<UTC time>_compare_<scenario>).
-    #[arg(long)]
-    out: Option<PathBuf>,
+    /// Output folder (default: runs/<UTC time>_compare_<scenario>, linked as
+    /// runs/latest-compare), as for every command: missing or empty, or --force.
+    #[command(flatten)]
+    output: super::OutputArgs,
 }
 
 /// Runs both controllers on the scenario and prints the paper's tables.
@@ -28,15 +29,14 @@ pub fn run(args: Args) -> Result<()> {
     // shorter --duration impossible.
     let loaded = Scenario::load(&args.scenario).map_err(BadInput::from)?;
     let scenario = with_overrides(loaded.without_swaps(), args.duration, &[])?;
-    let stamp = Stamp::now();
-    let out = match args.out {
-        Some(o) => {
-            // Reused if it is a folder (its run files replaced), but never a file.
-            output::out_folder_exists(&o)?;
-            o
-        }
-        None => output::prepare_named_dir(stamp, &["compare", &scenario.name])?,
-    };
+    let plan = output::OutPlan::check(
+        args.output.out.clone(),
+        args.output.force,
+        output::Latest::Tool("compare"),
+        &["compare", &scenario.name],
+    )?;
+    let stamp = plan.stamp();
+    let out = plan.create()?;
     let c = asv::offline::compare::compare(&scenario, &out)?;
     let info = RunInfo {
         scenario: Some(asv::describe::scenario_ref(&scenario)),
@@ -44,7 +44,11 @@ pub fn run(args: Args) -> Result<()> {
         ..asv::describe::run_info("compare", stamp, &out)
     };
     output::describe_dir(&out, &info, Some(scenario.text()))?;
-    out!("{}", asv::offline::compare::compare_table(&c));
-    outln!("wrote {}", out.display());
+    if args.output.quiet {
+        outln!("{}", out.display());
+    } else {
+        out!("{}", asv::offline::compare::compare_table(&c));
+        outln!("wrote {}", out.display());
+    }
     Ok(())
 }

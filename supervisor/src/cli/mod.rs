@@ -236,6 +236,7 @@ impl ScenarioArgs {
         OutPlan::check(
             self.out.clone(),
             self.force,
+            asv::output::Latest::Run,
             &[&scenario.name, controller, mode],
         )
     }

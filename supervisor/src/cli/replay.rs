@@ -55,7 +55,7 @@ struct Source {
 
 impl Source {
     fn open(args: &Args) -> Result<Self> {
-        // Resolved now: `runs/latest` moves to the replay's own folder once that is created.
+        // Resolved now, so that the folder replayed is the one named at the start.
         let source = std::fs::canonicalize(&args.dir)
             .map_err(|e| BadInput(format!("{}: {e}", args.dir.display())))?;
         let log_path = source.join("log.csv");
@@ -146,6 +146,7 @@ pub fn run(args: Args) -> Result<()> {
     let plan = OutPlan::check(
         args.output.out.clone(),
         args.output.force,
+        output::Latest::Tool("replay"),
         &["replay", &scenario.name, &who],
     )?;
     let dir = plan.create()?;

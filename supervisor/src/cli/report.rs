@@ -54,7 +54,10 @@ pub fn run(args: Args) -> Result<()> {
             (o, false)
         }
         None if args.dirs.len() == 1 => (args.dirs[0].join("plots"), false),
-        None => (output::prepare_named_dir(stamp, &["report"])?, true),
+        None => (
+            output::prepare_named_dir(stamp, output::Latest::Tool("report"), &["report"])?,
+            true,
+        ),
     };
     let opts = asv::offline::report::ReportOptions {
         degrees: args.degrees,

@@ -29,6 +29,7 @@ pub fn run(args: Args) -> Result<()> {
     let plan = output::OutPlan::check(
         args.output.out.clone(),
         args.output.force,
+        output::Latest::Tool("study"),
         &["study", &study.name],
     )?;
     let started = Instant::now();

@@ -179,7 +179,11 @@ fn write_folder(
     json: &TuneJson,
     text: &str,
 ) -> Result<PathBuf> {
-    let dir = output::prepare_named_dir(stamp, &["tune", &scenario.name, opts.kind.name()])?;
+    let dir = output::prepare_named_dir(
+        stamp,
+        output::Latest::Tool("tune"),
+        &["tune", &scenario.name, opts.kind.name()],
+    )?;
     let info = RunInfo {
         scenario: Some(asv::describe::scenario_ref(scenario)),
         controller: Some(opts.kind.name().into()),
