@@ -1,8 +1,10 @@
 //! Controllers written in Python (`python/asv_node`, `examples/python/`) in the Rust loop,
 //! across processes: the PID port commands what the Rust PID does, to the bit, on both
 //! scenarios; it swaps into a realtime run and out again, and survives a SIGKILL with a
-//! bumpless restart; it replays through `asv replay`; the numpy LQR example tracks; the
-//! package's own tests pass under pytest; bad input is refused with exit 2.
+//! bumpless restart; it replays through `asv replay`; the numpy LQR example tracks, and
+//! restarts continuing its integral after ten SIGKILLs in realtime and after a crash in
+//! lockstep (the same bytes twice); the package's own tests pass under pytest; bad input is
+//! refused with exit 2.
 //!
 //! The interpreter comes from `asv_testkit::python` (ASV_PYTHON, or a virtual environment the
 //! tests make): without Python these tests fail and say what to install.
@@ -21,6 +23,8 @@ use support::{
 
 const PID_PY: &str = "examples/python/pid_controller.py";
 const LQR_PY: &str = "examples/python/lqr_controller.py";
+/// The LQR that SIGKILLs itself before commanding tick 150 in its first life (a fixture).
+const CRASHING_LQR_PY: &str = "tests/scripts/crashing_lqr.py";
 
 fn utf8(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")
@@ -309,6 +313,74 @@ fn ten_sigkilled_python_controllers_with_integral_action_are_each_restarted_bump
         .stderr(std::process::Stdio::piped());
     let run = support::Running::spawn(cmd);
     support::restarts::ten_sigkills(run, &out, "lqr_controller.py", "lqr");
+}
+
+/// A lockstep crash of a Python law with integral action, the Python counterpart of
+/// `a_lockstep_crash_of_a_law_with_integral_action_restarts_the_same_way_twice`: the numpy
+/// LQR (its default `q_integral`) SIGKILLs itself before commanding tick 150 (the fixture
+/// `tests/scripts/crashing_lqr.py`; the runtime has no fault injection), twice. Each time the
+/// same bytes, one restart, 2000 rows, and `lqr#2` commands from tick 150 with the held
+/// command, to the bit, then moves on ([`support::restarts::crash_at_150_twice`]).
+///
+/// Its restart continues the integral (`seed` with `lqr#1`'s block, then `resume`), which
+/// the run without the crash shows: until tick 150 both logs are the same bytes; from there
+/// the crashed run's `τ` never strays farther from the uncrashed one's than the held command
+/// put it at the restart (9.5 mN here), and is back within 1 % of that by the last second.
+/// Not to the bit: the held command is not what `lqr#1` would have commanded at 150, so the
+/// trajectories part there. A restart that forgot the integral (the same law with `seed`
+/// ignoring the block) fails both bounds, measured: 0.15 N away at tick 192, and 7.6 % of
+/// the restart's offset in the last second.
+#[test]
+fn a_lockstep_crash_of_the_python_lqr_continues_its_integral_the_same_way_twice() {
+    let args = |script| {
+        [
+            "run",
+            "config/circular.toml",
+            "--lockstep",
+            "--duration",
+            "20",
+            "--controller-bin",
+            script,
+        ]
+    };
+    let crashed =
+        support::restarts::crash_at_150_twice(|| record(&args(CRASHING_LQR_PY)), 2000, "lqr#2");
+    let plain = record(&args(LQR_PY));
+    let text = |d: &Path| std::fs::read_to_string(d.join("log.csv")).expect("log.csv");
+    let (a, b) = (text(crashed.path()), text(plain.path()));
+    // The header and ticks 0–149.
+    let before = |t: &str| t.lines().take(151).collect::<Vec<_>>().join("\n");
+    assert!(before(&a) == before(&b), "the runs differ before the crash");
+    let (a, b) = (
+        read_log(&crashed.path().join("log.csv")),
+        read_log(&plain.path().join("log.csv")),
+    );
+    assert!(b.rows.iter().all(|r| r.controller == "lqr#1"));
+    let apart = |k: usize| {
+        ["tau_x", "tau_y", "tau_psi"]
+            .iter()
+            .map(|c| (a.rows[k].get(c) - b.rows[k].get(c)).abs())
+            .fold(0.0, f64::max)
+    };
+    let at_restart = apart(150);
+    let most = (151..2000).map(apart).fold(0.0, f64::max);
+    let last_second = (1900..2000).map(apart).fold(0.0, f64::max);
+    eprintln!(
+        "τ apart from the uncrashed run: {at_restart:.3e} N at the restart, \
+         at most {most:.3e} N after it, {last_second:.3e} N in the last second"
+    );
+    assert!(
+        at_restart > 0.0,
+        "tick 150 is what an uncrashed lqr#1 commands: no held command there"
+    );
+    assert!(
+        most <= at_restart,
+        "{most} N after the restart, {at_restart} N at it"
+    );
+    assert!(
+        last_second <= 0.01 * at_restart,
+        "{last_second} N in the last second, {at_restart} N at the restart"
+    );
 }
 
 /// A Python controller given a bad scenario (as `asv swap --scenario` could) refuses it with

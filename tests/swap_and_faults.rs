@@ -393,36 +393,11 @@ fn ten_sigkilled_fl_controllers_with_integral_action_are_each_restarted_bumpless
     support::restarts::ten_sigkills(run, &out, "asv-fl-controller", "feedback-linearization");
 }
 
-/// Two lockstep runs of `args` with a crash of the first controller at tick 150: the same
-/// bytes, one restart, `ticks` rows, and the restarted instance `restarted` commands from the
-/// crash tick (lockstep waits for it) with the held command, to the bit, then moves on (it is
-/// a real controller again).
+/// [`support::restarts::crash_at_150_twice`] with the test build's injected crash
+/// (`crash-at=150`) of the first controller of `asv run ARGS`.
 fn crash_at_150_twice(args: &[&str], ticks: usize, restarted: &str) {
-    let crash = Some("crash-at=150");
-    let a = support::run_to_end_with(args, crash);
-    let b = support::run_to_end_with(args, crash);
-    assert_same_file(&a.path().join("log.csv"), &b.path().join("log.csv"));
-    let t = timing(a.path());
-    assert_eq!(t["restarts"].as_array().expect("restarts").len(), 1, "{t}");
-    let log = read_log(&a.path().join("log.csv"));
-    assert_eq!(log.rows.len(), ticks);
-    let k = log
-        .rows
-        .iter()
-        .position(|r| r.controller == restarted)
-        .expect("the restarted instance commands");
-    assert_eq!(
-        k, 150,
-        "lockstep waits for the restarted instance at the crash tick"
-    );
-    for c in ["tau_x", "tau_y", "tau_psi"] {
-        assert_eq!(
-            log.rows[k].get(c).to_bits(),
-            log.rows[k - 1].get(c).to_bits(),
-            "{c}: first command after the restart is the held one"
-        );
-    }
-    assert_ne!(log.rows[k + 5].get("tau_x"), log.rows[k].get("tau_x"));
+    let run = || support::run_to_end_with(args, Some("crash-at=150"));
+    support::restarts::crash_at_150_twice(run, ticks, restarted);
 }
 
 /// A crash injected at a fixed tick in lockstep: the run is deterministic (two runs, the

@@ -1,5 +1,6 @@
-//! Ten SIGKILLs of a run's controller: the restarts they give, and the jump at each change
-//! of instance beside the largest per-tick change of the 100 ticks before it.
+//! Restarts of a run's controller: ten SIGKILLs in a realtime run (the restarts they give,
+//! and the jump at each change of instance beside the largest per-tick change of the 100
+//! ticks before it), and a crash at a fixed tick in lockstep, twice.
 
 use std::path::Path;
 use std::time::Duration;
@@ -92,4 +93,43 @@ pub fn ten_sigkills(mut run: Running, out: &Path, program: &str, law: &str) -> V
     }
     assert!(run_files(&prefix).is_empty(), "{:?}", run_files(&prefix));
     changes
+}
+
+/// Two lockstep runs (`run` records one and returns its folder) whose controller crashes at
+/// tick 150: the same bytes, one restart, `ticks` rows, and the restarted instance
+/// `restarted` commands from the crash tick (lockstep waits for it) with the held command,
+/// to the bit, then moves on (it is a real controller again). Returns the first run's folder.
+pub fn crash_at_150_twice(
+    run: impl Fn() -> tempfile::TempDir,
+    ticks: usize,
+    restarted: &str,
+) -> tempfile::TempDir {
+    let (a, b) = (run(), run());
+    let bytes = |d: &tempfile::TempDir| std::fs::read(d.path().join("log.csv")).expect("log.csv");
+    assert!(
+        bytes(&a) == bytes(&b),
+        "two lockstep runs with the same crash differ"
+    );
+    let t = timing(a.path());
+    assert_eq!(t["restarts"].as_array().expect("restarts").len(), 1, "{t}");
+    let log = read_log(&a.path().join("log.csv"));
+    assert_eq!(log.rows.len(), ticks);
+    let k = log
+        .rows
+        .iter()
+        .position(|r| r.controller == restarted)
+        .expect("the restarted instance commands");
+    assert_eq!(
+        k, 150,
+        "lockstep waits for the restarted instance at the crash tick"
+    );
+    for c in ["tau_x", "tau_y", "tau_psi"] {
+        assert_eq!(
+            log.rows[k].get(c).to_bits(),
+            log.rows[k - 1].get(c).to_bits(),
+            "{c}: first command after the restart is the held one"
+        );
+    }
+    assert_ne!(log.rows[k + 5].get("tau_x"), log.rows[k].get("tau_x"));
+    a
 }
