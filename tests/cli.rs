@@ -278,3 +278,55 @@ fn a_registry_entry_whose_run_id_is_a_path_is_named_and_removed() {
     );
     assert!(!entry.exists(), "removed");
 }
+
+/// A mistyped subcommand gets a tip even where clap's own similarity finds none (two letters
+/// swapped), still as a usage error.
+#[test]
+fn a_mistyped_subcommand_gets_a_tip() {
+    for (typo, meant) in [
+        ("rnu", "run"),
+        ("stauts", "status"),
+        ("smiulate", "simulate"),
+    ] {
+        let o = asv(&[typo]);
+        assert_eq!(o.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&o.stderr);
+        let tip = err.lines().find(|l| l.contains("tip:")).unwrap_or_default();
+        assert!(tip.contains(&format!("'{meant}'")), "{typo}: {err}");
+    }
+    let o = asv(&["xyzzy"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("tip:"));
+}
+
+/// A shipped scenario is named by its name from any folder (`asv simulate circular`); a bare
+/// name that is no file and no shipped scenario is a usage error that lists the shipped ones.
+#[test]
+fn shipped_scenarios_are_found_by_name_from_anywhere() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = tmp.path().join("out");
+    let mut cmd = support::asv_command();
+    let o = cmd
+        .args(["simulate", "circular", "--duration", "1", "-q", "--out"])
+        .arg(&out)
+        .current_dir(tmp.path())
+        .output()
+        .expect("asv starts");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let copy = std::fs::read_to_string(out.join("scenario.toml")).expect("scenario.toml");
+    let shipped = std::fs::read_to_string(support::repo_file("config/circular.toml"))
+        .expect("config/circular.toml");
+    assert_eq!(copy, shipped);
+    let o = support::asv_command()
+        .args(["simulate", "circlar"])
+        .current_dir(tmp.path())
+        .output()
+        .expect("asv starts");
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("no such file, nor a shipped scenario (shipped: circular,")
+            && err.contains("lemniscate"),
+        "{err}"
+    );
+}

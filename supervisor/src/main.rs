@@ -10,15 +10,13 @@ mod cli;
 
 use std::process::ExitCode;
 
-use clap::Parser;
-
 fn main() -> ExitCode {
     if let Some(code) = run_as_process() {
         return code;
     }
     asv_ipc::owner_only_umask();
     cli::init_tracing();
-    cli::exit_code(cli::Cli::parse().run())
+    cli::exit_code(cli::Cli::parse_args().run())
 }
 
 /// The loop process named by `argv[0]`, run to its end; `None` when it names `asv`.

@@ -45,6 +45,59 @@ pub fn candidates(exe: &Path, name: &str) -> Vec<PathBuf> {
     c
 }
 
+/// A scenario as the user names it on the command line (clap's value parser): a path that
+/// exists is taken as it is; a bare name (`circular`, `lemniscate-tuned.toml`) that is no file
+/// here is a shipped scenario, looked for in `./config/` and then where [`candidates`] look.
+/// A bare name that is neither is refused with the shipped names (a usage error, exit 2).
+pub fn scenario_path(given: &str) -> Result<PathBuf, String> {
+    let path = PathBuf::from(given);
+    if given.contains('/') || std::fs::symlink_metadata(&path).is_ok() {
+        return Ok(path);
+    }
+    let name = match given.ends_with(".toml") {
+        true => given.to_string(),
+        false => format!("{given}.toml"),
+    };
+    let dirs = shipped_dirs();
+    if let Some(found) = dirs.iter().map(|d| d.join(&name)).find(|p| p.is_file()) {
+        return Ok(found);
+    }
+    let mut names: Vec<String> = dirs
+        .iter()
+        .filter_map(|d| std::fs::read_dir(d).ok())
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            e.file_name()
+                .to_str()?
+                .strip_suffix(".toml")
+                .map(String::from)
+        })
+        .collect();
+    names.sort();
+    names.dedup();
+    Err(match names.is_empty() {
+        true => "no such file".to_string(),
+        false => format!(
+            "no such file, nor a shipped scenario (shipped: {}; or give a path such as config/{name})",
+            names.join(", ")
+        ),
+    })
+}
+
+/// The folders shipped scenarios are looked for in: `./config/`, then beside `asv`.
+fn shipped_dirs() -> Vec<PathBuf> {
+    let mut dirs = vec![PathBuf::from("config")];
+    if let Ok(exe) = std::env::current_exe() {
+        dirs.extend(
+            candidates(&exe, "")
+                .into_iter()
+                .map(|p| p.components().collect::<PathBuf>()),
+        );
+    }
+    dirs
+}
+
 /// The default scenario: the first of [`candidates`] that is a file, else the compiled-in
 /// copy written to a private file (`$TMPDIR/asv-<uid>/`, 0700; the file 0600).
 pub fn default_scenario() -> Result<ShippedScenario> {

@@ -16,6 +16,7 @@ const MIN_COMMAND_TICKS: u64 = 100;
 pub struct Args {
     /// Scenario whose loop is measured (default: the shipped config/circular.toml, found
     /// beside the asv binary, in <prefix>/share/asv/, or compiled in).
+    #[arg(value_parser = asv::shipped::scenario_path)]
     scenario: Option<PathBuf>,
     /// Seconds of each realtime loop (and of each paced baseline and of each cyclictest).
     #[arg(long, default_value_t = 10.0)]

@@ -12,7 +12,8 @@ use super::with_overrides;
 // Not the shared scenario arguments: no controller, no swaps, and another default folder.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Scenario file.
+    /// Scenario file, or a shipped scenario's name (circular, lemniscate, …).
+    #[arg(value_parser = asv::shipped::scenario_path)]
     scenario: PathBuf,
     /// Run length in seconds (default: the scenario's).
     #[arg(long, allow_negative_numbers = true)]

@@ -31,6 +31,7 @@ mod run;
 mod simulate;
 mod status;
 mod study;
+mod suggest;
 mod swap;
 mod tune;
 
@@ -105,6 +106,16 @@ enum Command {
 }
 
 impl Cli {
+    /// The command line of this process, or its usage error printed (exit 2), with a tip for
+    /// a mistyped subcommand clap finds none for ([`suggest`]).
+    pub fn parse_args() -> Self {
+        use clap::{CommandFactory, FromArgMatches};
+        let mut cmd = Self::command();
+        cmd.try_get_matches_from_mut(std::env::args_os())
+            .and_then(|m| Self::from_arg_matches(&m))
+            .unwrap_or_else(|e| suggest::with_suggestion(e.format(&mut cmd), &cmd).exit())
+    }
+
     /// Runs the chosen subcommand.
     pub fn run(self) -> Result<()> {
         match self.command {
@@ -196,7 +207,9 @@ struct OutputArgs {
 /// length, the output folder and scheduled swaps.
 #[derive(Debug, clap::Args)]
 struct ScenarioArgs {
-    /// Scenario file (TOML), e.g. config/circular.toml.
+    /// Scenario file (TOML), e.g. config/circular.toml, or a shipped scenario's name
+    /// (circular, lemniscate, circular-tuned, …).
+    #[arg(value_parser = asv::shipped::scenario_path)]
     scenario: PathBuf,
     /// Controller to run (default: the scenario's `controller.default`).
     #[arg(long, value_parser = KindParser)]

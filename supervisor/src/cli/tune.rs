@@ -25,13 +25,15 @@ use super::{load_scenario, KindParser};
     mut_arg("quiet", |a| a.help("Print only where the tuned scenario went")),
 )]
 pub struct Args {
-    /// Scenario to tune on; the tuned file is a copy of it with the tuned values.
+    /// Scenario to tune on (a file, or a shipped scenario's name); the tuned file is a copy of
+    /// it with the tuned values.
+    #[arg(value_parser = asv::shipped::scenario_path)]
     scenario: PathBuf,
     /// The law to tune: pid (the nine gains) or fuzzy-pid (also its scaling factors).
     #[arg(long, value_parser = KindParser)]
     controller: ControllerKind,
     /// Also evaluate on this scenario's trajectory (repeatable), with the same parameters.
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", value_parser = asv::shipped::scenario_path)]
     also: Vec<PathBuf>,
     /// Cost evaluations at most (each simulates every trajectory once; 12 to 100000).
     // Signed, so that `--budget -5` reaches the range check rather than a parse error.
