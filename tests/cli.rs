@@ -330,3 +330,19 @@ fn shipped_scenarios_are_found_by_name_from_anywhere() {
         "{err}"
     );
 }
+
+/// `--help` is read by people, not rustdoc: no link markup leaks into it.
+#[test]
+fn help_texts_hold_no_rustdoc_markup() {
+    for sub in ["simulate", "run", "bench", "swap", "join", "replay", "tune", "study"] {
+        let help = stdout(&[sub, "--help"]);
+        assert!(!help.contains("[`"), "asv {sub} --help: {help}");
+    }
+    let run = stdout(&["run", "--help"]);
+    assert!(run.contains("poll until 200 µs after it"), "{run}");
+    assert_eq!(
+        asv_node::controller::instance::HYBRID_SPIN,
+        std::time::Duration::from_micros(200),
+        "the help's figure is HYBRID_SPIN"
+    );
+}

@@ -49,8 +49,9 @@ pub enum StateWait {
     /// Sleep until an adaptive margin before `t_k`, then poll until the state comes (up to
     /// half a tick, then block).
     Poll,
-    /// Sleep until an adaptive margin before `t_k`, poll until [`HYBRID_SPIN`] after it,
-    /// then block.
+    /// Sleep until an adaptive margin before `t_k`, poll until 200 µs after it, then block.
+    // The 200 µs is HYBRID_SPIN; written out because this text is also `--help`'s, where a
+    // rustdoc link would show as markup (a test checks both).
     Hybrid,
 }
 
