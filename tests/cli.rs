@@ -334,7 +334,9 @@ fn shipped_scenarios_are_found_by_name_from_anywhere() {
 /// `--help` is read by people, not rustdoc: no link markup leaks into it.
 #[test]
 fn help_texts_hold_no_rustdoc_markup() {
-    for sub in ["simulate", "run", "bench", "swap", "join", "replay", "tune", "study"] {
+    for sub in [
+        "simulate", "run", "bench", "swap", "join", "replay", "tune", "study",
+    ] {
         let help = stdout(&[sub, "--help"]);
         assert!(!help.contains("[`"), "asv {sub} --help: {help}");
     }

@@ -289,6 +289,49 @@ fn sighup_stops_a_run_as_ctrl_c_does_and_keeps_its_log() {
     assert!(run_files(&prefix).is_empty(), "{:?}", run_files(&prefix));
 }
 
+/// `asv stop --run ID` from another process stops a run as Ctrl-C at its terminal does: the
+/// supervisor exits 130 with the partial log under its final names, timing.json says
+/// incomplete, nothing is left in shared memory, and the caller exits 0 once the run is gone.
+#[test]
+fn asv_stop_ends_a_run_as_ctrl_c_does_and_returns_0() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("run");
+    let run = Running::start(&run_args(&out, &["--duration", "30"]));
+    let prefix = run.prefix.clone();
+    std::thread::sleep(Duration::from_millis(1500));
+    let stop = asv(&["stop", "--run", &prefix]);
+    let said = String::from_utf8_lossy(&stop.stdout);
+    assert_eq!(
+        stop.status.code(),
+        Some(0),
+        "{said}{}",
+        String::from_utf8_lossy(&stop.stderr)
+    );
+    assert!(said.starts_with(&format!("{prefix}: stopped")), "{said}");
+    assert!(
+        !alive(run.sup),
+        "the supervisor is gone when asv stop returns"
+    );
+    let o = run.finish();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("partial log of"), "{err}");
+    let names: Vec<String> = std::fs::read_dir(&out)
+        .expect("the run folder")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(!names.iter().any(|n| n.ends_with(".partial")), "{names:?}");
+    assert!(support::read_log(&out.join("log.csv")).rows.len() > 50);
+    assert_eq!(timing(&out)["complete"], false);
+    assert!(run_files(&prefix).is_empty(), "{:?}", run_files(&prefix));
+    // The session is gone: a second stop is a usage error, answered at once.
+    let again = asv(&["stop", "--run", &prefix]);
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("no running session"));
+    let bad = asv(&["stop", "--run", "../etc"]);
+    assert_eq!(bad.status.code(), Some(2));
+}
+
 /// SIGKILLs a run's supervisor and its loop processes at once, so nobody cleans up; waits
 /// until they are gone.
 fn kill_whole(run: &mut Running) {

@@ -30,6 +30,7 @@ mod report;
 mod run;
 mod simulate;
 mod status;
+mod stop;
 mod study;
 mod suggest;
 mod swap;
@@ -87,6 +88,8 @@ enum Command {
     Join(join::Args),
     /// List running `asv run` sessions and their active controllers.
     Status(status::Args),
+    /// Stop a running `asv run` session as Ctrl-C at its terminal would (the partial log kept).
+    Stop(stop::Args),
     /// Remove the shared memory of runs whose processes all died (asv run and status do too).
     Clean(clean::Args),
     /// Measure the loop's latency and jitter against ping-pong and cyclictest baselines.
@@ -126,6 +129,7 @@ impl Cli {
             Command::Swap(a) => swap::run(a),
             Command::Join(a) => join::run(a),
             Command::Status(a) => status::run(a),
+            Command::Stop(a) => stop::run(a),
             Command::Clean(a) => clean::run(a),
             Command::Bench(a) => bench::run(a),
             Command::Tune(a) => tune::run(a),
