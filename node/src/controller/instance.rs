@@ -99,6 +99,15 @@ pub enum Exit {
     Stopped,
 }
 
+/// Where the loop is: whether this instance commands, whether it still re-synchronises
+/// with the command the plant holds, and the tick it waits for next.
+#[derive(Debug, Default)]
+struct Phase {
+    active: bool,
+    resyncing: bool,
+    next_k: u64,
+}
+
 /// What an instance keeps of the running loop to take over from.
 #[derive(Debug, Default)]
 struct Watch {
@@ -203,15 +212,12 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
     pub fn run(&mut self) -> Result<Exit> {
         let t0 = self.ports.wait_for_start()?;
         let schedule = TickSchedule::new(t0, self.opts.dt, self.opts.command_deadline);
-        let epoch = self.opts.epoch;
-        let mut active = false;
-        let mut resyncing = false;
-        let mut next_k = 0u64;
+        let mut phase = Phase::default();
         let polls = !self.opts.lockstep && self.opts.wait != StateWait::Block;
         loop {
             // Polling that is preempted costs more than it saves (see `crate::spin`): such a
             // tick blocks instead.
-            let governed = polls && active;
+            let governed = polls && phase.active;
             let spin = governed && self.spins.spin();
             let delay_before = if governed {
                 self.clock.run_delay_ns()
@@ -221,56 +227,30 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
             if spin {
                 // Every process knows the schedule: wake just before t_k and poll, instead of
                 // being woken from sleep by the plant's notification.
-                sleep_before(self.clock, &mut self.margin, schedule.tick_start_ns(next_k));
+                sleep_before(
+                    self.clock,
+                    &mut self.margin,
+                    schedule.tick_start_ns(phase.next_k),
+                );
             }
-            let state = if self.ports.watching() && !active {
+            let state = if self.ports.watching() && !phase.active {
                 self.standby_state()?
             } else {
-                self.wait_state(&schedule, next_k, spin || !governed)?
+                self.wait_state(&schedule, phase.next_k, spin || !governed)?
             };
             let t_receive_state = self.clock.now_ns();
-            if state.is_final() {
-                tracing::info!(
-                    epoch,
-                    wake_margin_us = self.margin.margin_ns() / 1_000,
-                    wake_overshoot_p999_us = self.margin.quantile_ns() / 1_000,
-                    spin_contended_ticks = self.spins.contended_ticks(),
-                    spin_held_ticks = self.spins.held_ticks(),
-                    "final state received; controller done"
-                );
-                return Ok(Exit::Final);
-            }
-            // Superseded: once active, by any other epoch the plant names; before that, by a
-            // newer one, unless this is a scheduled standby whose tick has not come (a
-            // restart of the active controller before then leaves the swap scheduled).
-            let waiting_for_its_tick =
-                !active && self.opts.activate_at.is_some_and(|t| state.k < t);
-            let superseded = state.active_epoch != epoch
-                && (active || (state.active_epoch > epoch && !waiting_for_its_tick));
-            if superseded {
-                tracing::info!(
-                    epoch,
-                    tick = state.k,
-                    "superseded by epoch {}; exiting",
-                    state.active_epoch
-                );
-                return Ok(Exit::Superseded {
-                    tick: state.k,
-                    by: state.active_epoch,
-                });
+            if let Some(exit) = self.exit_at(&state, phase.active) {
+                return Ok(exit);
             }
             let k = state.k;
             if state.is_skipped() {
                 // The plant was behind and skipped this tick (nobody answers it); say we are
                 // alive, since no command will.
-                if t_receive_state.saturating_sub(self.last_heartbeat_ns) > self.opts.heartbeat_ns {
-                    self.ports.heartbeat()?;
-                    self.last_heartbeat_ns = t_receive_state;
-                }
-                next_k = k + 1;
+                self.heartbeat_if_due(t_receive_state)?;
+                phase.next_k = k + 1;
                 continue;
             }
-            if state.active_epoch != epoch {
+            if state.active_epoch != self.opts.epoch {
                 // Not ours yet: a standby (it shadows the active controller in realtime).
                 if !self.opts.lockstep {
                     self.shadow(&state)?;
@@ -278,54 +258,121 @@ impl<'a, C: Controller, P: ControllerPorts, K: Clock> Instance<'a, C, P, K> {
                 continue;
             }
             if k % CONTROL_CHECK_TICKS == 0 && self.ports.stop_requested()? {
-                tracing::info!(epoch, "stopped by the supervisor");
+                tracing::info!(epoch = self.opts.epoch, "stopped by the supervisor");
                 return Ok(Exit::Stopped);
             }
-            let reference = self.reference(k)?;
-            let input = input_of(&state, &reference, self.opts.dt);
-            let mut pinned = None;
-            if !active || resyncing {
-                self.watch.update(&mut self.ports, epoch, &mut self.law)?;
-                if self.watch.own_applied {
-                    // The plant applies our commands: from here on the law runs freely.
-                    resyncing = false;
-                } else {
-                    // Until the plant has applied one of our commands (a swap's or a restart's
-                    // first ones may miss their deadlines on a busy host, and the plant holds
-                    // the old command meanwhile), take over afresh every tick, from the
-                    // previous instance's state when we hold its command of the tick before,
-                    // else from the command the plant holds: so the first command it applies
-                    // from us continues what it applied, however many of ours came too late.
-                    pinned = self.take_over(&input, active);
-                    resyncing = true;
-                }
-                if !resyncing {
-                    self.ports.stop_watching();
-                }
-                active = true;
-            }
-            let mut cmd = self.law.step(&input);
-            if let Some(tau) = pinned {
-                // The held command, to the bit; the law's own output differs from it by
-                // rounding only (its state was set up so).
-                cmd.tau = tau;
-            }
-            if resyncing {
-                self.law.observe(&input);
-            }
-            #[cfg(feature = "fault-injection")]
-            self.inject_fault(k, &mut cmd)?;
-            let t_receive = self.clock.now_ns().max(t_receive_state);
-            let mut sample =
-                command_to_wire(k, epoch, self.name, &cmd, &self.law.handover(), t_receive);
-            sample.t_publish_ns = self.clock.now_ns();
-            self.ports.send_command(sample)?;
-            next_k = k + 1;
+            self.command(&state, t_receive_state, &mut phase)?;
+            phase.next_k = k + 1;
             if governed {
                 let delay = self.clock.run_delay_ns().saturating_sub(delay_before);
                 self.spins.observe(spin, delay);
             }
         }
+    }
+
+    /// Whether `state` ends this instance: the final state, or one that names another epoch
+    /// (once active: any other; before that: a newer one, unless this is a scheduled standby
+    /// whose tick has not come, since a restart of the active controller before then leaves
+    /// the swap scheduled). Logs why, once, as it exits.
+    fn exit_at(&self, state: &StateSample, active: bool) -> Option<Exit> {
+        let epoch = self.opts.epoch;
+        if state.is_final() {
+            tracing::info!(
+                epoch,
+                wake_margin_us = self.margin.margin_ns() / 1_000,
+                wake_overshoot_p999_us = self.margin.quantile_ns() / 1_000,
+                spin_contended_ticks = self.spins.contended_ticks(),
+                spin_held_ticks = self.spins.held_ticks(),
+                "final state received; controller done"
+            );
+            return Some(Exit::Final);
+        }
+        let waiting_for_its_tick = !active && self.opts.activate_at.is_some_and(|t| state.k < t);
+        let superseded = state.active_epoch != epoch
+            && (active || (state.active_epoch > epoch && !waiting_for_its_tick));
+        if !superseded {
+            return None;
+        }
+        tracing::info!(
+            epoch,
+            tick = state.k,
+            "superseded by epoch {}; exiting",
+            state.active_epoch
+        );
+        Some(Exit::Superseded {
+            tick: state.k,
+            by: state.active_epoch,
+        })
+    }
+
+    /// A skipped tick gets no command, so the heartbeat says we are alive (at most every
+    /// `heartbeat_ns`).
+    fn heartbeat_if_due(&mut self, now_ns: u64) -> Result<()> {
+        if now_ns.saturating_sub(self.last_heartbeat_ns) > self.opts.heartbeat_ns {
+            self.ports.heartbeat()?;
+            self.last_heartbeat_ns = now_ns;
+        }
+        Ok(())
+    }
+
+    /// One commanded tick: `ref_k`, the law's tau for (eta, nu) and the reference, pinned to
+    /// the held command while re-synchronising, then `cmd_k` on the wire.
+    fn command(
+        &mut self,
+        state: &StateSample,
+        t_receive_state: u64,
+        phase: &mut Phase,
+    ) -> Result<()> {
+        let k = state.k;
+        let epoch = self.opts.epoch;
+        let reference = self.reference(k)?;
+        let input = input_of(state, &reference, self.opts.dt);
+        let pinned = if !phase.active || phase.resyncing {
+            self.join(&input, phase)?
+        } else {
+            None
+        };
+        let mut cmd = self.law.step(&input);
+        if let Some(tau) = pinned {
+            // The held command, to the bit; the law's own output differs from it by
+            // rounding only (its state was set up so).
+            cmd.tau = tau;
+        }
+        if phase.resyncing {
+            self.law.observe(&input);
+        }
+        #[cfg(feature = "fault-injection")]
+        self.inject_fault(k, &mut cmd)?;
+        let t_receive = self.clock.now_ns().max(t_receive_state);
+        let mut sample =
+            command_to_wire(k, epoch, self.name, &cmd, &self.law.handover(), t_receive);
+        sample.t_publish_ns = self.clock.now_ns();
+        self.ports.send_command(sample)
+    }
+
+    /// Becoming (or staying, while re-synchronising) the active instance. Until the plant
+    /// has applied one of our commands (a swap's or a restart's first ones may miss their
+    /// deadlines on a busy host, and the plant holds the old command meanwhile), take over
+    /// afresh every tick, from the previous instance's state when we hold its command of the
+    /// tick before, else from the command the plant holds: so the first command it applies
+    /// from us continues what it applied, however many of ours came too late. Returns the
+    /// tau to send pinned, if any.
+    fn join(&mut self, input: &ControlInput, phase: &mut Phase) -> Result<Option<[f64; 3]>> {
+        let mut pinned = None;
+        self.watch
+            .update(&mut self.ports, self.opts.epoch, &mut self.law)?;
+        if self.watch.own_applied {
+            // The plant applies our commands: from here on the law runs freely.
+            phase.resyncing = false;
+        } else {
+            pinned = self.take_over(input, phase.active);
+            phase.resyncing = true;
+        }
+        if !phase.resyncing {
+            self.ports.stop_watching();
+        }
+        phase.active = true;
+        Ok(pinned)
     }
 
     /// Standby in realtime: shadow the active controller. Take over its state and publish

@@ -7,7 +7,7 @@ use asv_ipc::samples::{AppliedSample, ControlSample, StateSample};
 use asv_plant::Plant;
 
 use super::ports::PlantPorts;
-use crate::gate::{CommandGate, IncomingCommand, Verdict};
+use crate::gate::{AppliedCommand, CommandGate, IncomingCommand, Verdict};
 use crate::spin::SpinGovernor;
 use crate::tick::{Clock, Pacer, TickSchedule, WakeMargin};
 use crate::wire::{command_from_wire, handover_to_wire};
@@ -134,16 +134,7 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
             // command deadline: skip the tick under the failsafe instead of replaying it late
             // with a controller that has moved on; the loop is back on schedule within a tick.
             let behind = !lockstep && t_wake > schedule.command_deadline_ns(k);
-            let s = *self.plant.state();
-            let mut state = StateSample {
-                k,
-                eta: s.eta.into(),
-                nu: s.nu.into(),
-                t_wake_ns: t_wake,
-                t_publish_ns: self.clock.now_ns(),
-                flags: if behind { StateSample::FLAG_SKIPPED } else { 0 },
-                active_epoch: self.gate.active_epoch(k),
-            };
+            let mut state = self.state_sample(k, t_wake, behind);
             let a = if behind {
                 // For the record only: nobody is woken for it.
                 self.ports.publish_state(state, false)?;
@@ -155,46 +146,85 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
                     // block the loop on a full stderr pipe on the very hosts that skip ticks.
                     tracing::debug!("behind schedule: skipped ticks {from}..{}", k - 1);
                 }
-                self.ports.publish_state(state, true)?;
-                let cmd = if lockstep {
-                    self.wait_lockstep(&mut state)?
-                } else {
-                    self.wait_realtime(k, &schedule, state.t_publish_ns, spin)?
-                };
-                let a = self.gate.decide(k, cmd.as_ref());
-                if a.verdict == Verdict::Rejected {
-                    // Per tick, so debug only: the supervisor counts and reports rejections.
-                    tracing::debug!(
-                        tick = k,
-                        "rejected a non-finite or out-of-range command; failsafe applied"
-                    );
-                }
-                a
+                self.answer(&mut state, &schedule, spin)?
             };
-            let t_command = if a.verdict == Verdict::Applied {
-                self.clock.now_ns()
-            } else {
-                0
-            };
-            self.ports.publish_applied(AppliedSample {
-                k,
-                epoch: a.epoch,
-                status: crate::wire::status_to_wire(a.verdict),
-                tau: a.tau,
-                t_wake_ns: t_wake,
-                t_state_publish_ns: state.t_publish_ns,
-                t_command_ns: t_command,
-                source_k: a.source_tick.unwrap_or(AppliedSample::NO_SOURCE),
-                handover: handover_to_wire(&a.handover),
-            })?;
-            self.plant.step(a.tau);
+            self.apply(&a, t_wake, &state)?;
             if !lockstep {
                 let delay = self.clock.run_delay_ns();
                 self.spins.observe(spin, delay.saturating_sub(delay_mark));
                 delay_mark = delay;
             }
         }
-        // The state after the last tick, flagged final: peers finish and exit.
+        self.finish(&pacer)
+    }
+
+    /// `state_k`: eta and nu now, the wake-up time, and the epoch the gate accepts at `k`
+    /// (flagged skipped when the loop is `behind`).
+    fn state_sample(&self, k: u64, t_wake: u64, behind: bool) -> StateSample {
+        let s = *self.plant.state();
+        StateSample {
+            k,
+            eta: s.eta.into(),
+            nu: s.nu.into(),
+            t_wake_ns: t_wake,
+            t_publish_ns: self.clock.now_ns(),
+            flags: if behind { StateSample::FLAG_SKIPPED } else { 0 },
+            active_epoch: self.gate.active_epoch(k),
+        }
+    }
+
+    /// A tick on schedule: publish `state_k` (waking the controllers), wait for `cmd_k` as
+    /// the mode says and let the gate decide what is applied.
+    fn answer(
+        &mut self,
+        state: &mut StateSample,
+        schedule: &TickSchedule,
+        spin: bool,
+    ) -> Result<AppliedCommand> {
+        let k = state.k;
+        self.ports.publish_state(*state, true)?;
+        let cmd = if self.opts.lockstep {
+            self.wait_lockstep(state)?
+        } else {
+            self.wait_realtime(k, schedule, state.t_publish_ns, spin)?
+        };
+        let a = self.gate.decide(k, cmd.as_ref());
+        if a.verdict == Verdict::Rejected {
+            // Per tick, so debug only: the supervisor counts and reports rejections.
+            tracing::debug!(
+                tick = k,
+                "rejected a non-finite or out-of-range command; failsafe applied"
+            );
+        }
+        Ok(a)
+    }
+
+    /// Publishes what the gate decided for `state` (the record and the next controller's
+    /// hand-over) and integrates the plant over the tick under its tau.
+    fn apply(&mut self, a: &AppliedCommand, t_wake: u64, state: &StateSample) -> Result<()> {
+        let t_command = if a.verdict == Verdict::Applied {
+            self.clock.now_ns()
+        } else {
+            0
+        };
+        self.ports.publish_applied(AppliedSample {
+            k: state.k,
+            epoch: a.epoch,
+            status: crate::wire::status_to_wire(a.verdict),
+            tau: a.tau,
+            t_wake_ns: t_wake,
+            t_state_publish_ns: state.t_publish_ns,
+            t_command_ns: t_command,
+            source_k: a.source_tick.unwrap_or(AppliedSample::NO_SOURCE),
+            handover: handover_to_wire(&a.handover),
+        })?;
+        self.plant.step(a.tau);
+        Ok(())
+    }
+
+    /// The state after the last tick, flagged final: peers finish and exit. Then the run's
+    /// counts, once.
+    fn finish(&mut self, pacer: &Pacer<'_, K>) -> Result<()> {
         let ticks = self.opts.ticks;
         let s = *self.plant.state();
         let now = self.clock.now_ns();

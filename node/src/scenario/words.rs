@@ -180,6 +180,26 @@ pub(super) fn plain_reason(
             format!("expected one of {}, got {}", choices(allowed), quoted(got)),
         );
     }
+    if let Some(reason) = wrong_value(tree, path, &key, message) {
+        return (key, reason);
+    }
+    if let Some(reason) = wrong_length(tree, path, message) {
+        return (key, reason);
+    }
+    (
+        key,
+        message.replace("field", "key").replace("variant", "name"),
+    )
+}
+
+/// serde's "invalid type" or "invalid value" in plain words, with the value as the file has
+/// it; `None` for other messages.
+fn wrong_value(
+    tree: &toml::Value,
+    path: &serde_path_to_error::Path,
+    key: &str,
+    message: &str,
+) -> Option<String> {
     for prefix in ["invalid type: ", "invalid value: "] {
         if let Some((got, expected)) = message
             .strip_prefix(prefix)
@@ -188,7 +208,7 @@ pub(super) fn plain_reason(
             // A name (of a controller, a rule term) given as another kind of value: serde
             // says only "string only"; a name it cannot know makes it list the names.
             let expected = match probe(tree, path, toml::Value::String("\u{0}".into())) {
-                _ if TAGGED_TABLES.contains(&key.as_str()) => "a table".into(),
+                _ if TAGGED_TABLES.contains(&key) => "a table".into(),
                 Some(m) if expected.contains("string only") => m
                     .split_once(", expected ")
                     .map(|(_, allowed)| format!("one of {}", choices(allowed)))
@@ -196,28 +216,31 @@ pub(super) fn plain_reason(
                 _ => expected_words(expected),
             };
             let got = value_at(tree, path).map_or_else(|| got_words(got), |v| value_words(&v));
-            return (key, format!("expected {expected}, got {got}"));
+            return Some(format!("expected {expected}, got {got}"));
         }
     }
-    if let Some((n, expected)) = message
+    None
+}
+
+/// serde's "invalid length" of an array in plain words; `None` for other messages.
+fn wrong_length(
+    tree: &toml::Value,
+    path: &serde_path_to_error::Path,
+    message: &str,
+) -> Option<String> {
+    let (n, expected) = message
         .strip_prefix("invalid length ")
-        .and_then(|r| r.split_once(", expected "))
-    {
-        // Too long an array: serde says only "fewer elements"; an empty one makes it say
-        // how many.
-        let expected = if expected.starts_with("fewer") {
-            probe(tree, path, toml::Value::Array(Vec::new()))
-                .and_then(|m| m.split_once(", expected ").map(|(_, e)| e.to_string()))
-                .map_or_else(|| "fewer values".into(), |e| expected_words(&e))
-        } else {
-            expected_words(expected)
-        };
-        return (key, format!("expected {expected}, got an array of {n}"));
-    }
-    (
-        key,
-        message.replace("field", "key").replace("variant", "name"),
-    )
+        .and_then(|r| r.split_once(", expected "))?;
+    // Too long an array: serde says only "fewer elements"; an empty one makes it say
+    // how many.
+    let expected = if expected.starts_with("fewer") {
+        probe(tree, path, toml::Value::Array(Vec::new()))
+            .and_then(|m| m.split_once(", expected ").map(|(_, e)| e.to_string()))
+            .map_or_else(|| "fewer values".into(), |e| expected_words(&e))
+    } else {
+        expected_words(expected)
+    };
+    Some(format!("expected {expected}, got an array of {n}"))
 }
 
 /// The value at `path` of `tree` (a copy: serde's path runs through the rewritten tables).
