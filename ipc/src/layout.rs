@@ -220,32 +220,7 @@ pub fn python_module() -> String {
     ));
     let constants = constants();
     for l in &all {
-        out.push_str(&format!("\n\nclass {}(ctypes.Structure):\n", l.rust_name));
-        out.push_str(&format!("    TYPE_NAME = \"{}\"\n", l.type_name));
-        out.push_str(&format!("    SIZE = {}\n", l.size));
-        out.push_str(&format!("    ALIGN = {}\n", l.align));
-        let offsets: Vec<String> = l
-            .fields
-            .iter()
-            .map(|f| format!("\"{}\": {}", f.name, f.offset))
-            .collect();
-        out.push_str(&format!("    OFFSETS = {{{}}}\n", offsets.join(", ")));
-        for (_, list) in constants.iter().filter(|(n, _)| *n == l.rust_name) {
-            for (name, value) in list {
-                out.push_str(&format!("    {name} = {value}\n"));
-            }
-        }
-        out.push_str("    _fields_ = [\n");
-        for f in &l.fields {
-            let t = match f.count {
-                1 => f.element.ctype(),
-                n => format!("{} * {n}", f.element.ctype()),
-            };
-            out.push_str(&format!("        (\"{}\", {t}),\n", f.name));
-        }
-        out.push_str(
-            "    ]\n\n    @classmethod\n    def type_name(cls):\n        return cls.TYPE_NAME\n",
-        );
+        python_class(&mut out, l, &constants);
     }
     out.push_str("\n\nPAYLOADS = [");
     out.push_str(
@@ -255,6 +230,52 @@ pub fn python_module() -> String {
             .join(", "),
     );
     out.push_str("]\n");
+    python_services(&mut out);
+    out.push_str(&format!(
+        "\n# References a late subscriber asks for (the generator runs ahead of the plant).\nREFERENCE_HISTORY = {}\n",
+        crate::spec::REFERENCE_HISTORY
+    ));
+    out
+}
+
+/// One payload's ctypes class: its name, size, alignment, field offsets, the constants it
+/// carries and its fields, so that Python reads the same bytes.
+fn python_class(
+    out: &mut String,
+    l: &Layout,
+    constants: &[(&'static str, Vec<(&'static str, u64)>)],
+) {
+    out.push_str(&format!("\n\nclass {}(ctypes.Structure):\n", l.rust_name));
+    out.push_str(&format!("    TYPE_NAME = \"{}\"\n", l.type_name));
+    out.push_str(&format!("    SIZE = {}\n", l.size));
+    out.push_str(&format!("    ALIGN = {}\n", l.align));
+    let offsets: Vec<String> = l
+        .fields
+        .iter()
+        .map(|f| format!("\"{}\": {}", f.name, f.offset))
+        .collect();
+    out.push_str(&format!("    OFFSETS = {{{}}}\n", offsets.join(", ")));
+    for (_, list) in constants.iter().filter(|(n, _)| *n == l.rust_name) {
+        for (name, value) in list {
+            out.push_str(&format!("    {name} = {value}\n"));
+        }
+    }
+    out.push_str("    _fields_ = [\n");
+    for f in &l.fields {
+        let t = match f.count {
+            1 => f.element.ctype(),
+            n => format!("{} * {n}", f.element.ctype()),
+        };
+        out.push_str(&format!("        (\"{}\", {t}),\n", f.name));
+    }
+    out.push_str(
+        "    ]\n\n    @classmethod\n    def type_name(cls):\n        return cls.TYPE_NAME\n",
+    );
+}
+
+/// The `ServiceSpec` class and one instance per service of [`crate::spec::ALL`], with the
+/// QoS every process opens it with.
+fn python_services(out: &mut String) {
     out.push_str(
         "\n\nclass ServiceSpec:\n    \"\"\"One publish-subscribe service and its paired event service, with the QoS every\n    process opens it with (`asv_ipc::spec`).\"\"\"\n\n    \
          __slots__ = (\"name\", \"event_name\", \"subscriber_max_buffer_size\", \"default_buffer_size\",\n                 \
@@ -281,11 +302,6 @@ pub fn python_module() -> String {
             s.max_nodes
         ));
     }
-    out.push_str(&format!(
-        "\n# References a late subscriber asks for (the generator runs ahead of the plant).\nREFERENCE_HISTORY = {}\n",
-        crate::spec::REFERENCE_HISTORY
-    ));
-    out
 }
 
 #[cfg(test)]
