@@ -5,7 +5,9 @@
 use std::ops::Range;
 use std::sync::OnceLock;
 
+use plotters::chart::MeshStyle;
 use plotters::coord::combinators::{LogCoord, WithKeyPoints};
+use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
@@ -240,15 +242,7 @@ pub(super) fn time_panel<DB: DrawingBackend>(
     if let Some(l) = hidden.first() {
         caption = format!("{caption} ({}, off scale)", l.label);
     }
-    let y = match shown.is_empty() {
-        true => data,
-        false => {
-            let lo = shown.iter().map(|l| l.y).fold(data.start, f64::min);
-            let hi = shown.iter().map(|l| l.y).fold(data.end, f64::max);
-            let pad = 0.04 * (hi - lo);
-            (lo - pad)..(hi + pad)
-        }
-    };
+    let y = with_limits(data, &shown);
     let (cap, lab, desc) = if small { (14, 12, 13) } else { (16, 13, 14) };
     let mut chart = ChartBuilder::on(area)
         .margin(8)
@@ -259,10 +253,7 @@ pub(super) fn time_panel<DB: DrawingBackend>(
         .build_cartesian_2d(p.t.clone(), y.clone())?;
     let (t, y_desc, lines) = (p.t.clone(), p.y_desc, p.lines);
     let mut mesh = chart.configure_mesh();
-    mesh.light_line_style(RGBColor(235, 235, 235))
-        .bold_line_style(RGBColor(205, 205, 205))
-        .label_style(text_style(lab))
-        .axis_desc_style(text_style(desc))
+    grid(&mut mesh, lab, desc)
         .y_desc(y_desc)
         .x_labels(if small { 6 } else { 11 })
         .y_labels(if small { 6 } else { 8 })
@@ -272,6 +263,43 @@ pub(super) fn time_panel<DB: DrawingBackend>(
         mesh.x_desc("t [s]");
     }
     mesh.draw()?;
+    let frame = Frame { t, y, lab };
+    draw_limits(&mut chart, &shown, &frame)?;
+    draw_lines(&mut chart, lines, bitmap)?;
+    draw_marks(&mut chart, p.marks, &frame)
+}
+
+/// A time panel's extent and label size, for what is drawn over its lines.
+struct Frame {
+    t: Range<f64>,
+    y: Range<f64>,
+    /// Label font size, px.
+    lab: u32,
+}
+
+/// The data's range `data`, widened (with a little padding) to hold the `shown` limits.
+fn with_limits(data: Range<f64>, shown: &[&Limit]) -> Range<f64> {
+    if shown.is_empty() {
+        return data;
+    }
+    let lo = shown.iter().map(|l| l.y).fold(data.start, f64::min);
+    let hi = shown.iter().map(|l| l.y).fold(data.end, f64::max);
+    let pad = 0.04 * (hi - lo);
+    (lo - pad)..(hi + pad)
+}
+
+/// Each shown limit dashed across the panel, its label beside the line at the right end
+/// (inside the panel, clear of the start transient).
+fn draw_limits<DB: DrawingBackend, X, Y>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
+    shown: &[&Limit],
+    f: &Frame,
+) -> DrawResult<(), DB>
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let (t, y, lab) = (&f.t, &f.y, f.lab);
     let label_at = |x: f64, v: f64, text: &str, color: &'static RGBColor, anchor| {
         Text::new(
             text.to_string(),
@@ -279,7 +307,7 @@ pub(super) fn time_panel<DB: DrawingBackend>(
             text_style(lab).color(color).pos(anchor),
         )
     };
-    for l in &shown {
+    for l in shown {
         let style = ShapeStyle::from(LIMIT).stroke_width(1);
         chart.draw_series(DashedLineSeries::new(
             [(t.start, l.y), (t.end, l.y)],
@@ -294,8 +322,21 @@ pub(super) fn time_panel<DB: DrawingBackend>(
             t.end, v, &l.label, &LIMIT, anchor,
         )))?;
     }
-    draw_lines(&mut chart, lines, bitmap)?;
-    for m in p.marks {
+    Ok(())
+}
+
+/// The swaps and restarts as dotted verticals over the lines, each named at the top.
+fn draw_marks<DB: DrawingBackend, X, Y>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
+    marks: &[Mark],
+    f: &Frame,
+) -> DrawResult<(), DB>
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let (y, lab) = (&f.y, f.lab);
+    for m in marks {
         let style = ShapeStyle::from(m.color).stroke_width(1);
         chart.draw_series(DashedLineSeries::new(
             [(m.x, y.start), (m.x, y.end)],
@@ -312,6 +353,24 @@ pub(super) fn time_panel<DB: DrawingBackend>(
         )))?;
     }
     Ok(())
+}
+
+/// The grid every chart has: light and bold lines in two greys, tick labels of `label` px
+/// and axis descriptions of `desc` px; so that all figures look alike.
+pub(super) fn grid<'m, 'a, 'b, X, Y, DB>(
+    mesh: &'m mut MeshStyle<'a, 'b, X, Y, DB>,
+    label: u32,
+    desc: u32,
+) -> &'m mut MeshStyle<'a, 'b, X, Y, DB>
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    DB: DrawingBackend,
+{
+    mesh.light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .label_style(text_style(label))
+        .axis_desc_style(text_style(desc))
 }
 
 pub(super) fn draw_lines<DB: DrawingBackend, X, Y>(
@@ -438,4 +497,28 @@ pub(super) fn centred_note<DB: DrawingBackend>(
         (w as i32 / 2, h as i32 / 2),
         text_style(15).pos(Pos::new(HPos::Center, VPos::Center)),
     ))
+}
+
+/// The smallest and largest of the positive, finite `values` (`(∞, 0)` when there is none):
+/// a log axis can show only these.
+pub(super) fn positive_span(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    values
+        .filter(|v| *v > 0.0 && v.is_finite())
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        })
+}
+
+/// `title` at the top of `panel` and `why` in its middle: a panel with nothing to draw.
+pub(super) fn titled_note<DB: DrawingBackend>(
+    panel: &DrawingArea<DB, Shift>,
+    title: &str,
+    why: &str,
+) -> DrawResult<(), DB> {
+    panel.draw(&Text::new(
+        title,
+        (panel.dim_in_pixel().0 as i32 / 2, 12),
+        text_style(16).pos(Pos::new(HPos::Center, VPos::Top)),
+    ))?;
+    centred_note(panel, why)
 }

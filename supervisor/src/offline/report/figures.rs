@@ -7,7 +7,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::draw::{
-    decimate, draw_lines, header, overlay_width, stacked, text_style, tick_label, time_panel,
+    decimate, draw_lines, grid, header, overlay_width, stacked, tick_label, time_panel,
     value_range, Entry, Limit, Line, Mark, Panel, LIMIT, REFERENCE,
 };
 use super::inputs::Run;
@@ -93,20 +93,74 @@ impl Drawing for FigureOf<'_> {
     ) -> DrawResult<(), DB> {
         let (fig, runs) = (self.fig, self.runs);
         root.fill(&WHITE)?;
-        let mut scenarios: Vec<&str> = Vec::new();
-        for r in runs {
-            if !scenarios.contains(&r.scenario.as_str()) {
-                scenarios.push(&r.scenario);
-            }
-        }
-        let title = format!("{} — {}", fig.title(), scenarios.join(", "));
-        let with_reference = matches!(fig, Figure::Path | Figure::Pose);
-        let mut entries = Vec::new();
+        let title = self.title();
         let shown: Vec<&Run> = match fig {
             Figure::Latency => runs.iter().filter(|r| r.timing.is_some()).collect(),
             Figure::Timing => runs.iter().filter(|r| r.ticks.is_some()).collect(),
             _ => runs.iter().collect(),
         };
+        let body = header(root, &title, &self.entries(&shown))?;
+        let (heading, _) = self.heading();
+        let psi = format!("ψ [{heading}]");
+        let e_psi = format!("e_ψ [{heading}]");
+        let (grid, series, references) = match fig {
+            Figure::Path => return draw_path(&body, runs, bitmap),
+            Figure::Latency => return latency::draw_latency(&body, &shown, bitmap),
+            Figure::Timing => return timeline::draw_timeline(&body, &shown, bitmap),
+            // Fig. 6/10: x, y, ψ and their references against time.
+            Figure::Pose => (
+                (3, 1),
+                self.three(
+                    Column::ETA,
+                    ["x [m]", "y [m]", &psi],
+                    ["North position x", "East position y", "Heading ψ"],
+                ),
+                Some(Column::ETA_REF),
+            ),
+            // Figs. 7/11.
+            Figure::Errors => (
+                (3, 1),
+                self.three(
+                    Column::ERROR,
+                    ["e_x [m]", "e_y [m]", &e_psi],
+                    ["North error e_x", "East error e_y", "Heading error e_ψ"],
+                ),
+                None,
+            ),
+            // Figs. 8/12.
+            Figure::Commands => (
+                (3, 1),
+                self.three(
+                    Column::TAU,
+                    ["τ_x [N]", "τ_y [N]", "τ_ψ [N·m]"],
+                    ["Surge force τ_x", "Sway force τ_y", "Yaw moment τ_ψ"],
+                ),
+                None,
+            ),
+            Figure::Gains => ((3, 3), gains(), None),
+        };
+        draw_time_series(&body, runs, grid, &series, references, bitmap)
+    }
+}
+
+impl FigureOf<'_> {
+    /// The figure's title and the scenarios of its runs, each named once.
+    fn title(&self) -> String {
+        let mut scenarios: Vec<&str> = Vec::new();
+        for r in self.runs {
+            if !scenarios.contains(&r.scenario.as_str()) {
+                scenarios.push(&r.scenario);
+            }
+        }
+        format!("{} — {}", self.fig.title(), scenarios.join(", "))
+    }
+
+    /// The legend: the reference (path and pose), each `shown` run and the references of
+    /// its own, and the timeline's colours.
+    fn entries(&self, shown: &[&Run]) -> Vec<Entry> {
+        let (fig, runs) = (self.fig, self.runs);
+        let with_reference = matches!(fig, Figure::Path | Figure::Pose);
+        let mut entries = Vec::new();
         if with_reference {
             entries.push(Entry {
                 label: "reference".into(),
@@ -131,66 +185,36 @@ impl Drawing for FigureOf<'_> {
         if fig == Figure::Timing {
             entries.extend(timeline::legend());
         }
-        let body = header(root, &title, &entries)?;
-        let (heading, heading_scale) = match self.degrees {
+        entries
+    }
+
+    /// The heading's unit and the factor from radians to it.
+    fn heading(&self) -> (&'static str, f64) {
+        match self.degrees {
             true => ("deg", 180.0 / std::f64::consts::PI),
             false => ("rad", 1.0),
-        };
-        let three = |cols: [Column; 3], descs: [&str; 3], captions: [&str; 3]| -> Vec<Series> {
-            (0..3)
-                .map(|a| Series {
-                    column: cols[a],
-                    caption: captions[a].to_string(),
-                    desc: descs[a].to_string(),
-                    // ψ, ψ_ref and e_ψ; τ_ψ stays in N·m.
-                    scale: if a == 2 && fig != Figure::Commands {
-                        heading_scale
-                    } else {
-                        1.0
-                    },
-                    limit: (fig == Figure::Commands).then_some(a),
-                })
-                .collect()
-        };
-        let psi = format!("ψ [{heading}]");
-        let e_psi = format!("e_ψ [{heading}]");
-        let (grid, series, references) = match fig {
-            Figure::Path => return draw_path(&body, runs, bitmap),
-            Figure::Latency => return latency::draw_latency(&body, &shown, bitmap),
-            Figure::Timing => return timeline::draw_timeline(&body, &shown, bitmap),
-            // Fig. 6/10: x, y, ψ and their references against time.
-            Figure::Pose => (
-                (3, 1),
-                three(
-                    Column::ETA,
-                    ["x [m]", "y [m]", &psi],
-                    ["North position x", "East position y", "Heading ψ"],
-                ),
-                Some(Column::ETA_REF),
-            ),
-            // Figs. 7/11.
-            Figure::Errors => (
-                (3, 1),
-                three(
-                    Column::ERROR,
-                    ["e_x [m]", "e_y [m]", &e_psi],
-                    ["North error e_x", "East error e_y", "Heading error e_ψ"],
-                ),
-                None,
-            ),
-            // Figs. 8/12.
-            Figure::Commands => (
-                (3, 1),
-                three(
-                    Column::TAU,
-                    ["τ_x [N]", "τ_y [N]", "τ_ψ [N·m]"],
-                    ["Surge force τ_x", "Sway force τ_y", "Yaw moment τ_ψ"],
-                ),
-                None,
-            ),
-            Figure::Gains => ((3, 3), gains(), None),
-        };
-        draw_time_series(&body, runs, grid, &series, references, bitmap)
+        }
+    }
+
+    /// Three panels, one per axis of `cols`: ψ's in the heading's unit (τ_ψ stays in N·m),
+    /// and the actuator limits on the command figure.
+    fn three(&self, cols: [Column; 3], descs: [&str; 3], captions: [&str; 3]) -> Vec<Series> {
+        let fig = self.fig;
+        let (_, heading_scale) = self.heading();
+        (0..3)
+            .map(|a| Series {
+                column: cols[a],
+                caption: captions[a].to_string(),
+                desc: descs[a].to_string(),
+                // ψ, ψ_ref and e_ψ; τ_ψ stays in N·m.
+                scale: if a == 2 && fig != Figure::Commands {
+                    heading_scale
+                } else {
+                    1.0
+                },
+                limit: (fig == Figure::Commands).then_some(a),
+            })
+            .collect()
     }
 }
 
@@ -378,117 +402,153 @@ fn own_reference(runs: &[Run], i: usize) -> bool {
     i > 0 && !runs[i].same_reference(&runs[0])
 }
 
+/// The path figure's margin, x-label and y-label areas, px.
+const PATH_MARGIN: u32 = 15;
+const PATH_X_AREA: u32 = 50;
+const PATH_Y_AREA: u32 = 70;
+
 /// Fig. 5/9: y (east) horizontal, x (north) vertical, equal aspect.
 fn draw_path<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     runs: &[Run],
     bitmap: bool,
 ) -> DrawResult<(), DB> {
-    let mut lines = Vec::new();
-    let path = |r: &Run, x: Column, y: Column, color, dashed, width| {
-        let n = r.col(x).len();
-        let stride = n.div_ceil(PATH_POINTS).max(1);
-        let mut points: Vec<(f64, f64)> = (0..n)
-            .step_by(stride)
-            .map(|k| (r.col(y)[k], r.col(x)[k]))
-            .collect();
-        if !(n - 1).is_multiple_of(stride) {
-            points.push((r.col(y)[n - 1], r.col(x)[n - 1]));
-        }
-        Line {
-            points,
-            color,
-            dashed,
-            width,
-        }
-    };
-    for (i, r) in runs.iter().enumerate() {
-        if i == 0 || own_reference(runs, i) {
-            let color = if i == 0 { REFERENCE } else { r.color };
-            lines.push(path(r, Column::XRef, Column::YRef, color, true, 2));
-        }
-    }
-    for (i, r) in runs.iter().enumerate() {
-        let width = overlay_width(i, runs.len());
-        lines.push(path(r, Column::X, Column::Y, r.color, false, width));
-    }
-    // References on top, as in the pose figure.
-    let refs = lines.len() - runs.len();
-    lines.rotate_left(refs);
-    let east = value_range(&lines, true);
-    let north = value_range(&lines, false);
-    let (margin, x_area, y_area) = (15u32, 50u32, 70u32);
-    let (w, h) = area.dim_in_pixel();
-    let pw = w.saturating_sub(2 * margin + y_area).max(1) as f64;
-    let ph = h.saturating_sub(2 * margin + x_area).max(1) as f64;
-    // Metres per pixel: the larger of the two; widen the other range to match.
-    let scale = ((east.end - east.start) / pw).max((north.end - north.start) / ph);
-    let widen = |r: Range<f64>, px: f64| {
-        let c = 0.5 * (r.start + r.end);
-        (c - 0.5 * scale * px)..(c + 0.5 * scale * px)
-    };
-    let (east, north) = (widen(east, pw), widen(north, ph));
+    let lines = path_lines(runs);
+    let (east, north) = equal_aspect(
+        area.dim_in_pixel(),
+        value_range(&lines, true),
+        value_range(&lines, false),
+    );
     let glyph = 0.035 * (east.end - east.start).max(north.end - north.start);
     let mut chart = ChartBuilder::on(area)
-        .margin(margin)
-        .x_label_area_size(x_area)
-        .y_label_area_size(y_area)
+        .margin(PATH_MARGIN)
+        .x_label_area_size(PATH_X_AREA)
+        .y_label_area_size(PATH_Y_AREA)
         .build_cartesian_2d(east, north)?;
-    chart
-        .configure_mesh()
-        .light_line_style(RGBColor(235, 235, 235))
-        .bold_line_style(RGBColor(205, 205, 205))
-        .label_style(text_style(13))
-        .axis_desc_style(text_style(15))
+    grid(&mut chart.configure_mesh(), 13, 15)
         .x_desc("y (east) [m]")
         .y_desc("x (north) [m]")
         .x_label_formatter(&tick_label)
         .y_label_formatter(&tick_label)
         .draw()?;
     draw_lines(&mut chart, &lines, bitmap)?;
-    // The start (a circle) and the end (a square) of each run, each with a glyph pointing
-    // along the heading there; swaps and restarts as diamonds on the track.
     for r in runs {
-        let last = r.col(Column::X).len() - 1;
-        let at = |k: usize| {
-            (
-                (r.col(Column::Y)[k], r.col(Column::X)[k]),
-                r.col(Column::Psi)[k],
-            )
-        };
-        let ((start, psi0), (end, psi1)) = (at(0), at(last));
-        chart.draw_series(std::iter::once(Circle::new(start, 5, r.color.filled())))?;
-        chart.draw_series(std::iter::once(Rectangle::new(
-            [
-                (end.0 - 0.25 * glyph, end.1 - 0.25 * glyph),
-                (end.0 + 0.25 * glyph, end.1 + 0.25 * glyph),
-            ],
-            r.color.filled(),
+        draw_path_marks(&mut chart, r, glyph)?;
+    }
+    Ok(())
+}
+
+/// Run `r`'s track of columns `x` (north) and `y` (east) as (east, north) points, at most
+/// [`PATH_POINTS`] of them and always the last.
+fn track(r: &Run, x: Column, y: Column) -> Vec<(f64, f64)> {
+    let n = r.col(x).len();
+    let stride = n.div_ceil(PATH_POINTS).max(1);
+    let mut points: Vec<(f64, f64)> = (0..n)
+        .step_by(stride)
+        .map(|k| (r.col(y)[k], r.col(x)[k]))
+        .collect();
+    if !(n - 1).is_multiple_of(stride) {
+        points.push((r.col(y)[n - 1], r.col(x)[n - 1]));
+    }
+    points
+}
+
+/// The path figure's lines: every run's track, then the reference of run 0 and of every run
+/// whose reference differs, dashed (drawn last: on top, as in the pose figure).
+fn path_lines(runs: &[Run]) -> Vec<Line> {
+    let mut lines = Vec::new();
+    for (i, r) in runs.iter().enumerate() {
+        if i == 0 || own_reference(runs, i) {
+            lines.push(Line {
+                points: track(r, Column::XRef, Column::YRef),
+                color: if i == 0 { REFERENCE } else { r.color },
+                dashed: true,
+                width: 2,
+            });
+        }
+    }
+    for (i, r) in runs.iter().enumerate() {
+        lines.push(Line {
+            points: track(r, Column::X, Column::Y),
+            color: r.color,
+            dashed: false,
+            width: overlay_width(i, runs.len()),
+        });
+    }
+    // References on top, as in the pose figure.
+    let refs = lines.len() - runs.len();
+    lines.rotate_left(refs);
+    lines
+}
+
+/// The east and north ranges widened so that a metre is as long on both axes of a plot
+/// area of `(w, h)` px (less the margin and label areas).
+fn equal_aspect(
+    (w, h): (u32, u32),
+    east: Range<f64>,
+    north: Range<f64>,
+) -> (Range<f64>, Range<f64>) {
+    let pw = w.saturating_sub(2 * PATH_MARGIN + PATH_Y_AREA).max(1) as f64;
+    let ph = h.saturating_sub(2 * PATH_MARGIN + PATH_X_AREA).max(1) as f64;
+    // Metres per pixel: the larger of the two; widen the other range to match.
+    let scale = ((east.end - east.start) / pw).max((north.end - north.start) / ph);
+    let widen = |r: Range<f64>, px: f64| {
+        let c = 0.5 * (r.start + r.end);
+        (c - 0.5 * scale * px)..(c + 0.5 * scale * px)
+    };
+    (widen(east, pw), widen(north, ph))
+}
+
+/// The start (a circle) and the end (a square) of run `r`, each with a glyph of size
+/// `glyph` pointing along the heading there; swaps and restarts as diamonds on the track.
+fn draw_path_marks<DB: DrawingBackend, X, Y>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
+    r: &Run,
+    glyph: f64,
+) -> DrawResult<(), DB>
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let last = r.col(Column::X).len() - 1;
+    let at = |k: usize| {
+        (
+            (r.col(Column::Y)[k], r.col(Column::X)[k]),
+            r.col(Column::Psi)[k],
+        )
+    };
+    let ((start, psi0), (end, psi1)) = (at(0), at(last));
+    chart.draw_series(std::iter::once(Circle::new(start, 5, r.color.filled())))?;
+    chart.draw_series(std::iter::once(Rectangle::new(
+        [
+            (end.0 - 0.25 * glyph, end.1 - 0.25 * glyph),
+            (end.0 + 0.25 * glyph, end.1 + 0.25 * glyph),
+        ],
+        r.color.filled(),
+    )))?;
+    for (p, psi) in [(start, psi0), (end, psi1)] {
+        chart.draw_series(std::iter::once(Polygon::new(
+            heading_glyph(p, psi, glyph),
+            r.color.mix(0.85).filled(),
         )))?;
-        for (p, psi) in [(start, psi0), (end, psi1)] {
-            chart.draw_series(std::iter::once(Polygon::new(
-                heading_glyph(p, psi, glyph),
-                r.color.mix(0.85).filled(),
-            )))?;
-        }
-        for e in &r.events {
-            let k = r
-                .col(Column::Tick)
-                .partition_point(|t| *t < e.tick as f64)
-                .min(last);
-            let (p, _) = at(k);
-            let d = 0.3 * glyph;
-            let color = if e.restart { LIMIT } else { r.color };
-            chart.draw_series(std::iter::once(Polygon::new(
-                vec![
-                    (p.0, p.1 + d),
-                    (p.0 + d, p.1),
-                    (p.0, p.1 - d),
-                    (p.0 - d, p.1),
-                ],
-                color.filled(),
-            )))?;
-        }
+    }
+    for e in &r.events {
+        let k = r
+            .col(Column::Tick)
+            .partition_point(|t| *t < e.tick as f64)
+            .min(last);
+        let (p, _) = at(k);
+        let d = 0.3 * glyph;
+        let color = if e.restart { LIMIT } else { r.color };
+        chart.draw_series(std::iter::once(Polygon::new(
+            vec![
+                (p.0, p.1 + d),
+                (p.0 + d, p.1),
+                (p.0, p.1 - d),
+                (p.0 - d, p.1),
+            ],
+            color.filled(),
+        )))?;
     }
     Ok(())
 }

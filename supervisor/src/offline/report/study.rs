@@ -6,7 +6,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::draw::{header, stacked, text_style, tick_label, Entry, PALETTE};
+use super::draw::{grid, header, stacked, text_style, tick_label, Entry, PALETTE};
 use super::Drawing;
 use crate::offline::study::{Estimate, StudyRow, Summary};
 
@@ -75,6 +75,139 @@ impl<'a> StudyFigure<'a> {
             .find(|g| g.label == label && g.case == case && g.controller == controller)
             .and_then(|g| g.metrics.get(metric).copied())
     }
+
+    /// Where controller `k`'s dots and bar sit beside its case's tick: the laws side by side,
+    /// centred on the case.
+    fn offset(&self, k: usize) -> f64 {
+        let n_ctl = self.controllers.len().max(1) as f64;
+        (k as f64 - (n_ctl - 1.0) / 2.0) * 0.3
+    }
+
+    /// Every finite RMSE of path `label` on `axis` (0: x, 1: y, 2: ψ), as (case, controller,
+    /// value) indices, in the rows' order.
+    fn values(&self, label: &str, axis: usize) -> Vec<(usize, usize, f64)> {
+        self.rows
+            .iter()
+            .filter(|r| r.label == label)
+            .filter_map(|r| {
+                let c = self.cases.iter().position(|c| *c == r.case)?;
+                let k = self.controllers.iter().position(|k| *k == r.controller)?;
+                Some((c, k, r.rmse[axis]))
+            })
+            .filter(|v| v.2.is_finite())
+            .collect()
+    }
+
+    /// One panel: path `label`'s RMSE on one axis, a column per case, the runs' dots and each
+    /// law's estimate.
+    fn draw_panel<DB: DrawingBackend>(
+        &self,
+        panel: &DrawingArea<DB, Shift>,
+        label: &str,
+        (metric, desc, axis): (&str, &str, usize),
+        bottom: bool,
+    ) -> DrawResult<(), DB> {
+        let values = self.values(label, axis);
+        let (lo, hi) = padded_span(&values);
+        let n_cases = self.cases.len();
+        let mut chart = ChartBuilder::on(panel)
+            .margin(8)
+            .margin_right(16)
+            .caption(format!("{label}: {desc}"), text_style(15))
+            .x_label_area_size(if bottom { 40 } else { 30 })
+            .y_label_area_size(70)
+            .build_cartesian_2d(-0.5f64..n_cases as f64 - 0.5, lo..hi)?;
+        let cases = &self.cases;
+        grid(chart.configure_mesh().disable_x_mesh(), 12, 13)
+            .y_desc(desc)
+            .x_labels(n_cases.max(1) * 2 + 1)
+            .x_label_formatter(&|v| {
+                let k = v.round();
+                match (v - k).abs() < 1e-6 && k >= 0.0 {
+                    true => cases.get(k as usize).cloned().unwrap_or_default(),
+                    false => String::new(),
+                }
+            })
+            .y_label_formatter(&tick_label)
+            .draw()?;
+        self.draw_dots(&mut chart, &values)?;
+        self.draw_estimates(&mut chart, label, metric)?;
+        if values.is_empty() {
+            chart.draw_series(std::iter::once(Text::new(
+                "no runs",
+                (0.0, 0.5 * (lo + hi)),
+                text_style(14).pos(Pos::new(HPos::Center, VPos::Center)),
+            )))?;
+        }
+        Ok(())
+    }
+
+    /// Each run's dot, spread a little sideways so that equal values stay visible.
+    fn draw_dots<DB: DrawingBackend, X, Y>(
+        &self,
+        chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
+        values: &[(usize, usize, f64)],
+    ) -> DrawResult<(), DB>
+    where
+        X: Ranged<ValueType = f64>,
+        Y: Ranged<ValueType = f64>,
+    {
+        let mut seen = std::collections::HashMap::<(usize, usize), usize>::new();
+        for (c, k, v) in values {
+            let n = seen.entry((*c, *k)).or_default();
+            let jitter = ((*n % 7) as f64 - 3.0) * 0.012;
+            *n += 1;
+            let x = *c as f64 + self.offset(*k) + jitter;
+            let color = self.color(&self.controllers[*k]);
+            chart.draw_series(std::iter::once(Circle::new(
+                (x, *v),
+                3,
+                color.mix(0.6).filled(),
+            )))?;
+        }
+        Ok(())
+    }
+
+    /// Each law's mean per case as a bar, with its 95 % interval when the summary has one.
+    fn draw_estimates<DB: DrawingBackend, X, Y>(
+        &self,
+        chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
+        label: &str,
+        metric: &str,
+    ) -> DrawResult<(), DB>
+    where
+        X: Ranged<ValueType = f64>,
+        Y: Ranged<ValueType = f64>,
+    {
+        for (c, case) in self.cases.iter().enumerate() {
+            for (k, ctl) in self.controllers.iter().enumerate() {
+                let Some(e) = self.estimate(label, case, ctl, metric) else {
+                    continue;
+                };
+                let x = c as f64 + self.offset(k) + 0.09;
+                let color = self.color(ctl);
+                let style = ShapeStyle::from(color).stroke_width(2);
+                if e.half_width.is_finite() {
+                    let (a, b) = (e.mean - e.half_width, e.mean + e.half_width);
+                    chart.draw_series(std::iter::once(PathElement::new(
+                        vec![(x, a), (x, b)],
+                        style,
+                    )))?;
+                    for y in [a, b] {
+                        chart.draw_series(std::iter::once(PathElement::new(
+                            vec![(x - 0.03, y), (x + 0.03, y)],
+                            style,
+                        )))?;
+                    }
+                }
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(x - 0.05, e.mean), (x + 0.05, e.mean)],
+                    ShapeStyle::from(color).stroke_width(3),
+                )))?;
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Drawing for StudyFigure<'_> {
@@ -94,113 +227,31 @@ impl Drawing for StudyFigure<'_> {
             })
             .collect();
         let body = header(root, "RMSE of every run, per path, axis and case", &entries)?;
-        let axes = [
-            ("x_rmse", "x RMSE [m]", 0usize),
-            ("y_rmse", "y RMSE [m]", 1),
-            ("psi_rmse", "ψ RMSE [rad]", 2),
-        ];
-        let n_ctl = self.controllers.len().max(1) as f64;
         stacked(&body, (self.labels.len().max(1), 3), |p, panel, bottom| {
-            let (label, (metric, desc, axis)) = (&self.labels[p / 3], axes[p % 3]);
-            let values: Vec<(usize, usize, f64)> = self
-                .rows
-                .iter()
-                .filter(|r| &r.label == label)
-                .filter_map(|r| {
-                    let c = self.cases.iter().position(|c| *c == r.case)?;
-                    let k = self.controllers.iter().position(|k| *k == r.controller)?;
-                    Some((c, k, r.rmse[axis]))
-                })
-                .filter(|v| v.2.is_finite())
-                .collect();
-            let (lo, hi) = values
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                    (lo.min(v.2), hi.max(v.2))
-                });
-            let pad = ((hi - lo) * 0.1).max(hi.abs() * 0.02).max(1e-9);
-            let (lo, hi) = if lo.is_finite() {
-                (lo - pad, hi + pad)
-            } else {
-                (0.0, 1.0)
-            };
-            let n_cases = self.cases.len();
-            let mut chart = ChartBuilder::on(panel)
-                .margin(8)
-                .margin_right(16)
-                .caption(format!("{label}: {desc}"), text_style(15))
-                .x_label_area_size(if bottom { 40 } else { 30 })
-                .y_label_area_size(70)
-                .build_cartesian_2d(-0.5f64..n_cases as f64 - 0.5, lo..hi)?;
-            let cases = &self.cases;
-            chart
-                .configure_mesh()
-                .disable_x_mesh()
-                .light_line_style(RGBColor(235, 235, 235))
-                .bold_line_style(RGBColor(205, 205, 205))
-                .label_style(text_style(12))
-                .axis_desc_style(text_style(13))
-                .y_desc(desc)
-                .x_labels(n_cases.max(1) * 2 + 1)
-                .x_label_formatter(&|v| {
-                    let k = v.round();
-                    match (v - k).abs() < 1e-6 && k >= 0.0 {
-                        true => cases.get(k as usize).cloned().unwrap_or_default(),
-                        false => String::new(),
-                    }
-                })
-                .y_label_formatter(&tick_label)
-                .draw()?;
-            let offset = |k: usize| (k as f64 - (n_ctl - 1.0) / 2.0) * 0.3;
-            // Each run's dot, spread a little sideways so that equal values stay visible.
-            let mut seen = std::collections::HashMap::<(usize, usize), usize>::new();
-            for (c, k, v) in &values {
-                let n = seen.entry((*c, *k)).or_default();
-                let jitter = ((*n % 7) as f64 - 3.0) * 0.012;
-                *n += 1;
-                let x = *c as f64 + offset(*k) + jitter;
-                let color = self.color(&self.controllers[*k]);
-                chart.draw_series(std::iter::once(Circle::new(
-                    (x, *v),
-                    3,
-                    color.mix(0.6).filled(),
-                )))?;
-            }
-            for (c, case) in self.cases.iter().enumerate() {
-                for (k, ctl) in self.controllers.iter().enumerate() {
-                    let Some(e) = self.estimate(label, case, ctl, metric) else {
-                        continue;
-                    };
-                    let x = c as f64 + offset(k) + 0.09;
-                    let color = self.color(ctl);
-                    let style = ShapeStyle::from(color).stroke_width(2);
-                    if e.half_width.is_finite() {
-                        let (a, b) = (e.mean - e.half_width, e.mean + e.half_width);
-                        chart.draw_series(std::iter::once(PathElement::new(
-                            vec![(x, a), (x, b)],
-                            style,
-                        )))?;
-                        for y in [a, b] {
-                            chart.draw_series(std::iter::once(PathElement::new(
-                                vec![(x - 0.03, y), (x + 0.03, y)],
-                                style,
-                            )))?;
-                        }
-                    }
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(x - 0.05, e.mean), (x + 0.05, e.mean)],
-                        ShapeStyle::from(color).stroke_width(3),
-                    )))?;
-                }
-            }
-            if values.is_empty() {
-                chart.draw_series(std::iter::once(Text::new(
-                    "no runs",
-                    (0.0, 0.5 * (lo + hi)),
-                    text_style(14).pos(Pos::new(HPos::Center, VPos::Center)),
-                )))?;
-            }
-            Ok(())
+            self.draw_panel(panel, &self.labels[p / 3], AXES[p % 3], bottom)
         })
+    }
+}
+
+/// The metrics of the three panels of a path: (summary key, axis description, RMSE index).
+const AXES: [(&str, &str, usize); 3] = [
+    ("x_rmse", "x RMSE [m]", 0),
+    ("y_rmse", "y RMSE [m]", 1),
+    ("psi_rmse", "ψ RMSE [rad]", 2),
+];
+
+/// The values' range padded by a tenth (at least 2 % of the largest, never flat), or 0..1
+/// when there is none.
+fn padded_span(values: &[(usize, usize, f64)]) -> (f64, f64) {
+    let (lo, hi) = values
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v.2), hi.max(v.2))
+        });
+    let pad = ((hi - lo) * 0.1).max(hi.abs() * 0.02).max(1e-9);
+    if lo.is_finite() {
+        (lo - pad, hi + pad)
+    } else {
+        (0.0, 1.0)
     }
 }
