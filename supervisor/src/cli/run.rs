@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use asv::folder::timing_json::timing_table;
-use asv::live::run::{run_into, CpuPins, RunOptions, Tuning};
+use asv::live::run::{run_into, CpuPins, RunOptions, RunReport, Tuning};
 use asv::metrics;
 use asv::output::{BadInput, Interrupted, OutPlan, RunOutput};
 
@@ -176,24 +176,7 @@ fn supervise(
         Ok(())
     });
     let interrupted = asv_ipc::termination_requested();
-    let report = match (result, output.take()) {
-        (Ok(r), o) => {
-            output = o;
-            r
-        }
-        (Err(e), None) if interrupted => {
-            tracing::debug!("run ended by the signal: {e:#}");
-            return Err(interrupted_before_tick_0());
-        }
-        (Err(e), Some(o)) if interrupted => {
-            // Keep what was recorded: the partial log under its final names.
-            let dir = o.dir().to_path_buf();
-            let _ = o.finish(&s.name, false, None);
-            let e = after_signal(e, true);
-            return Err(e.context(format!("partial log in {}", dir.display())));
-        }
-        (Err(e), _) => return Err(e),
-    };
+    let (report, output) = settled(result, output, &s.name, interrupted)?;
     let Some(mut output) = output else {
         let why = report.failure.as_deref().unwrap_or("the run has no ticks");
         return Err(match interrupted {
@@ -238,5 +221,30 @@ fn supervise(
                 false => anyhow::anyhow!(msg),
             })
         }
+    }
+}
+
+/// The run's report and its output (if a row was written), or the error to exit with: a
+/// run the signal ended keeps what it recorded, under its final names, and says where.
+fn settled(
+    result: Result<RunReport>,
+    output: Option<RunOutput>,
+    name: &str,
+    interrupted: bool,
+) -> Result<(RunReport, Option<RunOutput>)> {
+    match (result, output) {
+        (Ok(r), o) => Ok((r, o)),
+        (Err(e), None) if interrupted => {
+            tracing::debug!("run ended by the signal: {e:#}");
+            Err(interrupted_before_tick_0())
+        }
+        (Err(e), Some(o)) if interrupted => {
+            // Keep what was recorded: the partial log under its final names.
+            let dir = o.dir().to_path_buf();
+            let _ = o.finish(name, false, None);
+            let e = after_signal(e, true);
+            Err(e.context(format!("partial log in {}", dir.display())))
+        }
+        (Err(e), _) => Err(e),
     }
 }

@@ -323,8 +323,6 @@ fn pct(c: Option<f64>) -> String {
 /// Unit) with our values and the change in %, the paper's values in columns headed "paper";
 /// then smoothness and final bias.
 pub fn compare_table(c: &Comparison) -> String {
-    let axes = [("x", "m", &c.x), ("y", "m", &c.y), ("ψ", "rad", &c.psi)];
-    let paper_axes = c.paper.as_ref().map(|p| [&p.x, &p.y, &p.psi]);
     let mut s = format!(
         "{}: PID vs Fuzzy-PID, {} s ({} ticks); change = (Fuzzy-PID − PID)/PID, negative = better\n",
         c.scenario, c.duration_s, c.ticks
@@ -341,38 +339,9 @@ pub fn compare_table(c: &Comparison) -> String {
     }
     s.push_str(head.trim_end());
     s.push('\n');
-    for (k, name) in ["PID", "Fuzzy-PID"].iter().enumerate() {
-        for (a, (axis, unit, ac)) in axes.iter().enumerate() {
-            let v = if k == 0 { ac.pid } else { ac.fuzzy_pid };
-            let (dr, di) = if k == 0 {
-                (String::new(), String::new())
-            } else {
-                (pct(ac.change_percent.rmse), pct(ac.change_percent.iae))
-            };
-            let mut line = format!(
-                "{:<11}{:<5}{:>12.6}{:>12.4}{:>9}{:>9}  {:<5}",
-                if a == 0 { *name } else { "" },
-                axis,
-                v.rmse,
-                v.iae,
-                dr,
-                di,
-                unit
-            );
-            if let Some(pa) = paper_axes {
-                let p = pa[a];
-                let pv = if k == 0 { p.pid } else { p.fuzzy_pid };
-                let (pr, pi) = if k == 0 {
-                    (String::new(), String::new())
-                } else {
-                    (pct(p.change_percent.rmse), pct(p.change_percent.iae))
-                };
-                line.push_str(&format!(
-                    "│{:>13.6}{:>13.6}{:>14}{:>13}",
-                    pv.rmse, pv.iae, pr, pi
-                ));
-            }
-            s.push_str(line.trim_end());
+    for k in 0..2 {
+        for a in 0..3 {
+            s.push_str(accuracy_row(c, k, a).trim_end());
             s.push('\n');
         }
     }
@@ -380,7 +349,7 @@ pub fn compare_table(c: &Comparison) -> String {
         "\n{:<5}{:>13}{:>13}{:>9}{:>15}{:>15}{:>9}\n",
         "Axis", "TV(τ) PID", "TV(τ) Fuzzy", "ΔTV%", "bias PID", "bias Fuzzy", "Δ|bias|%"
     ));
-    for (axis, _, ac) in &axes {
+    for (axis, _, ac) in &table_axes(c) {
         s.push_str(&format!(
             "{:<5}{:>13.3}{:>13.3}{:>9}{:>15.6}{:>15.6}{:>9}\n",
             axis,
@@ -405,6 +374,50 @@ pub fn compare_table(c: &Comparison) -> String {
         )),
     }
     s
+}
+
+/// The table's axes in order, each with its unit and comparison.
+fn table_axes(c: &Comparison) -> [(&'static str, &'static str, &AxisComparison); 3] {
+    [("x", "m", &c.x), ("y", "m", &c.y), ("ψ", "rad", &c.psi)]
+}
+
+/// The changes in % of RMSE and IAE for controller row `k`: blank on the PID's rows (the
+/// change is the Fuzzy-PID's against it).
+fn changes(k: usize, rmse: Option<f64>, iae: Option<f64>) -> (String, String) {
+    if k == 0 {
+        (String::new(), String::new())
+    } else {
+        (pct(rmse), pct(iae))
+    }
+}
+
+/// Row `a` (axis) of controller `k` (0: PID, 1: Fuzzy-PID) of the accuracy table, with the
+/// paper's columns when it has values; not yet trimmed.
+fn accuracy_row(c: &Comparison, k: usize, a: usize) -> String {
+    let name = ["PID", "Fuzzy-PID"][k];
+    let (axis, unit, ac) = table_axes(c)[a];
+    let v = if k == 0 { ac.pid } else { ac.fuzzy_pid };
+    let (dr, di) = changes(k, ac.change_percent.rmse, ac.change_percent.iae);
+    let mut line = format!(
+        "{:<11}{:<5}{:>12.6}{:>12.4}{:>9}{:>9}  {:<5}",
+        if a == 0 { name } else { "" },
+        axis,
+        v.rmse,
+        v.iae,
+        dr,
+        di,
+        unit
+    );
+    if let Some(paper) = &c.paper {
+        let p = [&paper.x, &paper.y, &paper.psi][a];
+        let pv = if k == 0 { p.pid } else { p.fuzzy_pid };
+        let (pr, pi) = changes(k, p.change_percent.rmse, p.change_percent.iae);
+        line.push_str(&format!(
+            "│{:>13.6}{:>13.6}{:>14}{:>13}",
+            pv.rmse, pv.iae, pr, pi
+        ));
+    }
+    line
 }
 
 #[cfg(test)]

@@ -354,18 +354,7 @@ pub fn tune(
         return Err(TuneError::Scenarios("no scenario to tune on".into()));
     };
     let params = parameters(opts.kind, &first.controller);
-    // Every trajectory is simulated with the first scenario's controller settings.
-    // (each at its own sampling time).
-    let scenarios: Vec<Scenario> = scenarios
-        .iter()
-        .map(|s| {
-            let mut s = s.clone();
-            let dt = s.controller.pid.dt;
-            s.controller = first.controller;
-            s.controller.pid.dt = dt;
-            s
-        })
-        .collect();
+    let scenarios = with_controller_of(scenarios, first);
     let references: Vec<Outcome> = scenarios
         .iter()
         .map(|s| outcome(s, ControllerKind::Pid, &s.controller))
@@ -379,80 +368,131 @@ pub fn tune(
         best: Mutex::new(f64::INFINITY),
         progress,
     };
-    let dims = problem.params.len();
     let particles = PARTICLES.min(opts.budget);
     let iterations = ((opts.budget - particles) / particles) as u64;
-    // The first population: the start, then uniform points, all from the seed.
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed);
     let start_u: Vec<f64> = problem.params.iter().map(Param::start_coordinate).collect();
-    let mut positions = vec![start_u.clone()];
+    let (population, start_cost) = first_population(&problem, particles, &start_u, &mut rng)?;
+    let (best, best_cost) = swarm(&problem, population, particles, iterations, opts.seed)?;
+    let best = best.unwrap_or(start_u.clone());
+    let (best, best_cost) = match best_cost {
+        c if c <= start_cost => (best, c),
+        _ => (start_u.clone(), start_cost),
+    };
+    let values = problem.values(&best);
+    Ok(TuneResult {
+        controller: opts.kind.name().into(),
+        parameters: problem.tuned_params(&values),
+        start_cost,
+        best_cost,
+        trajectories: problem.trajectories(&start_u, &best),
+        evaluations: problem.evaluations.load(Ordering::Relaxed),
+        particles,
+        iterations,
+        seed: opts.seed,
+    })
+}
+
+/// `scenarios`, every one with `first`'s controller settings (each at its own sampling
+/// time): the start is the first scenario's law, simulated on every trajectory.
+fn with_controller_of(scenarios: &[Scenario], first: &Scenario) -> Vec<Scenario> {
+    scenarios
+        .iter()
+        .map(|s| {
+            let mut s = s.clone();
+            let dt = s.controller.pid.dt;
+            s.controller = first.controller;
+            s.controller.pid.dt = dt;
+            s
+        })
+        .collect()
+}
+
+/// The swarm's particles: coordinates in the unit cube, their cost.
+type Population = Vec<Particle<Vec<f64>, f64>>;
+
+/// The first population: the start, then uniform points, all from the seed's `rng`, each
+/// with its cost and a small random velocity. Also returns the start's cost.
+fn first_population(
+    problem: &TuneProblem,
+    particles: usize,
+    start_u: &[f64],
+    rng: &mut Xoshiro256PlusPlus,
+) -> Result<(Population, f64), TuneError> {
+    let dims = problem.params.len();
+    let mut positions = vec![start_u.to_vec()];
     while positions.len() < particles {
-        positions.push((0..dims).map(|_| unit(&mut rng)).collect());
+        positions.push((0..dims).map(|_| unit(rng)).collect());
     }
     let costs = problem
         .bulk_cost(&positions)
         .map_err(|e| TuneError::Solver(e.to_string()))?;
     let start_cost = costs[0];
-    let population: Vec<Particle<Vec<f64>, f64>> = positions
+    let population = positions
         .into_iter()
         .zip(costs)
         .map(|(p, c)| {
-            let v = (0..dims).map(|_| unit(&mut rng) * 0.2 - 0.1).collect();
+            let v = (0..dims).map(|_| unit(rng) * 0.2 - 0.1).collect();
             Particle::new(p, c, v)
         })
         .collect();
+    Ok((population, start_cost))
+}
+
+/// The particle swarm from `population` over the unit cube, `iterations` times, its random
+/// numbers from `seed`: the best coordinates it found (if any) and their cost.
+fn swarm(
+    problem: &TuneProblem,
+    population: Population,
+    particles: usize,
+    iterations: u64,
+    seed: u64,
+) -> Result<(Option<Vec<f64>>, f64), TuneError> {
+    let dims = problem.params.len();
     let bounds = (vec![0.0; dims], vec![1.0; dims]);
     let solver = ParticleSwarm::new(bounds, particles)
-        .with_rng_generator(Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x5eed_0fa5));
-    let result = Executor::new(Shared(&problem), solver)
+        .with_rng_generator(Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x5eed_0fa5));
+    let result = Executor::new(Shared(problem), solver)
         .configure(|state: PopulationState<Particle<Vec<f64>, f64>, f64>| {
             state.population(population).max_iters(iterations)
         })
         .run()
         .map_err(|e| TuneError::Solver(e.to_string()))?;
     let state = result.state();
-    let best = state
-        .get_best_param()
-        .map(|p| p.position.clone())
-        .unwrap_or(start_u.clone());
-    let (best, best_cost) = match state.get_best_cost() {
-        c if c <= start_cost => (best, c),
-        _ => (start_u.clone(), start_cost),
-    };
-    let values = problem.values(&best);
-    let start_outcomes = problem.outcomes(&start_u);
-    let tuned_outcomes = problem.outcomes(&best);
-    let trajectories = scenarios
-        .iter()
-        .enumerate()
-        .map(|(i, s)| TrajectoryResult {
-            scenario: s.name.clone(),
-            start_iae: start_outcomes[i].iae,
-            tuned_iae: tuned_outcomes[i].iae,
-            start_cost: cost_of(&start_outcomes[i..=i], &problem.references[i..=i]),
-            tuned_cost: cost_of(&tuned_outcomes[i..=i], &problem.references[i..=i]),
-        })
-        .collect();
-    Ok(TuneResult {
-        controller: opts.kind.name().into(),
-        parameters: problem
-            .params
+    let best = state.get_best_param().map(|p| p.position.clone());
+    Ok((best, state.get_best_cost()))
+}
+
+impl TuneProblem<'_> {
+    /// Each parameter's name with its start and tuned value.
+    fn tuned_params(&self, values: &[f64]) -> Vec<TunedParam> {
+        self.params
             .iter()
-            .zip(&values)
+            .zip(values)
             .map(|(p, v)| TunedParam {
                 name: p.name.clone(),
                 start: p.start,
                 tuned: *v,
             })
-            .collect(),
-        start_cost,
-        best_cost,
-        trajectories,
-        evaluations: problem.evaluations.load(Ordering::Relaxed),
-        particles,
-        iterations,
-        seed: opts.seed,
-    })
+            .collect()
+    }
+
+    /// Each trajectory's IAE and cost at the start `start_u` and at the tuned `best`.
+    fn trajectories(&self, start_u: &[f64], best: &[f64]) -> Vec<TrajectoryResult> {
+        let start_outcomes = self.outcomes(start_u);
+        let tuned_outcomes = self.outcomes(best);
+        self.scenarios
+            .iter()
+            .enumerate()
+            .map(|(i, s)| TrajectoryResult {
+                scenario: s.name.clone(),
+                start_iae: start_outcomes[i].iae,
+                tuned_iae: tuned_outcomes[i].iae,
+                start_cost: cost_of(&start_outcomes[i..=i], &self.references[i..=i]),
+                tuned_cost: cost_of(&tuned_outcomes[i..=i], &self.references[i..=i]),
+            })
+            .collect()
+    }
 }
 
 /// The scenario file `text` (the first scenario tuned on) with the tuned values, `name`
