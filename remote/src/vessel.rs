@@ -107,88 +107,169 @@ fn up(
     open: &AtomicBool,
 ) -> Result<Counts, BridgeError> {
     let ipc = asv_ipc::Session::open(&opts.prefix, "bridge-vessel-up")?;
-    let opt = |buffer, history| ReceiverOptions {
-        buffer_size: Some(buffer),
-        history,
-    };
-    // History as a late controller asks for it: the state the plant waits on, the
-    // references already published, the run control so far.
-    let states = ipc.receiver_on::<StateSample>(&STATE, opt(asv_ipc::RECORDER_BUFFER, 1))?;
-    let refs = ipc.receiver_on::<ReferenceSample>(
-        &REFERENCE,
-        opt(2 * REFERENCE_HISTORY, REFERENCE_HISTORY),
-    )?;
-    let controls = ipc.receiver_on::<ControlSample>(&CONTROL, opt(64, CONTROL_HISTORY))?;
-    // For a remote standby that takes over from the vessel's own controller: what it
-    // commands and what the plant applies, as a local standby watches them.
-    let commands = ipc.receiver_with_buffer::<CommandSample>(asv_ipc::RECORDER_BUFFER)?;
-    let applied = ipc.receiver_with_buffer::<AppliedSample>(asv_ipc::RECORDER_BUFFER)?;
+    let inputs = UpInputs::open(&ipc)?;
     let k = &opts.keys;
-    let (p_state, p_ref, p_ctl) = (
-        link::publisher(session, &k.state)?,
-        link::publisher(session, &k.reference)?,
-        link::publisher(session, &k.control)?,
-    );
-    let (p_cmd, p_applied) = (
-        link::publisher(session, &k.onboard_command)?,
-        link::publisher(session, &k.applied)?,
-    );
+    let outputs = UpOutputs::declare(session, k)?;
     let queries = Queries::declare(session, k)?;
     let _ = ready.send(());
     open.store(true, Ordering::Release);
-    let mut history = History::default();
-    let mut counts = Counts::default();
-    let mut final_at: Option<Instant> = None;
-    let mut failed = None;
-    while crate::keep_going(stop, final_at) {
+    let mut up = Up::default();
+    while crate::keep_going(stop, up.final_at) {
         let deadline = asv_ipc::monotonic_ns() + POLL.as_nanos() as u64;
-        match asv_ipc::wait_any(&[&states, &refs, &controls, &commands, &applied], deadline) {
+        match inputs.wait(deadline) {
             Ok(_) => {}
             Err(IpcError::TerminationRequested) => break,
             Err(e) => return Err(e.into()),
         }
+        up.forward(&inputs, &outputs, k.tag, view)?;
+        queries.answer(k, &opts.scenario, &up.history);
+    }
+    Ok(up.counts)
+}
+
+/// The loop's services the up thread reads.
+struct UpInputs {
+    states: asv_ipc::Receiver<StateSample>,
+    refs: asv_ipc::Receiver<ReferenceSample>,
+    controls: asv_ipc::Receiver<ControlSample>,
+    commands: asv_ipc::Receiver<CommandSample>,
+    applied: asv_ipc::Receiver<AppliedSample>,
+}
+
+impl UpInputs {
+    /// Connects to the loop's services with the history a late controller asks for: the
+    /// state the plant waits on, the references already published, the run control so far;
+    /// and, for a remote standby that takes over from the vessel's own controller, what it
+    /// commands and what the plant applies, as a local standby watches them.
+    fn open(ipc: &asv_ipc::Session) -> Result<Self, BridgeError> {
+        let opt = |buffer, history| ReceiverOptions {
+            buffer_size: Some(buffer),
+            history,
+        };
+        let states = ipc.receiver_on::<StateSample>(&STATE, opt(asv_ipc::RECORDER_BUFFER, 1))?;
+        let refs = ipc.receiver_on::<ReferenceSample>(
+            &REFERENCE,
+            opt(2 * REFERENCE_HISTORY, REFERENCE_HISTORY),
+        )?;
+        let controls = ipc.receiver_on::<ControlSample>(&CONTROL, opt(64, CONTROL_HISTORY))?;
+        let commands = ipc.receiver_with_buffer::<CommandSample>(asv_ipc::RECORDER_BUFFER)?;
+        let applied = ipc.receiver_with_buffer::<AppliedSample>(asv_ipc::RECORDER_BUFFER)?;
+        Ok(Self {
+            states,
+            refs,
+            controls,
+            commands,
+            applied,
+        })
+    }
+
+    /// Blocks until any of them has a sample, or `deadline`.
+    fn wait(&self, deadline: u64) -> Result<bool, IpcError> {
+        asv_ipc::wait_any(
+            &[
+                &self.states,
+                &self.refs,
+                &self.controls,
+                &self.commands,
+                &self.applied,
+            ],
+            deadline,
+        )
+    }
+}
+
+/// The zenoh publishers the up thread puts each kind of sample on.
+struct UpOutputs {
+    state: zenoh::pubsub::Publisher<'static>,
+    reference: zenoh::pubsub::Publisher<'static>,
+    control: zenoh::pubsub::Publisher<'static>,
+    command: zenoh::pubsub::Publisher<'static>,
+    applied: zenoh::pubsub::Publisher<'static>,
+}
+
+impl UpOutputs {
+    /// Declares them on the run's keys.
+    fn declare(session: &zenoh::Session, k: &Keys) -> Result<Self, BridgeError> {
+        let (state, reference, control) = (
+            link::publisher(session, &k.state)?,
+            link::publisher(session, &k.reference)?,
+            link::publisher(session, &k.control)?,
+        );
+        let (command, applied) = (
+            link::publisher(session, &k.onboard_command)?,
+            link::publisher(session, &k.applied)?,
+        );
+        Ok(Self {
+            state,
+            reference,
+            control,
+            command,
+            applied,
+        })
+    }
+}
+
+/// What the up thread keeps between batches.
+#[derive(Default)]
+struct Up {
+    history: History,
+    counts: Counts,
+    /// When the final state went out (the thread lingers a little after it).
+    final_at: Option<Instant>,
+}
+
+impl Up {
+    /// Forwards one batch, run control and references before the states of the same batch:
+    /// a controller that holds state k must already have ref k (and a switch named for tick
+    /// k). A failed put fails the thread after the batch.
+    fn forward(
+        &mut self,
+        inputs: &UpInputs,
+        outputs: &UpOutputs,
+        tag: u64,
+        view: &LoopView,
+    ) -> Result<(), BridgeError> {
+        let (history, counts, final_at) = (&mut self.history, &mut self.counts, &mut self.final_at);
+        let mut failed = None;
         let mut put = |p: &zenoh::pubsub::Publisher<'_>, bytes| {
             if let Err(e) = link::put(p, bytes) {
                 failed.get_or_insert(e);
             }
         };
-        // Run control and references before the states of the same batch: a controller
-        // that holds state k must already have ref k (and a switch named for tick k).
-        controls.drain(&mut |c| {
-            put(&p_ctl, encode(k.tag, &c));
+        inputs.controls.drain(&mut |c| {
+            put(&outputs.control, encode(tag, &c));
             counts.forwarded.control += 1;
             History::keep(&mut history.controls, CONTROL_HISTORY, c);
         })?;
-        refs.drain(&mut |r| {
-            put(&p_ref, encode(k.tag, &r));
+        inputs.refs.drain(&mut |r| {
+            put(&outputs.reference, encode(tag, &r));
             counts.forwarded.reference += 1;
             History::keep(&mut history.references, REFERENCE_HISTORY, r);
         })?;
-        commands.drain(&mut |c| {
+        inputs.commands.drain(&mut |c| {
             // A remote controller's own commands went the other way already.
             if !view.is_granted(c.epoch) {
-                put(&p_cmd, encode(k.tag, &c));
+                put(&outputs.command, encode(tag, &c));
                 counts.forwarded.onboard_command += 1;
             }
         })?;
-        applied.drain(&mut |a| {
-            put(&p_applied, encode(k.tag, &a));
+        inputs.applied.drain(&mut |a| {
+            put(&outputs.applied, encode(tag, &a));
             counts.forwarded.applied += 1;
         })?;
-        states.drain(&mut |s| {
-            put(&p_state, encode(k.tag, &s));
+        inputs.states.drain(&mut |s| {
+            put(&outputs.state, encode(tag, &s));
             counts.forwarded.state += 1;
             view.saw_state(s.k, s.active_epoch);
             if s.is_final() {
                 final_at.get_or_insert_with(Instant::now);
             }
         })?;
-        if let Some(e) = failed.take() {
-            return Err(e);
+        match failed {
+            Some(e) => Err(e),
+            None => Ok(()),
         }
-        queries.answer(k, &opts.scenario, &history);
     }
-    Ok(counts)
 }
 
 /// The two queryables, read between batches by the up thread. Ring handlers: a burst of

@@ -148,19 +148,9 @@ impl<'a> Supervisor<'a> {
         self.await_ready()?;
         let t0 = self.start()?;
         let mut progress = Progress::new(opts.progress, s.ticks());
-        // Rows before epoch 1's first command carry its name (it said it when ready).
-        let first = self
-            .name_of(1)
-            .and_then(|n| ControllerLabel::named(&n, 1))
-            .unwrap_or_else(|| ControllerLabel::builtin(s.default_controller, 1));
-        let mut rec = Recorder::new(s.ticks(), first);
+        let mut rec = Recorder::new(s.ticks(), self.first_label());
         let schedule = (!opts.lockstep).then(|| (t0, (s.dt * 1e9).round() as u64));
         let mut health = Health::new(schedule, s.realtime.hang_timeout);
-        let poll = if opts.lockstep {
-            LOCKSTEP_POLL
-        } else {
-            REALTIME_POLL
-        };
         let mut mark = 0;
         // A signal ends the run with its partial log, whatever fails after it (an iceoryx2
         // call that the signal interrupted): the run is "interrupted", never "failed".
@@ -205,38 +195,66 @@ impl<'a> Supervisor<'a> {
                 or_stop!(inputs.drain_into(&mut rec));
                 break (!rec.complete()).then_some(f);
             }
-            // A live controller that no longer commands: hung, or emitting garbage.
-            let active = health.active_epoch();
-            if self.pending.is_none() && self.is_remote(active) {
-                // A remote controller is never restarted from here: the fallback takes over.
-                let failing = health.failing(&self.alive, monotonic_ns());
-                or_stop!(self.watch_remote(active, tick, failing));
-                if self.pending.is_some() {
-                    health.replaced();
-                }
-            } else if self.pending.is_none() {
-                if let Some(reason) = health.failing(&self.alive, monotonic_ns()) {
-                    let epoch = health.active_epoch();
-                    if let Some(f) = or_stop!(self.replace_controller(epoch, tick, &reason, true)) {
-                        break Some(f);
-                    }
-                    health.replaced();
-                }
+            if let Some(f) = or_stop!(self.judge_active(&mut health, tick)) {
+                break Some(f);
             }
             self.report_status(&mut progress, &mut health, rec.applied_done());
-            match schedule {
-                // Realtime: wake mid-tick, never at t_k, when plant and controller both run.
-                Some((t0, period)) => {
-                    let now = monotonic_ns();
-                    let wake = asv_ipc::next_mid_tick_ns(t0, period, now + 1);
-                    std::thread::sleep(Duration::from_nanos(wake - now));
-                }
-                None => std::thread::sleep(poll),
-            }
+            self.pause(schedule);
         };
         let t_end = monotonic_ns();
         progress.finish();
         self.finish(&mut rec, sink, t_end, failure)
+    }
+
+    /// The label of the rows before epoch 1's first command: its name (it said it when
+    /// ready), else the scenario's default law.
+    fn first_label(&self) -> ControllerLabel {
+        self.name_of(1)
+            .and_then(|n| ControllerLabel::named(&n, 1))
+            .unwrap_or_else(|| ControllerLabel::builtin(self.opts.scenario.default_controller, 1))
+    }
+
+    /// A live controller that no longer commands (hung, or emitting garbage) is replaced,
+    /// unless a swap or restart is already pending. Returns the run's failure when the
+    /// restarts are used up.
+    fn judge_active(&mut self, health: &mut Health, tick: u64) -> Result<Option<String>> {
+        let active = health.active_epoch();
+        if self.pending.is_none() && self.is_remote(active) {
+            // A remote controller is never restarted from here: the fallback takes over.
+            let failing = health.failing(&self.alive, monotonic_ns());
+            self.watch_remote(active, tick, failing)?;
+            if self.pending.is_some() {
+                health.replaced();
+            }
+        } else if self.pending.is_none() {
+            if let Some(reason) = health.failing(&self.alive, monotonic_ns()) {
+                let epoch = health.active_epoch();
+                if let Some(f) = self.replace_controller(epoch, tick, &reason, true)? {
+                    return Ok(Some(f));
+                }
+                health.replaced();
+            }
+        }
+        Ok(None)
+    }
+
+    /// Sleeps until the next look at the run: realtime mid-tick (never at t_k, when plant
+    /// and controller both run), lockstep after a short poll.
+    fn pause(&self, schedule: Option<(u64, u64)>) {
+        let poll = if self.opts.lockstep {
+            LOCKSTEP_POLL
+        } else {
+            REALTIME_POLL
+        };
+        match schedule {
+            // Realtime: wake mid-tick, never at t_k, when plant and controller both run.
+            Some((t0, period)) => {
+                let now = monotonic_ns();
+                let wake = asv_ipc::next_mid_tick_ns(t0, period, now + 1);
+                std::thread::sleep(Duration::from_nanos(wake - now));
+            }
+            None => std::thread::sleep(poll),
+        }
     }
 
     /// Tick 0, a moment from now: the START sample every process waits for.

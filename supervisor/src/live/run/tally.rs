@@ -1,10 +1,11 @@
 //! What the written ticks add up to: latency histograms, incident counts, swaps, and the
 //! label and gains each row carries forward (`timing.json` is assembled from it).
 
+use asv_ipc::samples::AppliedSample;
 use asv_node::tick::TickSchedule;
 
 use super::epochs::{Epoch, Origin};
-use super::slots::Slot;
+use super::slots::{CommandSlot, Slot};
 use crate::folder::timing_json::SwapRecord;
 use crate::record::timing_csv::verdict_of_status;
 use crate::record::{ControllerLabel, TickRecord, TickTiming, TimingHistograms, Verdict};
@@ -92,20 +93,7 @@ impl Tally {
         };
         let schedule = TickSchedule::new(ctx.t0, s.dt, s.realtime.command_deadline);
         self.command_budget_ns = Some(schedule.command_budget_ns);
-        match verdict {
-            Verdict::DeadlineMiss => self.misses += 1,
-            Verdict::Rejected => self.rejected += 1,
-            Verdict::Skipped => {
-                self.skipped += 1;
-                let n = self.skipped_ranges.len();
-                match self.skipped_ranges.last_mut() {
-                    Some(r) if r[1] + 1 == k => r[1] = k,
-                    _ if n < MAX_SKIPPED_RANGES => self.skipped_ranges.push([k, k]),
-                    _ => {} // counted in `skipped` only
-                }
-            }
-            Verdict::Applied => {}
-        }
+        self.count(k, verdict);
         let mut timing = TickTiming {
             tick: k,
             wake_lateness_ns: (!ctx.lockstep).then(|| schedule.lateness_ns(k, a.t_wake_ns)),
@@ -119,36 +107,7 @@ impl Tally {
         if verdict == Verdict::Applied {
             match slot.commands.iter().flatten().find(|c| c.epoch == a.epoch) {
                 Some(c) => {
-                    self.last_gains = c.gains;
-                    // The supervisor checked nothing about the name: the plant applies only
-                    // named commands, so this is the law's own name.
-                    let label = ControllerLabel {
-                        name: c.name,
-                        epoch: c.epoch,
-                    };
-                    let origin = ctx
-                        .epochs
-                        .iter()
-                        .find(|e| e.epoch == c.epoch)
-                        .map(|e| e.origin);
-                    let handed = matches!(
-                        origin,
-                        Some(Origin::Swap | Origin::Remote | Origin::Fallback)
-                    );
-                    if label.epoch != self.last_label.epoch && handed {
-                        self.swaps.push(SwapRecord {
-                            tick: k,
-                            from: self.last_label.to_string(),
-                            to: label.to_string(),
-                            command_jump: jump(self.last_tau, a.tau),
-                            largest_change_before: self
-                                .recent_jumps
-                                .iter()
-                                .copied()
-                                .fold(0.0, f64::max),
-                        });
-                    }
-                    self.last_label = label;
+                    self.follow(k, c, &a, ctx);
                     timing.state_to_controller_ns =
                         Some(c.t_receive_ns.saturating_sub(a.t_state_publish_ns));
                     timing.compute_ns = Some(c.t_publish_ns.saturating_sub(c.t_receive_ns));
@@ -160,13 +119,7 @@ impl Tally {
             timing.state_to_cmd_ns = Some(a.t_command_ns.saturating_sub(a.t_state_publish_ns));
         }
         self.hist.record(&timing);
-        if self.last_tau.is_some() {
-            if self.recent_jumps.len() == JUMPS_BEFORE {
-                self.recent_jumps.pop_front();
-            }
-            self.recent_jumps.push_back(jump(self.last_tau, a.tau));
-        }
-        self.last_tau = Some(a.tau);
+        self.remember_tau(a.tau);
         self.rows += 1;
         Some(
             TickRecord::new(
@@ -181,6 +134,69 @@ impl Tally {
             )
             .with_timing(timing),
         )
+    }
+
+    /// Counts tick `k`'s incident, if any; a skipped tick extends the last skipped range or
+    /// opens one (up to [`MAX_SKIPPED_RANGES`]).
+    fn count(&mut self, k: u64, verdict: Verdict) {
+        match verdict {
+            Verdict::DeadlineMiss => self.misses += 1,
+            Verdict::Rejected => self.rejected += 1,
+            Verdict::Skipped => {
+                self.skipped += 1;
+                let n = self.skipped_ranges.len();
+                match self.skipped_ranges.last_mut() {
+                    Some(r) if r[1] + 1 == k => r[1] = k,
+                    _ if n < MAX_SKIPPED_RANGES => self.skipped_ranges.push([k, k]),
+                    _ => {} // counted in `skipped` only
+                }
+            }
+            Verdict::Applied => {}
+        }
+    }
+
+    /// The applied command `c` of tick `k` names the row's law and gains from here on; a
+    /// change of epoch by a swap, a remote swap or a fallback is recorded as a swap, with
+    /// its jump in tau beside the largest change of the ticks before.
+    fn follow(&mut self, k: u64, c: &CommandSlot, a: &AppliedSample, ctx: &RecordContext<'_>) {
+        self.last_gains = c.gains;
+        // The supervisor checked nothing about the name: the plant applies only
+        // named commands, so this is the law's own name.
+        let label = ControllerLabel {
+            name: c.name,
+            epoch: c.epoch,
+        };
+        let origin = ctx
+            .epochs
+            .iter()
+            .find(|e| e.epoch == c.epoch)
+            .map(|e| e.origin);
+        let handed = matches!(
+            origin,
+            Some(Origin::Swap | Origin::Remote | Origin::Fallback)
+        );
+        if label.epoch != self.last_label.epoch && handed {
+            self.swaps.push(SwapRecord {
+                tick: k,
+                from: self.last_label.to_string(),
+                to: label.to_string(),
+                command_jump: jump(self.last_tau, a.tau),
+                largest_change_before: self.recent_jumps.iter().copied().fold(0.0, f64::max),
+            });
+        }
+        self.last_label = label;
+    }
+
+    /// Keeps the change from the previous tau in the last [`JUMPS_BEFORE`] ticks', and `tau`
+    /// as the previous one.
+    fn remember_tau(&mut self, tau: [f64; 3]) {
+        if self.last_tau.is_some() {
+            if self.recent_jumps.len() == JUMPS_BEFORE {
+                self.recent_jumps.pop_front();
+            }
+            self.recent_jumps.push_back(jump(self.last_tau, tau));
+        }
+        self.last_tau = Some(tau);
     }
 }
 
