@@ -159,23 +159,7 @@ fn schema(topic: &str) -> (&'static str, Vec<u8>) {
             p.insert("pose".into(), pose);
             ("foxglove.PoseInFrame", object("foxglove.PoseInFrame", p))
         }
-        "/asv/scene" => {
-            let point = json!({"type": "object", "properties": numbers(&["x", "y", "z"])});
-            let color = json!({"type": "object", "properties": numbers(&["r", "g", "b", "a"])});
-            let line = json!({"type": "object", "properties": {
-                "type": {"type": "integer"}, "pose": pose, "thickness": {"type": "number"},
-                "scale_invariant": {"type": "boolean"}, "points": {"type": "array", "items": point},
-                "color": color, "colors": {"type": "array", "items": color},
-                "indices": {"type": "array", "items": {"type": "integer"}}}});
-            let entity = json!({"type": "object", "properties": {
-                "timestamp": time, "frame_id": {"type": "string"}, "id": {"type": "string"},
-                "lifetime": time, "frame_locked": {"type": "boolean"},
-                "lines": {"type": "array", "items": line}}});
-            let mut p = serde_json::Map::new();
-            p.insert("deletions".into(), json!({"type": "array"}));
-            p.insert("entities".into(), json!({"type": "array", "items": entity}));
-            ("foxglove.SceneUpdate", object("foxglove.SceneUpdate", p))
-        }
+        "/asv/scene" => scene_schema(time, pose),
         _ => {
             let mut p = serde_json::Map::new();
             p.insert("timestamp".into(), time);
@@ -189,6 +173,25 @@ fn schema(topic: &str) -> (&'static str, Vec<u8>) {
             )
         }
     }
+}
+
+/// `foxglove.SceneUpdate`, as far as the path's lines use it.
+fn scene_schema(time: serde_json::Value, pose: serde_json::Value) -> (&'static str, Vec<u8>) {
+    let point = json!({"type": "object", "properties": numbers(&["x", "y", "z"])});
+    let color = json!({"type": "object", "properties": numbers(&["r", "g", "b", "a"])});
+    let line = json!({"type": "object", "properties": {
+        "type": {"type": "integer"}, "pose": pose, "thickness": {"type": "number"},
+        "scale_invariant": {"type": "boolean"}, "points": {"type": "array", "items": point},
+        "color": color, "colors": {"type": "array", "items": color},
+        "indices": {"type": "array", "items": {"type": "integer"}}}});
+    let entity = json!({"type": "object", "properties": {
+        "timestamp": time, "frame_id": {"type": "string"}, "id": {"type": "string"},
+        "lifetime": time, "frame_locked": {"type": "boolean"},
+        "lines": {"type": "array", "items": line}}});
+    let mut p = serde_json::Map::new();
+    p.insert("deletions".into(), json!({"type": "array"}));
+    p.insert("entities".into(), json!({"type": "array", "items": entity}));
+    ("foxglove.SceneUpdate", object("foxglove.SceneUpdate", p))
 }
 
 /// The latencies of `asv.Timing`, as `timing.csv` names them.

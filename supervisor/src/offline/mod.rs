@@ -1,8 +1,8 @@
 //! The offline tools over finished run folders: the report and its figures (`report/`),
 //! `compare`, `replay`, `export`, `tune`, `study` and `bench` (which starts live runs only
 //! through [`crate::live::run`]'s public API and lists sessions through the registry). They
-//! read a folder only through the formats at the crate root ([`crate::folder`],
-//! [`asv_run_folder::record`], [`crate::metrics`]), never the live loop's internals.
+//! read a folder only through the run folder's formats (`asv_run_folder`) and the metrics
+//! ([`crate::metrics`]), never the live loop's internals.
 
 pub mod bench;
 pub mod compare;
