@@ -160,7 +160,8 @@ pub(super) fn header<DB: DrawingBackend>(
 }
 
 /// Keeps at most about `2·TIME_BUCKETS` points: per bucket of consecutive samples its minimum
-/// and its maximum (in time order), plus the first and the last sample.
+/// and its maximum (in time order; one sample where they are one, a flat bucket), plus the
+/// first and the last sample.
 pub(super) fn decimate(t: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
     let n = t.len().min(y.len());
     if n <= 2 * TIME_BUCKETS {
@@ -182,10 +183,11 @@ pub(super) fn decimate(t: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
             }
         }
         let (a, b) = if lo <= hi { (lo, hi) } else { (hi, lo) };
-        for i in [a, b] {
-            if i > 0 && (i != b || a != b) {
-                out.push((t[i], y[i]));
-            }
+        // A flat bucket (a == b) keeps its one sample: dropping it drew a constant stretch
+        // (a gain before a swap) as a ramp from t = 0 to the first bucket that moved.
+        let picks = if a == b { &[a][..] } else { &[a, b][..] };
+        for &i in picks.iter().filter(|&&i| i > 0) {
+            out.push((t[i], y[i]));
         }
         start = end;
     }

@@ -486,6 +486,29 @@ fn decimation_keeps_extremes_and_ends() {
     assert_eq!(decimate(&t[..100], &y[..100]).len(), 100);
 }
 
+/// A gain held at 100 up to a swap at tick 1403, then 103.6: the decimated line is flat up to
+/// the bucket of the swap (it was one straight ramp from t = 0 to the swap).
+#[test]
+fn decimation_keeps_a_flat_stretch_flat() {
+    let n: usize = 10_000;
+    let swap = 1403;
+    let t: Vec<f64> = (0..n).map(|k| k as f64 * 0.01).collect();
+    let y: Vec<f64> = (0..n)
+        .map(|k| if k < swap { 100.0 } else { 103.6 })
+        .collect();
+    let d = decimate(&t, &y);
+    let bucket = n.div_ceil(TIME_BUCKETS);
+    let before = t[swap - bucket];
+    assert!(d.iter().filter(|p| p.0 < before).count() > 100, "{d:?}");
+    for p in d.iter().filter(|p| p.0 < before) {
+        assert_eq!(p.1, 100.0, "flat before the swap: {p:?}");
+    }
+    for p in d.iter().filter(|p| p.0 >= t[swap]) {
+        assert_eq!(p.1, 103.6, "flat after it: {p:?}");
+    }
+    assert!(d.windows(2).all(|w| w[0].0 < w[1].0), "time order");
+}
+
 #[test]
 fn tick_labels_are_short() {
     assert_eq!(tick_label(&0.1), "0.1");
