@@ -316,6 +316,11 @@ fn asv_stop_ends_a_run_as_ctrl_c_does_and_returns_0() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(130), "{err}");
     assert!(err.contains("partial log of"), "{err}");
+    // One error line, the supervisor's: the processes it stopped say nothing (Ctrl-C
+    // printed four, two of them interleaved mid-line).
+    let errors: Vec<&str> = err.lines().filter(|l| l.contains("error:")).collect();
+    assert_eq!(errors.len(), 1, "{err}");
+    assert!(errors[0].starts_with("error: interrupted"), "{err}");
     let names: Vec<String> = std::fs::read_dir(&out)
         .expect("the run folder")
         .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())

@@ -22,13 +22,46 @@ impl From<ScenarioError> for BadInput {
 /// The exit code of a process that refused its input (clap's own for bad arguments too).
 pub const EXIT_BAD_INPUT: u8 = 2;
 
+/// A loop that ended because it was told to (the supervisor's stop, or SIGINT/SIGTERM, which
+/// only the supervisor sends a loop process): exit 1, as before, but no `error:` line, since
+/// the supervisor reports the stop itself (Ctrl-C printed four error lines, two interleaved).
+#[derive(Debug, thiserror::Error)]
+#[error("stopped at tick {0}")]
+pub struct Stopped(pub u64);
+
+/// Whether `e` is a stop the process was asked for ([`Stopped`], or the termination request
+/// a blocking wait returned).
+fn asked_to_stop(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<Stopped>().is_some()
+            || matches!(
+                c.downcast_ref::<asv_ipc::IpcError>(),
+                Some(asv_ipc::IpcError::TerminationRequested)
+            )
+    })
+}
+
+/// Writes `line` to stderr in one `write`, so that the lines of processes sharing a terminal
+/// never interleave mid-line (`eprintln!` writes each piece of its format apart).
+pub fn write_stderr_line(line: &str) {
+    use std::io::Write;
+    let mut text = String::with_capacity(line.len() + 1);
+    text.push_str(line);
+    text.push('\n');
+    let _ = std::io::stderr().lock().write_all(text.as_bytes());
+}
+
 /// The process exit code for a loop's result: 0, 2 for bad input, 1 otherwise (with the
-/// error on stderr).
+/// error on stderr, unless the loop was asked to stop).
 pub fn exit_code(result: Result<()>, who: &str) -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("{who}: error: {e:#}");
+            if asked_to_stop(&e) {
+                tracing::debug!("{who}: {e:#}");
+                return std::process::ExitCode::from(1);
+            }
+            write_stderr_line(&format!("{who}: error: {e:#}"));
             if e.downcast_ref::<BadInput>().is_some() || e.downcast_ref::<ScenarioError>().is_some()
             {
                 std::process::ExitCode::from(EXIT_BAD_INPUT)

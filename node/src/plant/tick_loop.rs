@@ -275,7 +275,7 @@ impl<'a, P: PlantPorts, K: Clock> PlantLoop<'a, P, K> {
             }
         })?;
         if stop || self.ports.terminated() {
-            bail!("stopped at tick {k}");
+            return Err(crate::args::Stopped(k).into());
         }
         Ok(self.gate.active_epoch(k) != before)
     }
