@@ -180,6 +180,13 @@ fn status_json_follows_a_running_session() {
     assert_eq!(s["controller"], "pid#1");
     assert_eq!(s["pid"], guard.0.as_ref().expect("the supervisor").id());
     assert_eq!(s["out"], dir.to_str().expect("UTF-8 path"));
+    // The folder is known from tick 0 on, not from the first row, which waits 1024 ticks for
+    // the tick's samples to settle (`out` was null for the first ~11 s).
+    assert!(s["tick"].as_u64() < Some(1024), "{s}");
+    assert!(
+        dir.join("run.json").is_file(),
+        "the folder exists, described"
+    );
     assert!(
         s["deadline_misses"].is_u64() && s["wake_p99_us"].is_f64(),
         "{s}"

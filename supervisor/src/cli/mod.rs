@@ -405,17 +405,23 @@ fn push_row(
     described: &Described,
     r: &TickRecord,
 ) -> Result<()> {
-    let out = match output {
-        Some(o) => o,
-        None => {
-            let s = described.scenario;
-            let mut o = RunOutput::create(plan, s.dt, s.ticks())?;
-            o.describe(described.info(plan.stamp(), o.dir()), Some(s.text()))?;
-            if described.mcap {
-                o.with_mcap(s.ticks())?;
-            }
-            output.insert(o)
+    Ok(open_output(output, plan, described)?.push(r)?)
+}
+
+/// The run's output, made (and described) the first time it is asked for.
+fn open_output<'o>(
+    output: &'o mut Option<RunOutput>,
+    plan: &OutPlan,
+    described: &Described,
+) -> Result<&'o mut RunOutput> {
+    if output.is_none() {
+        let s = described.scenario;
+        let mut o = RunOutput::create(plan, s.dt, s.ticks())?;
+        o.describe(described.info(plan.stamp(), o.dir()), Some(s.text()))?;
+        if described.mcap {
+            o.with_mcap(s.ticks())?;
         }
-    };
-    Ok(out.push(r)?)
+        *output = Some(o);
+    }
+    Ok(output.as_mut().expect("made above"))
 }

@@ -1,12 +1,13 @@
 //! `asv run`: the loop as three processes over iceoryx2, supervised.
 
 use anyhow::Result;
-use asv::live::run::{run_into, CpuPins, RunOptions, RunReport, Tuning};
+use asv::live::run::{run_into, CpuPins, RowSink, RunOptions, RunReport, Tuning};
 use asv::metrics;
 use asv::output::{BadInput, Interrupted, OutPlan, RunOutput};
 use asv::table::timing_table;
+use asv_run_folder::record::TickRecord;
 
-use super::{bin_dir_or_default, draw_run_plots, push_row, Described, ScenarioArgs};
+use super::{bin_dir_or_default, draw_run_plots, open_output, push_row, Described, ScenarioArgs};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -166,17 +167,15 @@ fn supervise(
     quiet: bool,
 ) -> Result<()> {
     let s = &opts.scenario;
-    let mut output: Option<RunOutput> = None;
-    let result = run_into(opts, &mut |r| {
-        push_row(&mut output, plan, described, r)?;
-        if let Some(o) = &output {
-            // For asv status: where this run writes (an atomic load after the first row).
-            opts.out_dir.get_or_init(|| o.dir().to_path_buf());
-        }
-        Ok(())
-    });
+    let mut folder = Folder {
+        output: None,
+        plan,
+        described,
+        opts,
+    };
+    let result = run_into(opts, &mut folder);
     let interrupted = asv_ipc::termination_requested();
-    let (report, output) = settled(result, output, &s.name, interrupted)?;
+    let (report, output) = settled(result, folder.output, &s.name, interrupted)?;
     let Some(mut output) = output else {
         let why = report.failure.as_deref().unwrap_or("the run has no ticks");
         return Err(match interrupted {
@@ -221,6 +220,28 @@ fn supervise(
                 false => anyhow::anyhow!(msg),
             })
         }
+    }
+}
+
+/// The run's folder, made when the run reaches tick 0, so that `asv status` shows it from
+/// then on (it waited for the first row, 10 s later), and its rows.
+struct Folder<'a> {
+    output: Option<RunOutput>,
+    plan: &'a OutPlan,
+    described: &'a Described<'a>,
+    opts: &'a RunOptions,
+}
+
+impl RowSink for Folder<'_> {
+    fn started(&mut self) -> Result<()> {
+        let o = open_output(&mut self.output, self.plan, self.described)?;
+        // For asv status: where this run writes (an atomic load).
+        self.opts.out_dir.get_or_init(|| o.dir().to_path_buf());
+        Ok(())
+    }
+
+    fn row(&mut self, r: &TickRecord) -> Result<()> {
+        push_row(&mut self.output, self.plan, self.described, r)
     }
 }
 

@@ -65,17 +65,33 @@ const FAILURE_GRACE: Duration = Duration::from_millis(150);
 /// already leaving.
 const COMPLETE_GRACE: Duration = Duration::from_secs(1);
 
+/// Where a live run's rows go, and when the run reached tick 0.
+pub trait RowSink {
+    /// Tick 0 was applied: the run has begun, so its folder may be made now (a run that never
+    /// gets here leaves none), long before its first row, which waits for the samples of
+    /// its tick to settle (10 s in realtime).
+    fn started(&mut self) -> Result<()> {
+        Ok(())
+    }
+
+    /// A complete tick's row, in tick order.
+    fn row(&mut self, r: &TickRecord) -> Result<()>;
+}
+
+impl<F: FnMut(&TickRecord) -> Result<()>> RowSink for F {
+    fn row(&mut self, r: &TickRecord) -> Result<()> {
+        self(r)
+    }
+}
+
 /// Runs the loop across processes, keeping no rows (benchmarks want only the timing).
 pub fn run(opts: &RunOptions) -> Result<RunReport> {
-    run_into(opts, &mut |_| Ok(()))
+    run_into(opts, &mut |_: &TickRecord| Ok(()))
 }
 
 /// Runs the loop across processes and hands every complete tick's row to `sink` as it is
 /// recorded (in tick order, a bounded window behind the loop). An error of `sink` ends the run.
-pub fn run_into(
-    opts: &RunOptions,
-    sink: &mut dyn FnMut(&TickRecord) -> Result<()>,
-) -> Result<RunReport> {
+pub fn run_into(opts: &RunOptions, sink: &mut dyn RowSink) -> Result<RunReport> {
     let t_run = monotonic_ns();
     let prefix = asv_ipc::unique_prefix(crate::live::registry::RUN_TAG);
     let mut guard = RunGuard::new(&prefix);
@@ -138,7 +154,8 @@ impl<'a> Supervisor<'a> {
         })
     }
 
-    fn supervise(&mut self, sink: &mut dyn FnMut(&TickRecord) -> Result<()>) -> Result<RunReport> {
+    fn supervise(&mut self, rows: &mut dyn RowSink) -> Result<RunReport> {
+        let mut begun = false;
         let opts = self.opts;
         let s = &opts.scenario;
         self.spawn_all()?;
@@ -168,6 +185,10 @@ impl<'a> Supervisor<'a> {
         }
         let failure = loop {
             or_stop!(self.receive(&inputs, &mut rec, &mut health));
+            if !begun && rec.applied_done() > 0 {
+                begun = true;
+                or_stop!(rows.started());
+            }
             if opts.lockstep && rec.applied_done() > mark {
                 // Everything up to here is out of the buffers: the plant may run on.
                 mark = rec.applied_done();
@@ -176,7 +197,7 @@ impl<'a> Supervisor<'a> {
                     .send(RecorderProgress { applied_done: mark }));
             }
             health.catch_up(&rec);
-            or_stop!(rec.flush(&self.record_context(t0), sink));
+            or_stop!(rec.flush(&self.record_context(t0), &mut |r| rows.row(r)));
             if rec.complete() {
                 break None;
             }
@@ -203,7 +224,7 @@ impl<'a> Supervisor<'a> {
         };
         let t_end = monotonic_ns();
         progress.finish();
-        self.finish(&mut rec, sink, t_end, failure)
+        self.finish(&mut rec, &mut |r| rows.row(r), t_end, failure)
     }
 
     /// The label of the rows before epoch 1's first command: its name (it said it when
