@@ -332,3 +332,61 @@ fn tool_folders_have_their_own_latest_and_runs_latest_stays_the_run() {
     asv_in(tmp.path(), &["report", "runs/latest"]);
     assert_eq!(latest(&runs), run);
 }
+
+/// Every process's stderr comes to the terminal whole, behind its prefix, and is kept in the
+/// run folder's `logs/` (0600), which `asv logs` prints: one process's, or all behind a
+/// header each; a name that is no process is a usage error.
+#[test]
+fn each_process_has_its_log_in_the_run_folder_and_asv_logs_prints_it() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = tmp.path().join("run");
+    let o = support::asv_command()
+        .args([
+            "run",
+            "config/circular.toml",
+            "--lockstep",
+            "--duration",
+            "2",
+            "-q",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .env("RUST_LOG", "info")
+        .env("NO_COLOR", "1")
+        .current_dir(repo())
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("asv runs");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    for (log, prefix, says) in [
+        ("plant", "[plant] ", "plant done"),
+        ("controller", "[controller#1] ", "controller done"),
+    ] {
+        let path = out.join("logs").join(format!("{log}.log"));
+        let text = fs::read_to_string(&path).unwrap_or_else(|e| panic!("{log}.log: {e}"));
+        assert!(text.lines().all(|l| l.starts_with(prefix)), "{text}");
+        assert!(text.contains(says), "{text}");
+        use std::os::unix::fs::PermissionsExt;
+        let mode = fs::metadata(&path).expect("stat").permissions().mode();
+        assert_eq!(mode & 0o777, 0o600);
+        // On the terminal, the same lines, whole.
+        for l in text.lines() {
+            assert!(err.lines().any(|e| e == l), "{l} not on stderr: {err}");
+        }
+        let shown = asv_in(tmp.path(), &["logs", out.to_str().expect("utf-8"), log]);
+        assert_eq!(String::from_utf8_lossy(&shown.stdout), text);
+    }
+    assert!(
+        !err.lines()
+            .any(|l| l.contains("asv_node::") && !l.starts_with('[')),
+        "a child's line without its prefix: {err}"
+    );
+    let all = asv_in(tmp.path(), &["logs", out.to_str().expect("utf-8")]);
+    let all = String::from_utf8_lossy(&all.stdout).into_owned();
+    for header in ["==> supervisor <==", "==> plant <==", "==> controller <=="] {
+        assert!(all.contains(header), "{all}");
+    }
+    let bad = support::asv(&["logs", out.to_str().expect("utf-8"), "nope"]);
+    assert_eq!(bad.status.code(), Some(2));
+}

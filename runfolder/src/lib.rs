@@ -5,6 +5,7 @@
 //! - `log.csv`, `timing.csv`, `histograms/` and `run.mcap`: [`record`];
 //! - `timing.json`: [`timing_json::Timing`]; `metrics.json`: [`metrics_json::Metrics`];
 //! - `run.json`: [`run_json::RunInfo`]; `replay.json`: [`replay_json::ReplayJson`];
+//! - `logs/`, each process's lines: [`logs`];
 //! - a study's `summary.json`: [`summary_json::SummaryJson`]; `tune.json`:
 //!   [`tune_json::TuneJson`].
 //!
@@ -13,6 +14,7 @@
 //! loop, plotting or the command line. docs/file-formats.md lists the files.
 
 pub mod json;
+pub mod logs;
 pub mod metrics_json;
 pub mod record;
 pub mod replay_json;

@@ -254,6 +254,9 @@ fn is_run_entry(path: &Path, name: &OsStr) -> bool {
     let allowed: Box<dyn Fn(&str) -> bool> = match name.as_ref() {
         PLOTS => Box::new(ends_with(&[".svg", ".png", PARTIAL])),
         HISTOGRAMS_DIR => Box::new(ends_with(&[HDR_SUFFIX, PARTIAL])),
+        asv_run_folder::logs::LOGS_DIR => {
+            Box::new(ends_with(&[asv_run_folder::logs::LOG_SUFFIX, PARTIAL]))
+        }
         // `asv compare`'s runs, one folder per law, each holding run files only.
         n if COMPARED.contains(&n) => {
             Box::new(|n: &str| RUN_FILES.contains(&n) || n.ends_with(PARTIAL))

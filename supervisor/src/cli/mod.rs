@@ -24,6 +24,7 @@ mod compare;
 mod completions;
 mod export;
 mod join;
+mod logs;
 mod man;
 mod replay;
 mod report;
@@ -90,6 +91,8 @@ enum Command {
     Status(status::Args),
     /// Stop a running `asv run` session as Ctrl-C at its terminal would (the partial log kept).
     Stop(stop::Args),
+    /// Print what a run's processes wrote to stderr, and the supervisor's log (logs/ of DIR).
+    Logs(logs::Args),
     /// Remove the shared memory of runs whose processes all died (asv run and status do too).
     Clean(clean::Args),
     /// Measure the loop's latency and jitter against ping-pong and cyclictest baselines.
@@ -130,6 +133,7 @@ impl Cli {
             Command::Join(a) => join::run(a),
             Command::Status(a) => status::run(a),
             Command::Stop(a) => stop::run(a),
+            Command::Logs(a) => logs::run(a),
             Command::Clean(a) => clean::run(a),
             Command::Bench(a) => bench::run(a),
             Command::Tune(a) => tune::run(a),
@@ -187,7 +191,8 @@ pub fn init_tracing() {
         EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn,iceoryx2=error"));
     tracing_subscriber::fmt()
         .with_env_filter(filter)
-        .with_writer(std::io::stderr)
+        // Whole lines, above a live run's progress bar and into its logs/supervisor.log.
+        .with_writer(asv::live::console::SupervisorLog::default)
         .with_ansi(asv_node::process::colour_on_stderr())
         .init();
 }

@@ -173,8 +173,13 @@ fn supervise(
         described,
         opts,
     };
+    asv::live::console::begin();
     let result = run_into(opts, &mut folder);
     let interrupted = asv_ipc::termination_requested();
+    // The children are gone: their last lines are read, and the logs get their names.
+    if let Err(e) = asv::live::console::close_logs() {
+        tracing::warn!("{e}");
+    }
     let (report, output) = settled(result, folder.output, &s.name, interrupted)?;
     let Some(mut output) = output else {
         let why = report.failure.as_deref().unwrap_or("the run has no ticks");
@@ -237,7 +242,7 @@ impl RowSink for Folder<'_> {
         let o = open_output(&mut self.output, self.plan, self.described)?;
         // For asv status: where this run writes (an atomic load).
         self.opts.out_dir.get_or_init(|| o.dir().to_path_buf());
-        Ok(())
+        Ok(asv::live::console::open_logs(o.dir())?)
     }
 
     fn row(&mut self, r: &TickRecord) -> Result<()> {

@@ -25,6 +25,24 @@ pub enum Role {
 }
 
 impl Role {
+    /// Its log in the run folder's `logs/` (asv_run_folder::logs).
+    pub fn log_name(self) -> &'static str {
+        match self {
+            Role::Plant => "plant",
+            Role::Controller => "controller",
+            Role::Reference => "reference",
+            Role::Bridge => "bridge",
+        }
+    }
+
+    /// The prefix of its lines: `[plant] `, `[controller#2] `.
+    pub fn prefix(self, epoch: u32) -> String {
+        match self {
+            Role::Controller => format!("[controller#{epoch}] "),
+            _ => format!("[{}] ", self.log_name()),
+        }
+    }
+
     /// The binary's name.
     pub fn binary(self) -> &'static str {
         match self {
@@ -266,7 +284,7 @@ impl Program {
 }
 
 /// Starts the process of `role` from `bin_dir` ([`Program::find`]) with `args`; stdout is
-/// discarded, stderr shared with ours.
+/// discarded, stderr forwarded line by line ([`crate::live::console`]).
 pub fn spawn(bin_dir: &Path, role: Role, epoch: u32, args: &[String]) -> Result<Child> {
     spawn_program(&Program::find(bin_dir, role.binary())?, role, epoch, args)
 }
@@ -308,7 +326,9 @@ fn start(
         .args(args)
         .stdin(Stdio::null())
         .stdout(stdout)
-        .stderr(Stdio::inherit())
+        // Read by a thread of ours, line by line: printed whole above the progress bar
+        // behind the child's prefix, and kept in the run's logs/ (live::console).
+        .stderr(Stdio::piped())
         // Its own group: a terminal's Ctrl-C or hang-up reaches the supervisor alone, which
         // stops the run in order, and the group can be ended whole.
         .process_group(0);
@@ -334,6 +354,9 @@ fn start(
     let pid = child.id() as i32;
     crate::live::reaper::watch(pid);
     let out = child.stdout.take();
+    if let Some(err) = child.stderr.take() {
+        crate::live::console::forward(err, role.log_name(), role.prefix(epoch));
+    }
     let child = Child {
         role,
         epoch,

@@ -5,6 +5,7 @@
 //! the metrics, the simulation) lives beside them at the crate root.
 
 pub mod children;
+pub mod console;
 pub mod join;
 pub mod reaper;
 pub mod registry;

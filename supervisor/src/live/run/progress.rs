@@ -32,6 +32,8 @@ impl Progress {
             );
             pb
         });
+        // Every child's line and the supervisor's own come above the bar, not through it.
+        crate::live::console::set_bar(bar.clone());
         Self {
             bar,
             next_report_ns: monotonic_ns() + REPORT_PERIOD.as_nanos() as u64,
@@ -40,6 +42,7 @@ impl Progress {
 
     /// Removes the bar from the terminal.
     pub(super) fn finish(self) {
+        crate::live::console::set_bar(None);
         if let Some(pb) = self.bar {
             pb.finish_and_clear();
         }
