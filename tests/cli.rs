@@ -355,3 +355,56 @@ fn help_texts_hold_no_rustdoc_markup() {
         "the help's figure is HYBRID_SPIN"
     );
 }
+
+/// `asv status` lists every controller of a session with its state, as `ros2 control
+/// list_controllers` does: the active one, and a scheduled swap's standby, which runs (and
+/// shadows) from the start.
+#[test]
+fn status_lists_the_active_controller_and_the_standby() {
+    use std::process::Stdio;
+    use std::time::{Duration, Instant};
+    let out = tempfile::tempdir().expect("temp dir");
+    let mut cmd = support::asv_command();
+    cmd.args(["run", "config/circular.toml", "--duration", "30", "-q"])
+        .args(["--swap-at", "25=fuzzy-pid", "--out"])
+        .arg(out.path().join("run"))
+        .current_dir(support::repo())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    let (mut guard, prefix) = support::spawn_loop(&mut cmd);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let controllers = loop {
+        let o = support::asv(&["status", "--json"]);
+        let json: serde_json::Value = serde_json::from_slice(&o.stdout).expect("a JSON array");
+        let listed = json.as_array().and_then(|a| {
+            a.iter()
+                .find(|s| s["run"] == prefix.as_str())
+                .map(|s| s["controllers"].clone())
+        });
+        if let Some(c) = listed.filter(|c| c.as_array().is_some_and(|a| a.len() == 2)) {
+            break c;
+        }
+        assert!(Instant::now() < deadline, "never listed: {json}");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let (active, standby) = (&controllers[0], &controllers[1]);
+    assert_eq!(active["controller"], "pid#1", "{controllers}");
+    assert_eq!(active["state"], "active");
+    assert_eq!(active["origin"], "initial");
+    assert_eq!(standby["controller"], "fuzzy-pid#2", "{controllers}");
+    assert_eq!(standby["state"], "standby");
+    assert_eq!(standby["origin"], "swap");
+    assert!(
+        active["pid"].is_u64() && standby["pid"].is_u64(),
+        "{controllers}"
+    );
+    let text = String::from_utf8_lossy(&support::asv(&["status"]).stdout).into_owned();
+    assert!(
+        text.lines()
+            .any(|l| l.contains("fuzzy-pid#2") && l.contains("standby")),
+        "{text}"
+    );
+    support::kill(guard.0.as_ref().expect("the supervisor").id(), libc::SIGINT);
+    let _ = guard.0.take().expect("the supervisor").wait();
+}

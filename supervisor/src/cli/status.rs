@@ -47,7 +47,7 @@ pub fn run(args: Args) -> Result<()> {
             };
             json.context("sessions as JSON")? + "\n"
         } else {
-            table(&sessions)
+            table(&sessions) + &controllers(&sessions)
         };
         out.write_all(text.as_bytes())
             .and_then(|()| out.flush())
@@ -58,6 +58,37 @@ pub fn run(args: Args) -> Result<()> {
             writeln!(out).context("writing to stdout")?;
         }
     }
+}
+
+/// Each session's controllers and their states (as `ros2 control list_controllers`), below
+/// the sessions; nothing before a session's first update.
+fn controllers(sessions: &[SessionInfo]) -> String {
+    use asv::table::{Align, Table};
+    if sessions.iter().all(|s| s.controllers.is_empty()) {
+        return String::new();
+    }
+    let mut t = Table::new(
+        &[
+            Align::Left,
+            Align::Left,
+            Align::Left,
+            Align::Left,
+            Align::Right,
+        ],
+        &["run", "controller", "state", "origin", "pid"],
+    );
+    for s in sessions {
+        for (i, c) in s.controllers.iter().enumerate() {
+            t.row(vec![
+                if i == 0 { s.run.clone() } else { String::new() },
+                c.controller.clone(),
+                c.state.clone(),
+                c.origin.clone(),
+                c.pid.map_or(String::new(), |p| p.to_string()),
+            ]);
+        }
+    }
+    format!("\n{}", t.render())
 }
 
 fn table(sessions: &[SessionInfo]) -> String {

@@ -18,8 +18,29 @@ use asv_node::scenario::Scenario;
 /// The tag of the run ids `asv run` makes (`asv_<16 hex>_`, see [`asv_ipc::unique_prefix`]).
 pub const RUN_TAG: &str = "asv";
 
-/// Longest entry read; a real one is ~300 bytes, anything bigger is not ours.
-const MAX_ENTRY_BYTES: u64 = 4096;
+/// Longest entry read; a real one is ~300 bytes and [`MAX_LISTED_CONTROLLERS`] controllers of
+/// ~100 bytes, anything bigger is not ours.
+const MAX_ENTRY_BYTES: u64 = 16 << 10;
+
+/// Controllers an entry lists at most: the active one and the newest others.
+pub const MAX_LISTED_CONTROLLERS: usize = 16;
+
+/// A controller of a running session, as `asv status` lists it (as `ros2 control
+/// list_controllers` does).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ControllerState {
+    /// The instance, e.g. `fuzzy-pid#2`.
+    pub controller: String,
+    /// `active` (its commands are applied), `standby` (started for a swap or a scheduled
+    /// one: shadowing until its tick), `fallback` (the local law shadowing a controller
+    /// ashore), `joined` (ashore, waiting for `asv swap --remote`), `leaving` (superseded,
+    /// exiting) or `ended` (its process is gone).
+    pub state: String,
+    /// How it came to be: `initial`, `swap`, `restart`, `remote` or `fallback`.
+    pub origin: String,
+    /// Its process, on this host (none for a controller ashore).
+    pub pid: Option<u32>,
+}
 
 /// Why the registry cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -91,6 +112,10 @@ pub struct SessionInfo {
     /// Unix time of these figures, s (the supervisor updates them every second).
     #[serde(default)]
     pub updated: u64,
+    /// The run's controllers and their states, as of `updated` (empty in entries of older
+    /// versions, and until the first update).
+    #[serde(default)]
+    pub controllers: Vec<ControllerState>,
 }
 
 impl SessionInfo {
@@ -112,6 +137,7 @@ impl SessionInfo {
             wake_p99_us: 0.0,
             out: None,
             updated: unix_now(),
+            controllers: Vec::new(),
         })
     }
 

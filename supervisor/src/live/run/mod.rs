@@ -20,6 +20,7 @@ mod progress;
 mod recorder;
 pub mod remote;
 pub mod restart;
+mod roster;
 mod slots;
 mod supervisor;
 mod swap_server;

@@ -75,6 +75,7 @@ impl Supervisor<'_> {
             let active = health.active_epoch();
             let label = self.name_of(active).map(|name| format!("{name}#{active}"));
             let out = self.opts.out_dir.get().cloned();
+            let controllers = self.roster(active, applied);
             let (misses, p99) = (health.misses(), health.wake_p99_us());
             // asv status only: a failed update leaves the previous figures.
             let _ = crate::live::registry::update(entry, |i| {
@@ -82,6 +83,7 @@ impl Supervisor<'_> {
                 i.deadline_misses = misses;
                 i.wake_p99_us = p99;
                 i.out = out;
+                i.controllers = controllers;
                 if let Some(l) = label {
                     i.controller = l;
                 }
