@@ -267,3 +267,60 @@ fn every_loop_data_service_takes_the_documented_taps_beside_the_runs_worst_case(
     }
     assert_eq!(asv_ipc::spec::TAP_SUBSCRIBERS, DOCUMENTED_TAPS);
 }
+
+/// `asv echo` is such a tap: attached to a realtime run from its start, it prints every state
+/// from where it attaches to the final one, each tick once and in order, and exits 0 there;
+/// `--count` stops early; the run loses no sample and misses nothing because of it.
+#[test]
+fn asv_echo_prints_every_state_to_the_final_one_and_the_run_loses_nothing() {
+    let out = private_dir();
+    let dir = out.path().join("run");
+    let (run_guard, prefix) = spawn_loop(
+        asv_run(&[
+            "config/circular.toml",
+            "--duration",
+            "5",
+            "--out",
+            dir.to_str().expect("UTF-8 temp path"),
+        ])
+        .stdout(Stdio::null()),
+    );
+    let mut files = RunFiles {
+        prefix: prefix.clone(),
+        processes: Some(run_guard),
+    };
+    support::wait_until_listed(&prefix, Duration::from_secs(30));
+    let mut echo = asv_command();
+    echo.args(["echo", "state", "--json", "--run", &prefix])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    let echo = KillOnDrop(Some(echo.spawn().expect("asv echo starts")), Vec::new());
+    let applied = asv_command()
+        .args(["echo", "applied", "--count", "5", "--run", &prefix])
+        .output()
+        .expect("asv echo applied");
+    assert!(applied.status.success(), "{}", text(&applied.stderr));
+    let lines = text(&applied.stdout);
+    assert_eq!(lines.lines().count(), 5, "{lines}");
+    assert!(lines.lines().all(|l| l.starts_with("k: ")), "{lines}");
+    let o = guard_output(echo);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let states: Vec<serde_json::Value> = text(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect();
+    let ks: Vec<u64> = states.iter().map(|s| s["k"].as_u64().expect("k")).collect();
+    assert!(ks.len() > 100, "{} states", ks.len());
+    assert!(
+        ks.windows(2).all(|w| w[1] == w[0] + 1),
+        "each tick once, in order"
+    );
+    // 500 ticks: states 0 to 500, the last after the last command (log.csv: 500 rows).
+    assert_eq!(*ks.last().expect("states"), 500, "to the final state");
+    assert_eq!(states.last().expect("states")["final"], true);
+    let run = guard_output(files.processes.take().expect("the run"));
+    assert!(run.status.success(), "{}", text(&run.stderr));
+    let t = support::timing(&dir);
+    assert_eq!(t["lost_samples"], 0, "{t}");
+    assert_eq!(read_log(&dir.join("log.csv")).rows.len(), 500);
+}

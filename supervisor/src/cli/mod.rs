@@ -22,6 +22,7 @@ mod bench;
 mod clean;
 mod compare;
 mod completions;
+mod echo;
 mod export;
 mod join;
 mod logs;
@@ -91,6 +92,8 @@ enum Command {
     Status(status::Args),
     /// Stop a running `asv run` session as Ctrl-C at its terminal would (the partial log kept).
     Stop(stop::Args),
+    /// Print a running session's samples live (state, reference, command, applied, timing).
+    Echo(echo::Args),
     /// Print what a run's processes wrote to stderr, and the supervisor's log (logs/ of DIR).
     Logs(logs::Args),
     /// Remove the shared memory of runs whose processes all died (asv run and status do too).
@@ -133,6 +136,7 @@ impl Cli {
             Command::Join(a) => join::run(a),
             Command::Status(a) => status::run(a),
             Command::Stop(a) => stop::run(a),
+            Command::Echo(a) => echo::run(a),
             Command::Logs(a) => logs::run(a),
             Command::Clean(a) => clean::run(a),
             Command::Bench(a) => bench::run(a),

@@ -6,6 +6,7 @@
 
 pub mod children;
 pub mod console;
+pub mod echo;
 pub mod join;
 pub mod reaper;
 pub mod registry;
