@@ -545,6 +545,53 @@ fn stopped_plant_resynchronises_instead_of_replaying_its_ticks() {
     let log = read_log(&out.path().join("log.csv"));
     assert_eq!(log.rows.len(), 500);
     assert!(log.rows.iter().enumerate().all(|(k, r)| r.tick == k as u64));
+    // The replay models the skipped ticks (no controller answered them): it is the run, to
+    // the bit, on every tick but those the plant held past their deadline (it differed on
+    // every tick from the stop on). A controller held up elsewhere may have skipped a state,
+    // which the log cannot tell: then only the ticks up to that miss are compared.
+    let again = tempfile::tempdir().expect("temp dir");
+    let replayed = again.path().join("replay");
+    let o = support::asv(&[
+        "replay",
+        out_arg(out.path()),
+        "-q",
+        "--out",
+        out_arg(&replayed),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ticks = support::read_timing(&out.path().join("timing.csv"));
+    use asv_run_folder::record::Verdict;
+    let skipped: Vec<u64> = ticks
+        .iter()
+        .filter(|t| t.verdict == Verdict::Skipped)
+        .map(|t| t.tick)
+        .collect();
+    let (first, last) = (skipped[0], *skipped.last().expect("skipped ticks"));
+    let held = |t: &&asv_run_folder::record::TickTiming| {
+        matches!(t.verdict, Verdict::DeadlineMiss | Verdict::Rejected)
+    };
+    // Misses at the start or around the stop are the plant's; another is the controller's.
+    let upto = ticks
+        .iter()
+        .filter(held)
+        .find(|t| t.tick > 2 && !(first.saturating_sub(2)..=last + 2).contains(&t.tick))
+        .map_or(ticks.len(), |t| t.tick as usize);
+    let csv = std::fs::read_to_string(replayed.join("replay.csv")).expect("replay.csv");
+    for (row, tick) in csv.lines().skip(1).zip(&ticks).take(upto) {
+        let d: Vec<f64> = row
+            .split(',')
+            .skip(10)
+            .map(|v| v.parse().expect("a number"))
+            .collect();
+        assert!(
+            d.iter().all(|d| *d == 0.0) || held(&tick),
+            "tick {}: {row}",
+            tick.tick
+        );
+    }
+    if upto <= last as usize {
+        eprintln!("a deadline miss at tick {upto}, before the stop ended: checked up to it");
+    }
 }
 
 /// In lockstep a plant that stops ticking leaves its controller waiting, not hung: the

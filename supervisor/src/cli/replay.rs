@@ -51,6 +51,8 @@ struct Source {
     scenario_path: PathBuf,
     scenario: Scenario,
     timeline: Option<Vec<asv_run_folder::run_json::TimelineEntry>>,
+    /// The ticks the plant skipped (`timing.csv`; none without one: `asv simulate` skips none).
+    skipped: Vec<u64>,
 }
 
 impl Source {
@@ -96,6 +98,7 @@ impl Source {
             scenario_path,
             scenario,
             timeline,
+            skipped: skipped_ticks(&source)?,
         })
     }
 
@@ -194,6 +197,7 @@ fn replay_to_csv(source: Source, law: Law<'_>, dir: &Path) -> Result<ReplaySumma
             })
         }),
         law,
+        &source.skipped,
         &mut |row| {
             summary.push(row);
             csv.row(row)
@@ -206,6 +210,25 @@ fn replay_to_csv(source: Source, law: Law<'_>, dir: &Path) -> Result<ReplaySumma
         .and_then(|f| f.sync_all())
         .with_context(|| format!("{}: writing", csv_path.display()))?;
     Ok(summary.finish())
+}
+
+/// The ticks `DIR/timing.csv` says the plant skipped, in order; none without the file.
+fn skipped_ticks(dir: &Path) -> Result<Vec<u64>> {
+    use asv_run_folder::record::{TimingReader, Verdict};
+    let path = dir.join(asv::output::TIMING_CSV);
+    let file = match open_regular(&path, Links::Refuse) {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(BadInput(format!("{}: {e}", path.display())).into()),
+    };
+    let mut skipped = Vec::new();
+    for t in TimingReader::new(BufReader::new(file)) {
+        let t = t.map_err(|e| BadInput(format!("{}: {e}", path.display())))?;
+        if t.verdict == Verdict::Skipped {
+            skipped.push(t.tick);
+        }
+    }
+    Ok(skipped)
 }
 
 /// Says what was written, and fails when `--tolerance` is exceeded.

@@ -222,11 +222,15 @@ impl Recorded<'_> {
 }
 
 /// Replays `rows` (the log, in tick order) under `law`, handing every replayed tick to `sink`
-/// as it completes; memory stays constant however long the log.
+/// as it completes; memory stays constant however long the log. `skipped` (sorted) are the
+/// ticks the plant skipped (`timing.csv`'s `skipped`): no controller answered them in the run,
+/// so none is stepped here either, and the command held is the last one, as the plant held
+/// it; otherwise a replay of a run that skipped ticks differed from there on.
 pub fn replay_into(
     scenario: &Scenario,
     rows: impl Iterator<Item = Result<TickRecord, ReplayError>>,
     law: Law,
+    skipped: &[u64],
     sink: &mut dyn FnMut(&ReplayRow) -> Result<(), ReplayError>,
 ) -> Result<(), ReplayError> {
     let reference = scenario.reference();
@@ -282,6 +286,18 @@ pub fn replay_into(
             eta_ref_dot: at.eta_dot,
             eta_ref_ddot: at.eta_ddot,
         };
+        if skipped.binary_search(&r.k).is_ok() {
+            let held_by = single.as_ref().map_or(r.controller, |(l, _)| *l);
+            sink(&ReplayRow {
+                k: r.k,
+                t: r.t,
+                recorded_by: r.controller,
+                recorded: r.tau,
+                replayed_by: held_by,
+                replayed: last_tau,
+            })?;
+            continue;
+        }
         let (label, cmd) = match (&mut single, &mut recorded) {
             (Some((label, law)), _) => (*label, law.step(&input)),
             (None, Some(rec)) => (r.controller, rec.step(r.controller, &input, &last_tau)?),
@@ -314,11 +330,21 @@ mod tests {
     }
 
     fn replay(s: &Scenario, log: &[TickRecord], law: Law) -> Vec<ReplayRow> {
+        replay_skipping(s, log, law, &[])
+    }
+
+    fn replay_skipping(
+        s: &Scenario,
+        log: &[TickRecord],
+        law: Law,
+        skipped: &[u64],
+    ) -> Vec<ReplayRow> {
         let mut out = Vec::new();
         replay_into(
             s,
             log.iter().map(|r| Ok::<_, ReplayError>(*r)),
             law,
+            skipped,
             &mut |r| {
                 out.push(*r);
                 Ok(())
@@ -351,6 +377,52 @@ mod tests {
         assert_eq!(s.recorded, "pid#1 → fuzzy-pid#2");
     }
 
+    /// A realtime run whose plant skipped ticks 300 to 302 (no controller answered them; the
+    /// plant held the last command), built here as the loop runs it.
+    fn a_run_skipping(s: &Scenario, skip: std::ops::Range<u64>) -> Vec<TickRecord> {
+        let (mut plant, reference) = (s.plant(), s.reference());
+        let mut law = s.controller(ControllerKind::Pid);
+        let (mut tau, mut gains) = ([0.0; 3], [0.0; 9]);
+        let label = ControllerLabel::builtin(ControllerKind::Pid, 1);
+        let mut log = Vec::new();
+        for k in 0..s.ticks() {
+            let (t, state) = (s.time_of(k), *plant.state());
+            let at = reference.at(t);
+            if !skip.contains(&k) {
+                let cmd = law.step(&ControlInput {
+                    k,
+                    dt: s.dt,
+                    eta: state.eta.into(),
+                    nu: state.nu.into(),
+                    eta_ref: at.eta,
+                    eta_ref_dot: at.eta_dot,
+                    eta_ref_ddot: at.eta_ddot,
+                });
+                (tau, gains) = (cmd.tau, cmd.gains.as_log_order());
+            }
+            let (eta, nu) = (state.eta.into(), state.nu.into());
+            log.push(TickRecord::new(k, t, eta, nu, at.eta, tau, gains, label));
+            plant.step(tau);
+        }
+        log
+    }
+
+    #[test]
+    fn the_ticks_the_plant_skipped_are_replayed_as_it_held_them() {
+        let s = scenario();
+        let log = a_run_skipping(&s, 300..303);
+        let rows = replay_skipping(&s, &log, Law::Recorded(None), &[300, 301, 302]);
+        assert!(
+            rows.iter().all(ReplayRow::identical),
+            "every tick, to the bit"
+        );
+        // Stepping the law on them, as the replay did, differed from there on.
+        let naive = replay(&s, &log, Law::Recorded(None));
+        let differ = naive.iter().filter(|r| !r.identical()).count();
+        assert!(naive[..300].iter().all(ReplayRow::identical));
+        assert!(differ > 150, "{differ} ticks differ");
+    }
+
     #[test]
     fn another_controller_gives_its_own_commands_on_the_recorded_states() {
         let s = scenario();
@@ -381,6 +453,7 @@ mod tests {
             &s,
             log.iter().map(|r| Ok::<_, ReplayError>(*r)),
             Law::Kind(ControllerKind::Pid),
+            &[],
             &mut |_| Ok(()),
         )
         .expect_err("a different reference");
@@ -393,6 +466,7 @@ mod tests {
             &s,
             log.iter().map(|r| Ok::<_, ReplayError>(*r)),
             Law::Kind(ControllerKind::Pid),
+            &[],
             &mut |_| Ok(()),
         )
         .expect_err("a gap");
