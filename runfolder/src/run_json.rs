@@ -54,6 +54,53 @@ impl Stamp {
         let (y, mo, d, h, mi, s) = self.civil();
         format!("{y:04}-{mo:02}-{d:02}T{h:02}:{mi:02}:{s:02}Z")
     }
+
+    /// Back from [`Stamp::rfc3339`]'s `YYYY-MM-DDTHH:MM:SSZ` (what `started_utc` holds), so
+    /// that `asv export` dates `run.mcap` as the run did; `None` for any other text.
+    pub fn parse_rfc3339(text: &str) -> Option<Self> {
+        let b = text.as_bytes();
+        let shape = b.len() == 20
+            && [
+                (4, b'-'),
+                (7, b'-'),
+                (10, b'T'),
+                (13, b':'),
+                (16, b':'),
+                (19, b'Z'),
+            ]
+            .iter()
+            .all(|&(i, c)| b[i] == c);
+        let num = |r: std::ops::Range<usize>| -> Option<u32> {
+            let part = text.get(r)?;
+            part.bytes()
+                .all(|c| c.is_ascii_digit())
+                .then(|| part.parse().ok())?
+        };
+        let (y, mo, d) = (num(0..4)?, num(5..7)?, num(8..10)?);
+        let (h, mi, s) = (num(11..13)?, num(14..16)?, num(17..19)?);
+        let days = days_from_civil(i64::from(y), mo, d);
+        let stamp = Self {
+            unix_s: days * 86_400 + i64::from(h * 3600 + mi * 60 + s),
+        };
+        // Out-of-range fields (month 13, 25:00) do not survive the round trip.
+        (shape && stamp.rfc3339() == text).then_some(stamp)
+    }
+
+    /// Nanoseconds since 1970 (0 before it): tick 0's time in `run.mcap`.
+    pub fn unix_ns(self) -> u64 {
+        u64::try_from(self.unix_s).map_or(0, |s| s.saturating_mul(1_000_000_000))
+    }
+}
+
+/// The day count from 1970-01-01 of a civil date: the inverse of [`civil_from_days`].
+fn days_from_civil(y: i64, m: u32, d: u32) -> i64 {
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y.rem_euclid(400);
+    let mp = i64::from((m + 9) % 12);
+    let doy = (153 * mp + 2) / 5 + i64::from(d) - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
 }
 
 /// Year, month (1–12) and day (1–31) of a day count from 1970-01-01, in the proleptic
@@ -286,6 +333,30 @@ mod tests {
             "1969-12-31T23:59:59Z",
             "before 1970"
         );
+    }
+
+    /// `asv export` dates `run.mcap` from `started_utc`: the text reads back as the stamp that
+    /// wrote it, and anything else is refused rather than misread.
+    #[test]
+    fn started_utc_parses_back_to_its_stamp() {
+        for unix_s in [0, 951_782_400, 1_797_264_303, 4_102_444_799] {
+            let s = Stamp { unix_s };
+            assert_eq!(Stamp::parse_rfc3339(&s.rfc3339()), Some(s));
+        }
+        assert_eq!(
+            Stamp::parse_rfc3339("2026-12-14T16:05:03Z").map(Stamp::unix_ns),
+            Some(1_797_264_303_000_000_000)
+        );
+        for bad in [
+            "",
+            "2026-12-14 16:05:03Z",
+            "2026-13-14T16:05:03Z",
+            "2026-02-30T16:05:03Z",
+            "2026-12-14T16:05:03+01:00",
+            "+026-12-14T16:05:03Z",
+        ] {
+            assert_eq!(Stamp::parse_rfc3339(bad), None, "{bad}");
+        }
     }
 
     #[test]
