@@ -1,6 +1,8 @@
-//! `run.mcap` read back with the MCAP library: one message per channel per tick, each equal
-//! to the log's row to the bit, timestamps on the tick clock, Foxglove's schemas for the 3-D
-//! panel; `asv export` of the folder gives the same bytes as `--mcap` did.
+//! `run.mcap` read back with the MCAP library and with Foxglove's Python reader: one message
+//! per channel per tick, each equal to the log's row to the bit, log times of the run's date
+//! (`started_utc` plus `t_k`), the reference path drawn at tick 0 and a growing track,
+//! zstd chunks, Foxglove's schemas for the 3-D panel; `asv export` of the folder gives the
+//! same bytes as `--mcap` did.
 
 mod support;
 
@@ -10,6 +12,9 @@ use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
 use std::process::Output;
 
+use asv_run_folder::record::mcap_log::track_every;
+use asv_run_folder::run_json::{RunInfo, Stamp};
+use asv_testkit::python;
 use serde_json::Value;
 use support::{read_log, repo};
 
@@ -70,10 +75,39 @@ fn f(v: &Value) -> f64 {
     v.as_f64().expect("a number")
 }
 
+/// Tick 0's UTC in ns: the folder's `started_utc`.
+fn start_ns(dir: &Path) -> u64 {
+    let info = RunInfo::read(dir).expect("run.json");
+    Stamp::parse_rfc3339(&info.started_utc)
+        .expect("an RFC 3339 stamp")
+        .unix_ns()
+}
+
+/// The file read by Foxglove's own Python reader (`tests/scripts/read_mcap.py`): every chunk
+/// zstd, and the same messages as the Rust reader found.
+fn assert_python_reads(path: &Path, m: &BTreeMap<String, Vec<(u64, Value)>>) {
+    let o = std::process::Command::new(python::python())
+        .arg(repo().join("tests/scripts/read_mcap.py"))
+        .arg(path)
+        .output()
+        .expect("python starts");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let read: Value = serde_json::from_slice(&o.stdout).expect("the reader's JSON");
+    let chunks = read["chunks"].as_array().expect("chunks");
+    assert!(!chunks.is_empty());
+    assert!(chunks.iter().all(|c| c == "zstd"), "{chunks:?}");
+    for (topic, messages) in m {
+        assert_eq!(read["counts"][topic], messages.len(), "{topic}");
+        assert_eq!(read["first"][topic], messages[0].0, "{topic}");
+    }
+}
+
 /// The file says what the log says, tick by tick.
 fn assert_matches_log(dir: &Path, with_timing: bool) {
     let log = read_log(&dir.join("log.csv"));
     let m = read_mcap(&dir.join("run.mcap"));
+    assert_python_reads(&dir.join("run.mcap"), &m);
+    let start = start_ns(dir);
     let n = log.rows.len();
     let count = |topic: &str| m.get(topic).map_or(0, Vec::len);
     for topic in [
@@ -92,10 +126,11 @@ fn assert_matches_log(dir: &Path, with_timing: bool) {
     );
     assert_eq!((count("/asv/scene"), count("/tf")), (1, 1));
     for (k, row) in log.rows.iter().enumerate() {
-        let ns = (row.get("t") * 1e9).round() as u64;
+        let ns = start + (row.get("t") * 1e9).round() as u64;
         let (t, state) = &m["/asv/state"][k];
-        assert_eq!(*t, ns, "tick {k}: the tick clock");
+        assert_eq!(*t, ns, "tick {k}: the run's date plus the tick clock");
         assert_eq!(state["tick"], k as u64);
+        assert_eq!(f(&state["t"]).to_bits(), row.get("t").to_bits());
         for c in ["x", "y", "psi", "u", "v", "r"] {
             assert_eq!(f(&state[c]).to_bits(), row.get(c).to_bits(), "tick {k} {c}");
         }
@@ -118,10 +153,9 @@ fn assert_matches_log(dir: &Path, with_timing: bool) {
         assert_eq!(command["controller"], row.controller.as_str());
         let (_, pose) = &m["/asv/pose"][k];
         assert_eq!(pose["frame_id"], "ned");
-        assert_eq!(
-            f(&pose["timestamp"]["sec"]) * 1e9 + f(&pose["timestamp"]["nsec"]),
-            ns as f64
-        );
+        let sec = pose["timestamp"]["sec"].as_u64().expect("sec");
+        let nsec = pose["timestamp"]["nsec"].as_u64().expect("nsec");
+        assert_eq!(sec * 1_000_000_000 + nsec, ns, "tick {k}: the pose's stamp");
         let p = &pose["pose"];
         assert_eq!(f(&p["position"]["x"]).to_bits(), row.get("x").to_bits());
         assert_eq!(f(&p["position"]["y"]).to_bits(), row.get("y").to_bits());
@@ -160,28 +194,52 @@ fn assert_matches_log(dir: &Path, with_timing: bool) {
             );
         }
     }
-    // The scene: the reference path and the track, one point per tick of a short run.
-    let (_, scene) = &m["/asv/scene"][0];
-    let entities = scene["entities"].as_array().expect("entities");
-    let ids: Vec<&str> = entities
-        .iter()
-        .map(|e| e["id"].as_str().expect("an id"))
-        .collect();
-    assert_eq!(ids, ["reference", "track"]);
-    let path = entities[0]["lines"][0]["points"]
+    assert_scene(&m, &log, start);
+    // `world` is z-up: north and east swap and down flips.
+    let (t, tf) = &m["/tf"][0];
+    assert_eq!(
+        (*t, &tf["parent_frame_id"], &tf["child_frame_id"]),
+        (start, &Value::from("world"), &Value::from("ned"))
+    );
+}
+
+fn points(scene: &Value) -> &Vec<Value> {
+    scene["entities"][0]["lines"][0]["points"]
         .as_array()
-        .expect("points");
+        .expect("points")
+}
+
+/// The 3-D panel: the whole reference path at tick 0 (one point per tick of a short run),
+/// and the track republished every `track_every` ticks and at the end, growing to the last
+/// row.
+fn assert_scene(m: &BTreeMap<String, Vec<(u64, Value)>>, log: &asv_testkit::log::Log, start: u64) {
+    let n = log.rows.len();
+    let (t, scene) = &m["/asv/scene"][0];
+    assert_eq!(*t, start, "the reference path is there from tick 0");
+    assert_eq!(scene["entities"][0]["id"], "reference");
+    let path = points(scene);
     assert_eq!(path.len(), n);
     assert_eq!(
         f(&path[n - 1]["x"]).to_bits(),
         log.rows[n - 1].get("x_ref").to_bits()
     );
-    // `world` is z-up: north and east swap and down flips.
-    let (t, tf) = &m["/tf"][0];
+    let tracks = &m["/asv/track"];
+    let every = track_every(n as u64) as usize;
     assert_eq!(
-        (*t, &tf["parent_frame_id"], &tf["child_frame_id"]),
-        (0, &Value::from("world"), &Value::from("ned"))
+        tracks.len(),
+        n.div_ceil(every) + usize::from((n - 1) % every != 0)
     );
+    for (i, (_, track)) in tracks.iter().enumerate() {
+        let k = (i * every).min(n - 1);
+        let p = points(track);
+        assert_eq!(track["entities"][0]["id"], "track");
+        assert_eq!(p.len(), k + 1, "update {i}");
+        assert_eq!(
+            f(&p[k]["y"]).to_bits(),
+            log.rows[k].get("y").to_bits(),
+            "update {i}"
+        );
+    }
 }
 
 #[test]

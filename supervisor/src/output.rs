@@ -25,7 +25,7 @@ use crate::metrics::Accumulator;
 use crate::writeback::Writeback;
 use asv_run_folder::metrics_json::Metrics;
 use asv_run_folder::record::histograms::{to_hdr, HDR_SUFFIX, HISTOGRAMS_DIR};
-use asv_run_folder::record::mcap_log::{McapError, McapLog, RUN_MCAP};
+use asv_run_folder::record::mcap_log::{McapError, McapLog, McapOptions, RUN_MCAP};
 use asv_run_folder::record::{
     read_rows, write_log, LogWriter, TickRecord, TickTiming, TimingHistograms, TimingWriter,
 };
@@ -312,6 +312,23 @@ fn create_new_dir(root: &Path, name: impl Fn(u32) -> String) -> Result<PathBuf> 
     ))
 }
 
+/// `run.mcap`'s options for a run of `scenario` started at `stamp` (its `started_utc`): the
+/// reference path at every tick as the loop computes it, so that `asv export` of the log
+/// gives the same bytes.
+pub fn mcap_options(scenario: &asv_node::scenario::Scenario, stamp: Stamp) -> McapOptions {
+    let reference = scenario.reference();
+    let mut path = McapOptions::reference_points();
+    for k in 0..scenario.ticks() {
+        let [x, y, _] = reference.at(scenario.time_of(k)).eta;
+        path.push(k, [x, y]);
+    }
+    McapOptions {
+        start_utc_ns: stamp.unix_ns(),
+        planned: scenario.ticks(),
+        reference_path: path,
+    }
+}
+
 /// Finishes `dir/NAME.partial` as an MCAP file, syncs it and renames it `NAME`.
 pub fn finish_mcap_as(
     dir: &Path,
@@ -477,9 +494,9 @@ impl RunOutput {
 
     /// Also writes `run.mcap` (every row as it is pushed; renamed at the end, before
     /// `log.csv`), for Foxglove and the MCAP tools.
-    pub fn with_mcap(&mut self, planned: u64) -> Result<(), WriteError> {
+    pub fn with_mcap(&mut self, options: &McapOptions) -> Result<(), WriteError> {
         let (path, file) = create_partial(&self.dir, RUN_MCAP)?;
-        let log = McapLog::new(BufWriter::with_capacity(1 << 16, file), planned)
+        let log = McapLog::new(BufWriter::with_capacity(1 << 16, file), options)
             .map_err(|e| write_err(&path, "writing")(e.into_io()))?;
         self.mcap = Some(log);
         Ok(())

@@ -1,8 +1,11 @@
 //! `run.mcap`: a run for Foxglove, rerun and the MCAP tools — the one definition of its
 //! channels, written row by row as the log is (or from a finished folder by `asv export`).
 //!
-//! Every message is JSON with a JSON Schema, so Foxglove plots every field without a plugin.
-//! Log and publish times are the tick clock, `t_k = k·dt` in ns from 0. Channels:
+//! Every message is JSON with a JSON Schema (Foxglove's own, whole, for `foxglove.*`), so
+//! Foxglove plots every field without a plugin; chunks are zstd-compressed. Log and publish
+//! times are wall-clock: tick 0's UTC ([`McapOptions::start_utc_ns`], given by the caller so
+//! that the writer stays pure) plus `t_k = k·dt`, so that Foxglove shows the run's date; the
+//! tick clock stays in the messages (`tick`, `t`). Channels:
 //!
 //! | topic | schema | per tick |
 //! | --- | --- | --- |
@@ -13,8 +16,12 @@
 //! | `/asv/timing` | `asv.Timing` | the tick's latencies in ns (`asv run` only) |
 //! | `/asv/pose` | `foxglove.PoseInFrame` | the vessel's pose, for the 3-D panel |
 //! | `/asv/reference_pose` | `foxglove.PoseInFrame` | the reference pose |
-//! | `/asv/scene` | `foxglove.SceneUpdate` | once, at the end: the reference path and the track as lines |
-//! | `/tf` | `foxglove.FrameTransform` | once, at 0: `world` (z up) → `ned` (the model's frame) |
+//! | `/asv/scene` | `foxglove.SceneUpdate` | once, at tick 0: the whole reference path as a line |
+//! | `/asv/track` | `foxglove.SceneUpdate` | the track so far as a line, every [`track_every`] ticks and at the end |
+//! | `/tf` | `foxglove.FrameTransform` | once, at tick 0: `world` (z up) → `ned` (the model's frame) |
+//!
+//! The track has a topic of its own because Foxglove, on a seek, shows each topic's latest
+//! message: the reference path, alone on `/asv/scene`, stays drawn wherever one seeks.
 //!
 //! Poses are in frame `ned` (x north, y east, z down; ψ about z), which `/tf` places in
 //! Foxglove's z-up `world` so that the 3-D panel draws the path as seen from above.
@@ -25,17 +32,26 @@ use std::io::{Seek, Write};
 use serde::Serialize;
 use serde_json::json;
 
+use super::mcap_scene::{LineScene, Pose, Quaternion, Time, Vector3};
+pub use super::mcap_scene::{PathPoints, MAX_TRACK_POINTS};
 use super::tick::TickRecord;
 use super::timing_csv::verdict_word;
 use super::timing_csv::TickTiming;
 
 /// The file's name in a run folder.
 pub const RUN_MCAP: &str = "run.mcap";
-/// At most this many points per line of the scene (the path is subsampled to fit).
-pub const MAX_SCENE_POINTS: usize = 20_000;
+pub use super::mcap_scene::MAX_SCENE_POINTS;
+/// About this many updates of the track over a run: the 3-D panel follows the vessel while
+/// the file stays small (each update repeats the whole track).
+pub const TRACK_UPDATES: u64 = 100;
+
+/// Ticks between two updates of `/asv/track` in a run of `planned` ticks.
+pub fn track_every(planned: u64) -> u64 {
+    planned.div_ceil(TRACK_UPDATES).max(1)
+}
 
 /// The topics in the order their channels are added.
-pub const TOPICS: [&str; 9] = [
+pub const TOPICS: [&str; 10] = [
     "/asv/state",
     "/asv/reference",
     "/asv/command",
@@ -44,8 +60,29 @@ pub const TOPICS: [&str; 9] = [
     "/asv/pose",
     "/asv/reference_pose",
     "/asv/scene",
+    "/asv/track",
     "/tf",
 ];
+
+/// What `run.mcap` takes besides the rows: given by the caller, so that the same input gives
+/// the same bytes (no clock is read here).
+#[derive(Debug, Clone, PartialEq)]
+pub struct McapOptions {
+    /// Tick 0's UTC in ns since the Unix epoch: every log time is this plus `t_k`.
+    pub start_utc_ns: u64,
+    /// The ticks the run plans: paces the track's updates ([`track_every`]).
+    pub planned: u64,
+    /// The reference path in `ned` (x, y of `η_ref(t_k)` for every tick, pushed in order),
+    /// drawn whole at tick 0.
+    pub reference_path: PathPoints,
+}
+
+impl McapOptions {
+    /// A reference path of at most [`MAX_SCENE_POINTS`] points, to fill tick by tick.
+    pub fn reference_points() -> PathPoints {
+        PathPoints::new(MAX_SCENE_POINTS)
+    }
+}
 
 /// Why `run.mcap` could not be written: the writer's own I/O error kept whole (so that a
 /// full disk says `No space left on device`, not the MCAP crate's generic words).
@@ -106,14 +143,33 @@ const GAINS: [&str; 9] = [
     "kp_x", "ki_x", "kd_x", "kp_y", "ki_y", "kd_y", "kp_psi", "ki_psi", "kd_psi",
 ];
 
+/// Foxglove's schemas as it publishes them (foxglove-sdk, `schemas/jsonschema/`), kept whole:
+/// a reader that checks messages against them, or lists their fields, sees what Foxglove does.
+pub const FOXGLOVE_SCHEMAS: [(&str, &str); 3] = [
+    (
+        "foxglove.PoseInFrame",
+        include_str!("schemas/PoseInFrame.json"),
+    ),
+    (
+        "foxglove.SceneUpdate",
+        include_str!("schemas/SceneUpdate.json"),
+    ),
+    (
+        "foxglove.FrameTransform",
+        include_str!("schemas/FrameTransform.json"),
+    ),
+];
+
+fn foxglove(name: &'static str) -> (&'static str, Vec<u8>) {
+    let (_, text) = FOXGLOVE_SCHEMAS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .expect("a published schema");
+    (name, text.as_bytes().to_vec())
+}
+
 /// The schemas of `asv.*` channels, and Foxglove's own for the 3-D panel.
 fn schema(topic: &str) -> (&'static str, Vec<u8>) {
-    let time = json!({"type": "object", "properties": {
-        "sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0}}});
-    let vector3 = json!({"type": "object", "properties": numbers(&["x", "y", "z"])});
-    let quaternion = json!({"type": "object", "properties": numbers(&["x", "y", "z", "w"])});
-    let pose =
-        json!({"type": "object", "properties": {"position": vector3, "orientation": quaternion}});
     match topic {
         "/asv/state" => (
             "asv.State",
@@ -152,46 +208,10 @@ fn schema(topic: &str) -> (&'static str, Vec<u8>) {
             }
             ("asv.Timing", object("asv.Timing", p))
         }
-        "/asv/pose" | "/asv/reference_pose" => {
-            let mut p = serde_json::Map::new();
-            p.insert("timestamp".into(), time);
-            p.insert("frame_id".into(), json!({"type": "string"}));
-            p.insert("pose".into(), pose);
-            ("foxglove.PoseInFrame", object("foxglove.PoseInFrame", p))
-        }
-        "/asv/scene" => scene_schema(time, pose),
-        _ => {
-            let mut p = serde_json::Map::new();
-            p.insert("timestamp".into(), time);
-            p.insert("parent_frame_id".into(), json!({"type": "string"}));
-            p.insert("child_frame_id".into(), json!({"type": "string"}));
-            p.insert("translation".into(), vector3);
-            p.insert("rotation".into(), quaternion);
-            (
-                "foxglove.FrameTransform",
-                object("foxglove.FrameTransform", p),
-            )
-        }
+        "/asv/pose" | "/asv/reference_pose" => foxglove("foxglove.PoseInFrame"),
+        "/asv/scene" | "/asv/track" => foxglove("foxglove.SceneUpdate"),
+        _ => foxglove("foxglove.FrameTransform"),
     }
-}
-
-/// `foxglove.SceneUpdate`, as far as the path's lines use it.
-fn scene_schema(time: serde_json::Value, pose: serde_json::Value) -> (&'static str, Vec<u8>) {
-    let point = json!({"type": "object", "properties": numbers(&["x", "y", "z"])});
-    let color = json!({"type": "object", "properties": numbers(&["r", "g", "b", "a"])});
-    let line = json!({"type": "object", "properties": {
-        "type": {"type": "integer"}, "pose": pose, "thickness": {"type": "number"},
-        "scale_invariant": {"type": "boolean"}, "points": {"type": "array", "items": point},
-        "color": color, "colors": {"type": "array", "items": color},
-        "indices": {"type": "array", "items": {"type": "integer"}}}});
-    let entity = json!({"type": "object", "properties": {
-        "timestamp": time, "frame_id": {"type": "string"}, "id": {"type": "string"},
-        "lifetime": time, "frame_locked": {"type": "boolean"},
-        "lines": {"type": "array", "items": line}}});
-    let mut p = serde_json::Map::new();
-    p.insert("deletions".into(), json!({"type": "array"}));
-    p.insert("entities".into(), json!({"type": "array", "items": entity}));
-    ("foxglove.SceneUpdate", object("foxglove.SceneUpdate", p))
 }
 
 /// The latencies of `asv.Timing`, as `timing.csv` names them.
@@ -202,44 +222,6 @@ const TIMING_FIELDS: [&str; 5] = [
     "command_to_plant_ns",
     "state_to_cmd_ns",
 ];
-
-#[derive(Serialize)]
-struct Time {
-    sec: u64,
-    nsec: u32,
-}
-
-impl Time {
-    fn of(ns: u64) -> Self {
-        Self {
-            sec: ns / 1_000_000_000,
-            nsec: (ns % 1_000_000_000) as u32,
-        }
-    }
-}
-
-// The per-tick messages, as structs: serialising them allocates nothing.
-
-#[derive(Serialize)]
-struct Vector3 {
-    x: f64,
-    y: f64,
-    z: f64,
-}
-
-#[derive(Serialize)]
-struct Quaternion {
-    x: f64,
-    y: f64,
-    z: f64,
-    w: f64,
-}
-
-#[derive(Serialize)]
-struct Pose {
-    position: Vector3,
-    orientation: Quaternion,
-}
 
 /// `foxglove.PoseInFrame`.
 #[derive(Serialize)]
@@ -349,18 +331,24 @@ pub struct McapLog<W: Write + Seek> {
     channels: BTreeMap<&'static str, u16>,
     sequence: u32,
     buf: Vec<u8>,
-    /// Every `stride`-th point of the reference and of the track, for the scene.
-    path: Vec<[f64; 2]>,
-    track: Vec<[f64; 2]>,
-    stride: u64,
-    last_ns: u64,
+    start_ns: u64,
+    /// The vessel's track so far, bounded ([`MAX_TRACK_POINTS`]).
+    track: PathPoints,
+    track_every: u64,
+    /// The last row's tick and log time, and whether `/asv/track` has drawn it.
+    last: Option<(u64, u64, bool)>,
 }
 
 impl<W: Write + Seek> McapLog<W> {
-    /// Starts the file for a run of `planned` ticks: the header, every schema and channel,
-    /// and the `world → ned` transform.
-    pub fn new(out: W, planned: u64) -> Result<Self, McapError> {
-        let mut writer = mcap::Writer::new(out)?;
+    /// Starts the file: the header, every schema and channel, then at tick 0's time the
+    /// `world → ned` transform and the whole reference path.
+    pub fn new(out: W, options: &McapOptions) -> Result<Self, McapError> {
+        // zstd in this thread: no worker threads beside the control loop, and the same bytes
+        // on every machine.
+        let write = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_threads(0);
+        let mut writer = write.create(out)?;
         let mut channels = BTreeMap::new();
         for topic in TOPICS {
             let (name, data) = schema(topic);
@@ -368,35 +356,43 @@ impl<W: Write + Seek> McapLog<W> {
             let id = writer.add_channel(schema_id, topic, "json", &BTreeMap::new())?;
             channels.insert(topic, id);
         }
+        let start = options.start_utc_ns;
         let mut log = Self {
             writer,
             channels,
             sequence: 0,
             buf: Vec::with_capacity(1024),
-            path: Vec::new(),
-            track: Vec::new(),
-            stride: planned.div_ceil(MAX_SCENE_POINTS as u64).max(1),
-            last_ns: 0,
+            start_ns: start,
+            track: PathPoints::new(MAX_TRACK_POINTS),
+            track_every: track_every(options.planned),
+            last: None,
         };
         // NED (x north, y east, z down) in z-up ENU: a half turn about (1, 1, 0)/√2.
         let h = std::f64::consts::FRAC_1_SQRT_2;
         log.message(
             "/tf",
-            0,
+            start,
             &json!({
-                "timestamp": Time::of(0),
+                "timestamp": Time::of(start),
                 "parent_frame_id": "world",
                 "child_frame_id": "ned",
                 "translation": {"x": 0.0, "y": 0.0, "z": 0.0},
                 "rotation": {"x": h, "y": h, "z": 0.0, "w": 0.0},
             }),
         )?;
+        let path = LineScene::new("reference", start, &options.reference_path, REFERENCE_RGB);
+        log.message("/asv/scene", start, &path)?;
         Ok(log)
     }
 
     fn message(&mut self, topic: &str, ns: u64, value: &impl Serialize) -> Result<(), McapError> {
         self.buf.clear();
         serde_json::to_writer(&mut self.buf, value)?;
+        self.write(topic, ns)
+    }
+
+    /// Writes `buf` as the next message of `topic` at `ns`.
+    fn write(&mut self, topic: &str, ns: u64) -> Result<(), McapError> {
         let channel_id = self.channels[topic];
         self.sequence = self.sequence.wrapping_add(1);
         self.writer.write_to_known_channel(
@@ -411,11 +407,10 @@ impl<W: Write + Seek> McapLog<W> {
         Ok(())
     }
 
-    /// The messages of one row of the log (and its timing, if it has one), at the tick clock's
-    /// `t_k` in ns.
+    /// The messages of one row of the log (and its timing, if it has one), at tick 0's UTC
+    /// plus `t_k`; every [`track_every`] ticks, the track so far.
     pub fn push(&mut self, r: &TickRecord) -> Result<(), McapError> {
-        let ns = (r.t * 1e9).round() as u64;
-        self.last_ns = ns;
+        let ns = self.start_ns.saturating_add((r.t * 1e9).round() as u64);
         let (tick, t) = (r.k, r.t);
         let [x, y, psi] = r.eta;
         let [u, v, rr] = r.nu;
@@ -468,11 +463,20 @@ impl<W: Write + Seek> McapLog<W> {
         }
         self.message("/asv/pose", ns, &PoseInFrame::ned(ns, r.eta))?;
         self.message("/asv/reference_pose", ns, &PoseInFrame::ned(ns, r.eta_ref))?;
-        if r.k.is_multiple_of(self.stride) && self.path.len() < MAX_SCENE_POINTS {
-            self.path.push([x_ref, y_ref]);
-            self.track.push([x, y]);
+        self.track.push(r.k, [x, y]);
+        let drawn = r.k.is_multiple_of(self.track_every);
+        if drawn {
+            self.draw_track(ns)?;
         }
+        self.last = Some((r.k, ns, drawn));
         Ok(())
+    }
+
+    fn draw_track(&mut self, ns: u64) -> Result<(), McapError> {
+        let scene = LineScene::new("track", ns, &self.track, TRACK_RGB);
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, &scene)?;
+        self.write("/asv/track", ns)
     }
 
     fn timing(&mut self, ns: u64, t: f64, timing: &TickTiming) -> Result<(), McapError> {
@@ -495,36 +499,19 @@ impl<W: Write + Seek> McapLog<W> {
         self.message("/asv/timing", ns, &m)
     }
 
-    /// The scene (the reference path in green, the track in blue, at the last tick's time so
-    /// that both are whole when drawn), the summary, and the writer back.
+    /// The whole track (unless the last row drew it), the summary, and the writer back.
     pub fn finish(mut self) -> Result<W, McapError> {
-        let ns = self.last_ns;
-        let line = |id: &str, points: &[[f64; 2]], rgb: [f64; 3]| {
-            json!({
-                "timestamp": Time::of(ns), "frame_id": "ned", "id": id,
-                "lifetime": Time::of(0), "frame_locked": false, "metadata": [],
-                "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "triangles": [],
-                "texts": [], "models": [],
-                "lines": [{
-                    "type": 0,
-                    "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
-                             "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
-                    "thickness": 2.0, "scale_invariant": true,
-                    "points": points.iter().map(|[x, y]| json!({"x": x, "y": y, "z": 0.0})).collect::<Vec<_>>(),
-                    "color": {"r": rgb[0], "g": rgb[1], "b": rgb[2], "a": 1.0},
-                    "colors": [], "indices": [],
-                }],
-            })
-        };
-        let scene = json!({
-            "deletions": [],
-            "entities": [
-                line("reference", &self.path, [0.1, 0.7, 0.2]),
-                line("track", &self.track, [0.1, 0.4, 0.9]),
-            ],
-        });
-        self.message("/asv/scene", ns, &scene)?;
+        if let Some((_, ns, false)) = self.last {
+            self.draw_track(ns)?;
+        }
         self.writer.finish()?;
         Ok(self.writer.into_inner())
     }
 }
+
+/// The reference path's colour (green) and the track's (blue).
+const REFERENCE_RGB: [f64; 3] = [0.1, 0.7, 0.2];
+const TRACK_RGB: [f64; 3] = [0.1, 0.4, 0.9];
+
+#[cfg(test)]
+mod tests;

@@ -7,6 +7,7 @@ pub mod histograms;
 mod lines;
 mod log_writer;
 pub mod mcap_log;
+mod mcap_scene;
 mod number;
 mod reader;
 mod rows;

@@ -412,7 +412,7 @@ fn push_row(
             let mut o = RunOutput::create(plan, s.dt, s.ticks())?;
             o.describe(described.info(plan.stamp(), o.dir()), Some(s.text()))?;
             if described.mcap {
-                o.with_mcap(s.ticks())?;
+                o.with_mcap(&asv::output::mcap_options(s, plan.stamp()))?;
             }
             output.insert(o)
         }

@@ -9,8 +9,9 @@ use std::path::Path;
 use crate::output::BadInput;
 use asv_files::read::{open_regular, Links};
 use asv_files::{create_partial, WriteError};
-use asv_run_folder::record::mcap_log::{McapError, McapLog};
-use asv_run_folder::record::{count_rows, read_rows, TimingReader, LOG_HEADER};
+use asv_run_folder::record::mcap_log::{McapError, McapLog, McapOptions};
+use asv_run_folder::record::{read_rows, TimingReader, LOG_HEADER};
+use asv_run_folder::run_json::{RunInfo, Stamp, RUN_JSON};
 
 /// Why an export failed.
 #[derive(Debug, thiserror::Error)]
@@ -26,9 +27,8 @@ pub enum ExportError {
 /// Writes `out_dir/name` (atomically, 0600) as the MCAP of the run in `dir`; returns the rows
 /// exported.
 pub fn export_mcap(dir: &Path, out_dir: &Path, name: &str) -> Result<u64, ExportError> {
-    let log_path = dir.join("log.csv");
     let bad = |path: &Path, e: &dyn std::fmt::Display| BadInput(format!("{}: {e}", path.display()));
-    let planned = count_rows(&log_path).map_err(|e| bad(&log_path, &e))?;
+    let options = mcap_options(dir)?;
     let timing_path = dir.join(crate::output::TIMING_CSV);
     let mut timing = match open_regular(&timing_path, Links::Refuse) {
         Ok(f) => Some(TimingReader::new(BufReader::with_capacity(1 << 16, f))),
@@ -36,7 +36,7 @@ pub fn export_mcap(dir: &Path, out_dir: &Path, name: &str) -> Result<u64, Export
         Err(e) => return Err(bad(&timing_path, &e).into()),
     };
     let (partial, file) = create_partial(out_dir, name)?;
-    let result = write_rows(dir, planned, file, timing.as_mut(), &partial);
+    let result = write_rows(dir, &options, file, timing.as_mut(), &partial);
     match result {
         Ok((rows, out)) => {
             crate::output::finish_mcap_as(out_dir, name, out)?;
@@ -52,9 +52,54 @@ pub fn export_mcap(dir: &Path, out_dir: &Path, name: &str) -> Result<u64, Export
 
 type Timing = TimingReader<BufReader<File>>;
 
+/// What the live run gave `run.mcap`, read back from the folder: tick 0's UTC from
+/// `run.json` and the reference path and row count from a first pass over `log.csv`.
+fn mcap_options(dir: &Path) -> Result<McapOptions, BadInput> {
+    let log_path = dir.join("log.csv");
+    let bad = |e: &dyn std::fmt::Display| BadInput(format!("{}: {e}", log_path.display()));
+    let log = open_regular(&log_path, Links::Refuse).map_err(|e| bad(&e))?;
+    let mut path = McapOptions::reference_points();
+    let mut planned = 0;
+    for row in read_rows(BufReader::with_capacity(1 << 16, log)) {
+        let r = row.map_err(|e| bad(&e))?;
+        path.push(r.k, [r.eta_ref[0], r.eta_ref[1]]);
+        planned += 1;
+    }
+    Ok(McapOptions {
+        start_utc_ns: start_utc_ns(dir)?,
+        planned,
+        reference_path: path,
+    })
+}
+
+/// Tick 0's UTC, in ns: `run.json`'s `started_utc` (to the second, as the live run dated its
+/// own `run.mcap`). A folder without `run.json` (a `log.csv` alone, from another tool) says
+/// nothing of when it ran: its file starts at 0, 1970.
+fn start_utc_ns(dir: &Path) -> Result<u64, BadInput> {
+    let path = dir.join(RUN_JSON);
+    if fs_missing(&path) {
+        return Ok(0);
+    }
+    let info = RunInfo::read(dir).map_err(BadInput)?;
+    Stamp::parse_rfc3339(&info.started_utc)
+        .map(Stamp::unix_ns)
+        .ok_or_else(|| {
+            BadInput(format!(
+                "{}: started_utc `{}` is not YYYY-MM-DDTHH:MM:SSZ",
+                path.display(),
+                info.started_utc
+            ))
+        })
+}
+
+/// Whether nothing at all (not even a dangling link) is at `path`.
+fn fs_missing(path: &Path) -> bool {
+    matches!(std::fs::symlink_metadata(path), Err(e) if e.kind() == std::io::ErrorKind::NotFound)
+}
+
 fn write_rows(
     dir: &Path,
-    planned: u64,
+    options: &McapOptions,
     file: File,
     mut timing: Option<&mut Timing>,
     partial: &Path,
@@ -69,7 +114,7 @@ fn write_rows(
         what: "writing",
         cause: e.into_io(),
     };
-    let mut out = McapLog::new(BufWriter::with_capacity(1 << 16, file), planned).map_err(write)?;
+    let mut out = McapLog::new(BufWriter::with_capacity(1 << 16, file), options).map_err(write)?;
     let mut rows = 0;
     for row in read_rows(BufReader::with_capacity(1 << 16, log)) {
         let mut r = row.map_err(|e| bad(&log_path, &e))?;
@@ -132,8 +177,8 @@ mod tests {
                 .open("/dev/full")
                 .expect("/dev/full");
             let partial = dir.join("run.mcap.partial");
-            let planned = count_rows(&dir.join("log.csv")).expect("rows");
-            let e = match write_rows(&dir, planned, full, None, &partial) {
+            let options = mcap_options(&dir).expect("the folder reads");
+            let e = match write_rows(&dir, &options, full, None, &partial) {
                 Ok((_, out)) => crate::output::finish_mcap_as(&dir, "run.mcap", out)
                     .map(|()| panic!("{name}: nothing can be written to /dev/full"))
                     .unwrap_err()

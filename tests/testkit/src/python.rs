@@ -1,5 +1,6 @@
 //! A Python for the cross-language tests: an interpreter that imports `iceoryx2` 0.10.0,
-//! numpy and `zenoh` (eclipse-zenoh 1.10), with the repository's `python/` package on its path.
+//! numpy, `zenoh` (eclipse-zenoh 1.10) and `mcap` (Foxglove's reader, for `run.mcap`), with the
+//! repository's `python/` package on its path.
 //!
 //! `ASV_PYTHON` names one (CI makes a virtual environment and installs the package there).
 //! Without it the tests make their own once, `target/asv-python/` (`python3 -m venv`, then
@@ -14,16 +15,18 @@ use std::process::Command;
 use std::sync::OnceLock;
 
 /// What the tests' environment installs: the package's own dependency, the LQR example's,
-/// and the independent Zenoh client of `examples/python/zenoh_tap.py`.
+/// the independent Zenoh client of `examples/python/zenoh_tap.py`, and the independent MCAP
+/// reader of `tests/scripts/read_mcap.py`.
 pub const REQUIREMENTS: &[&str] = &[
     "iceoryx2==0.10.0",
     "numpy",
     "pytest",
     "eclipse-zenoh==1.10.2",
+    "mcap",
 ];
 
 /// The check that an interpreter is usable.
-const PROBE: &str = "import iceoryx2, numpy, pytest, tomllib, zenoh";
+const PROBE: &str = "import iceoryx2, numpy, pytest, tomllib, zenoh, mcap.reader";
 
 fn works(python: &Path) -> bool {
     Command::new(python)
@@ -52,10 +55,10 @@ fn run(cmd: &mut Command, what: &str) {
 }
 
 fn help() -> &'static str {
-    "\nThe Python tests need Python 3.11+ with the packages iceoryx2==0.10.0, numpy and pytest. \
+    "\nThe Python tests need Python 3.11+ with the packages iceoryx2==0.10.0, numpy, pytest, eclipse-zenoh and mcap. \
      Either let them make target/asv-python/ (needs python3 with venv and pip, and the PyPI \
      registry), or make an environment yourself and name its interpreter in ASV_PYTHON: \
-     python3 -m venv .venv && .venv/bin/pip install ./python numpy pytest && \
+     python3 -m venv .venv && .venv/bin/pip install ./python numpy pytest eclipse-zenoh mcap && \
      ASV_PYTHON=$PWD/.venv/bin/python cargo test --workspace"
 }
 
