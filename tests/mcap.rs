@@ -227,7 +227,7 @@ fn assert_scene(m: &BTreeMap<String, Vec<(u64, Value)>>, log: &asv_testkit::log:
     let every = track_every(n as u64) as usize;
     assert_eq!(
         tracks.len(),
-        n.div_ceil(every) + usize::from((n - 1) % every != 0)
+        n.div_ceil(every) + usize::from(!(n - 1).is_multiple_of(every))
     );
     for (i, (_, track)) in tracks.iter().enumerate() {
         let k = (i * every).min(n - 1);
