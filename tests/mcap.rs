@@ -260,6 +260,40 @@ fn a_simulated_run_opens_as_mcap_with_every_tick() {
     );
 }
 
+/// `asv export` dates the file from `run.json`'s `started_utc`; a folder without `run.json`
+/// says nothing of when it ran and starts at 0; a stamp not of the writer's form is refused.
+#[test]
+fn export_dates_the_file_from_run_json_or_from_0_without_one() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let out = support::record_in(tmp.path(), "simulate config/circular.toml --duration 1");
+    let first_state = |file: &Path| read_mcap(file)["/asv/state"][0].0;
+    let dated = tmp.path().join("dated.mcap");
+    let o = asv(&["export", utf8(&out), "--mcap", "--out", utf8(&dated)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(first_state(&dated), start_ns(&out));
+    let info = fs::read_to_string(out.join("run.json")).expect("run.json");
+    let stamp = RunInfo::read(&out).expect("run.json").started_utc;
+    fs::write(out.join("run.json"), info.replace(&stamp, "yesterday")).expect("spoiling");
+    let o = asv(&[
+        "export",
+        utf8(&out),
+        "--mcap",
+        "--out",
+        utf8(&tmp.path().join("x.mcap")),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("started_utc `yesterday`"),
+        "{}",
+        stderr(&o)
+    );
+    fs::remove_file(out.join("run.json")).expect("removing run.json");
+    let undated = tmp.path().join("undated.mcap");
+    let o = asv(&["export", utf8(&out), "--mcap", "--out", utf8(&undated)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(first_state(&undated), 0);
+}
+
 #[test]
 fn a_multiprocess_run_carries_its_timing_and_export_gives_the_same_bytes() {
     let tmp = tempfile::tempdir().expect("temp dir");
