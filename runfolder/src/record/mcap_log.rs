@@ -143,8 +143,9 @@ const GAINS: [&str; 9] = [
     "kp_x", "ki_x", "kd_x", "kp_y", "ki_y", "kd_y", "kp_psi", "ki_psi", "kd_psi",
 ];
 
-/// Foxglove's schemas as it publishes them (foxglove-sdk, `schemas/jsonschema/`), kept whole:
-/// a reader that checks messages against them, or lists their fields, sees what Foxglove does.
+/// Foxglove's schemas as it publishes them (foxglove-sdk's `schemas/jsonschema/`, copied byte
+/// for byte at its commit ca8a1ced7 of 2026-08-17), kept whole: a reader that checks messages
+/// against them, or lists their fields, sees what Foxglove does.
 pub const FOXGLOVE_SCHEMAS: [(&str, &str); 3] = [
     (
         "foxglove.PoseInFrame",
