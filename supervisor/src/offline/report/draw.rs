@@ -272,11 +272,11 @@ pub(super) fn time_panel<DB: DrawingBackend>(
 }
 
 /// A time panel's extent and label size, for what is drawn over its lines.
-struct Frame {
-    t: Range<f64>,
-    y: Range<f64>,
+pub(super) struct Frame {
+    pub t: Range<f64>,
+    pub y: Range<f64>,
     /// Label font size, px.
-    lab: u32,
+    pub lab: u32,
 }
 
 /// The data's range `data`, widened (with a little padding) to hold the `shown` limits.
@@ -327,8 +327,9 @@ where
     Ok(())
 }
 
-/// The swaps and restarts as dotted verticals over the lines, each named at the top.
-fn draw_marks<DB: DrawingBackend, X, Y>(
+/// The swaps and restarts as dotted verticals over the lines, each named at the top: every
+/// time panel's markers, the timing figure's too.
+pub(super) fn draw_marks<DB: DrawingBackend, X, Y>(
     chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
     marks: &[Mark],
     f: &Frame,

@@ -8,9 +8,9 @@ use plotters::prelude::*;
 
 use super::draw::{
     decimate, draw_lines, grid, header, overlay_width, stacked, tick_label, time_panel,
-    value_range, Entry, Limit, Line, Mark, Panel, LIMIT, REFERENCE,
+    value_range, Entry, Limit, Line, Panel, LIMIT, REFERENCE,
 };
-use super::inputs::Run;
+use super::inputs::{marks, Run};
 use super::{latency, timeline, Drawing};
 use asv_run_folder::record::Column;
 
@@ -249,24 +249,6 @@ fn legend_label(fig: Figure, r: &Run, degrees: bool) -> String {
     }
 }
 
-/// The swaps and restarts of every run, as markers: a restart in the limit colour, a swap in
-/// its run's colour, each named by the instance that took over.
-fn marks(runs: &[Run]) -> Vec<Mark> {
-    runs.iter()
-        .flat_map(|r| {
-            r.events.iter().map(|e| Mark {
-                x: e.t,
-                color: if e.restart { LIMIT } else { r.color },
-                label: match e.restart {
-                    true => format!("restart → {}", e.controller),
-                    false => format!("→ {}", e.controller),
-                },
-            })
-        })
-        .filter(|m| m.x.is_finite())
-        .collect()
-}
-
 /// `±τ_max` of `axis`, of every distinct limit among the runs.
 fn limits(runs: &[Run], axis: usize) -> Vec<Limit> {
     let unit = ["N", "N", "N·m"][axis];
@@ -384,11 +366,7 @@ fn time_range(runs: &[Run]) -> Range<f64> {
     // One tick past the last row: the time the run covers (`ticks·dt`).
     let end = runs
         .iter()
-        .map(|r| {
-            let t = r.col(Column::T);
-            let dt = if t.len() > 1 { t[1] - t[0] } else { 0.0 };
-            r.t_end() + dt
-        })
+        .map(|r| r.t_end() + r.dt())
         .fold(f64::NEG_INFINITY, f64::max);
     if end > start {
         start..end

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use plotters::style::RGBColor;
 use serde::de::DeserializeOwned;
 
-use super::draw::PALETTE;
+use super::draw::{Mark, LIMIT, PALETTE};
 use super::files::{line_error, open_optional, open_run_file};
 use super::ticks::{read_ticks, TickSeries};
 use super::ReportError;
@@ -63,11 +63,40 @@ impl Run {
         self.col(Column::T).last().copied().unwrap_or(0.0)
     }
 
+    /// The log's tick period, s (0 for a log of one row).
+    pub fn dt(&self) -> f64 {
+        let t = self.col(Column::T);
+        if t.len() > 1 {
+            t[1] - t[0]
+        } else {
+            0.0
+        }
+    }
+
     pub fn same_reference(&self, other: &Run) -> bool {
         Column::ETA_REF
             .into_iter()
             .all(|c| self.col(c) == other.col(c))
     }
+}
+
+/// The swaps and restarts of every run, as markers: a restart in the limit colour, a swap in
+/// its run's colour, each named by the instance that took over: every time panel draws
+/// these, so that a figure's swaps are where the others' are.
+pub(super) fn marks<'a>(runs: impl IntoIterator<Item = &'a Run>) -> Vec<Mark> {
+    runs.into_iter()
+        .flat_map(|r| {
+            r.events.iter().map(|e| Mark {
+                x: e.t,
+                color: if e.restart { LIMIT } else { r.color },
+                label: match e.restart {
+                    true => format!("restart → {}", e.controller),
+                    false => format!("→ {}", e.controller),
+                },
+            })
+        })
+        .filter(|m| m.x.is_finite())
+        .collect()
 }
 
 /// Reads one run folder.

@@ -653,7 +653,7 @@ fn timing_csv_adds_the_timing_figure_with_the_deadline_and_the_failsafes() {
         "skipped tick",
         "Wake-up lateness per tick (after t₀ + k·T)",
         "Loop latency per tick (state_k → cmd_k)",
-        "tick",
+        "t [s]",
         // The deadline (8000 µs) sets the top of the log axis.
         "5000",
     ] {
@@ -859,5 +859,65 @@ fn a_malformed_timing_csv_is_an_error_naming_its_line() {
              `deadline-miss`, `rejected`, `skipped`",
             path.display()
         )
+    );
+}
+
+/// The number of points of every `<polyline>` (a line) in the SVG whose stroke is `colour`.
+fn svg_polylines(path: &Path, colour: RGBColor) -> Vec<usize> {
+    let text = fs::read_to_string(path).expect("reading the SVG");
+    let doc = roxmltree::Document::parse(&text).expect("an SVG is XML");
+    let hex = format!("#{:02X}{:02X}{:02X}", colour.0, colour.1, colour.2);
+    doc.descendants()
+        .filter(|n| n.tag_name().name() == "polyline")
+        .filter(|n| {
+            n.attribute("stroke")
+                .is_some_and(|s| s.eq_ignore_ascii_case(&hex))
+        })
+        .map(|n| {
+            n.attribute("points")
+                .unwrap_or_default()
+                .split_whitespace()
+                .count()
+        })
+        .collect()
+}
+
+#[test]
+fn the_timing_figure_is_against_time_and_marks_swaps_and_restarts() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = write_run_with_events(tmp.path(), &scenario(), true);
+    write_timing_csv(&dir, 500);
+    let out = tmp.path().join("plots");
+    report(std::slice::from_ref(&dir), &out).expect("report");
+    let texts = svg_texts(&out.join("timing.svg"));
+    let count = |t: &str| texts.iter().filter(|x| *x == t).count();
+    // As on every other time panel: the swap and the restart on both panels.
+    assert_eq!(count("→ fuzzy-pid#2"), 2, "the swap: {texts:?}");
+    assert_eq!(count("restart → fuzzy-pid#3"), 2, "the restart: {texts:?}");
+    // Against t = k·dt: 500 ticks of 0.01 s end at 5 s, not at tick 500.
+    assert_eq!((count("t [s]"), count("tick")), (1, 0), "{texts:?}");
+    assert_eq!(count("400"), 0, "a tick label: {texts:?}");
+}
+
+#[test]
+fn the_timing_figure_of_a_long_run_is_a_band_under_a_line_of_a_few_hundred_points() {
+    let (tmp, dirs) = timed_runs();
+    write_timing_csv(&dirs[0], 10_000);
+    let out = tmp.path().join("plots");
+    report(&dirs[..1], &out).expect("report");
+    let svg = out.join("timing.svg");
+    // The legend's swatch is a line of two points.
+    let lines: Vec<usize> = svg_polylines(&svg, PALETTE[0])
+        .into_iter()
+        .filter(|n| *n > 2)
+        .collect();
+    // One line per panel, of at most 300 buckets' maxima: 10,000 ticks read into 1250
+    // buckets drew 2500 points, a zigzag that filled the panel.
+    assert_eq!(lines.len(), 2, "{lines:?}");
+    assert!(lines.iter().all(|n| (100..=300).contains(n)), "{lines:?}");
+    let text = fs::read_to_string(&svg).expect("reading the SVG");
+    assert!(
+        text.contains("<polygon") && text.contains("fill=\"#1F77B4\""),
+        "no band from the minima to the maxima"
     );
 }

@@ -37,7 +37,8 @@ impl Envelope {
         }
     }
 
-    /// The points to draw, in tick order.
+    /// The extremes as one line, in tick order.
+    #[cfg(test)]
     pub(super) fn points(&self) -> Vec<(f64, f64)> {
         let mut out = Vec::with_capacity(2 * self.buckets.len());
         for (_, lo, hi) in &self.buckets {
@@ -57,6 +58,21 @@ impl Envelope {
             self.add(b / 2, lo.0, lo.1);
             self.add(b / 2, hi.0, hi.1);
         }
+    }
+
+    /// At most `most` buckets, halving the resolution as often as it takes: a figure draws
+    /// fewer buckets than a run is read into, so that its line reads instead of filling.
+    pub(super) fn coarsened(&self, most: usize) -> Envelope {
+        let mut e = self.clone();
+        while e.buckets.len() > most.max(1) {
+            e.coarsen();
+        }
+        e
+    }
+
+    /// Each bucket's smallest and largest value with their ticks, buckets ascending.
+    pub(super) fn extremes(&self) -> impl Iterator<Item = (At, At)> + '_ {
+        self.buckets.iter().map(|(_, lo, hi)| (*lo, *hi))
     }
 
     pub(super) fn values(&self) -> impl Iterator<Item = f64> + '_ {
