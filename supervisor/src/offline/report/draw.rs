@@ -423,6 +423,64 @@ pub(super) fn tick_label(v: &f64) -> String {
     }
 }
 
+/// How one axis' tick labels read: one format for the whole axis (scientific only where
+/// every label is below 1e-3 or from 1e5 up) with the fewest decimals that keep its labels
+/// distinct and exact; [`tick_label`], which picks a precision per value, repeated labels
+/// on a narrow axis (0.0023, 0.0023) and mixed `2.0e-4` with `0.001` on one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct AxisLabels {
+    decimals: usize,
+    scientific: bool,
+}
+
+impl AxisLabels {
+    /// The format of an axis over `range` labelled at most at `count` points, placed as the
+    /// mesh places them.
+    pub(super) fn new(range: Range<f64>, count: usize) -> Self {
+        use plotters::coord::types::RangedCoordf64;
+        let points = RangedCoordf64::from(range).key_points(count);
+        let biggest = points.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let scientific = biggest >= 1e5 || (biggest > 0.0 && biggest < 1e-3);
+        let step = points
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .fold(f64::INFINITY, f64::min);
+        let tolerance = 1e-6 * if step.is_finite() { step } else { biggest };
+        let fits = |f: &AxisLabels| {
+            let labels: Vec<String> = points.iter().map(|v| f.label(v)).collect();
+            let exact = points
+                .iter()
+                .zip(&labels)
+                .all(|(v, l)| l.parse::<f64>().is_ok_and(|x| (x - v).abs() <= tolerance));
+            exact && labels.windows(2).all(|w| w[0] != w[1])
+        };
+        (0..=12)
+            .map(|decimals| AxisLabels {
+                decimals,
+                scientific,
+            })
+            .find(fits)
+            .unwrap_or(AxisLabels {
+                decimals: 12,
+                scientific,
+            })
+    }
+
+    /// `v` in the axis' format; zero as `0`.
+    pub(super) fn label(&self, v: &f64) -> String {
+        let d = self.decimals;
+        let s = match self.scientific {
+            true => format!("{v:.d$e}"),
+            false => format!("{v:.d$}"),
+        };
+        let mantissa = s.split('e').next().unwrap_or_default();
+        match mantissa.trim_start_matches('-').trim_matches(['0', '.']) {
+            "" => "0".into(),
+            _ => s,
+        }
+    }
+}
+
 /// A bar's value, three significant digits at most (`1372`, `85.5`, `0.11`).
 pub(super) fn bar_label(v: f64) -> String {
     match v.abs() {

@@ -6,7 +6,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::draw::{grid, header, stacked, text_style, tick_label, Entry, PALETTE};
+use super::draw::{grid, header, stacked, text_style, AxisLabels, Entry, PALETTE};
 use super::Drawing;
 use crate::offline::study::{Estimate, StudyRow, Summary};
 
@@ -14,6 +14,8 @@ use crate::offline::study::{Estimate, StudyRow, Summary};
 pub(super) const STUDY_STEM: &str = "study";
 /// Height of one path's row of panels, px.
 const ROW_H: u32 = 300;
+/// Tick labels on a value axis (plotters' default count).
+const Y_LABELS: usize = 10;
 
 /// The study's rows and summary, ready to draw.
 pub(super) struct StudyFigure<'a> {
@@ -118,6 +120,7 @@ impl<'a> StudyFigure<'a> {
             .y_label_area_size(70)
             .build_cartesian_2d(-0.5f64..n_cases as f64 - 0.5, lo..hi)?;
         let cases = &self.cases;
+        let labels = AxisLabels::new(lo..hi, Y_LABELS);
         grid(chart.configure_mesh().disable_x_mesh(), 12, 13)
             .y_desc(desc)
             .x_labels(n_cases.max(1) * 2 + 1)
@@ -128,7 +131,8 @@ impl<'a> StudyFigure<'a> {
                     false => String::new(),
                 }
             })
-            .y_label_formatter(&tick_label)
+            .y_labels(Y_LABELS)
+            .y_label_formatter(&|v| labels.label(v))
             .draw()?;
         self.draw_dots(&mut chart, &values)?;
         self.draw_estimates(&mut chart, label, metric)?;

@@ -1,6 +1,6 @@
 //! The report's figures drawn from real runs, and its refusals of bad run folders.
 
-use super::draw::{decades, decimate, tick_label, PALETTE, TIME_BUCKETS};
+use super::draw::{decades, decimate, tick_label, AxisLabels, PALETTE, TIME_BUCKETS};
 use super::figures::Figure;
 use super::latency::bench_size;
 use super::*;
@@ -920,4 +920,86 @@ fn the_timing_figure_of_a_long_run_is_a_band_under_a_line_of_a_few_hundred_point
         text.contains("<polygon") && text.contains("fill=\"#1F77B4\""),
         "no band from the minima to the maxima"
     );
+}
+
+/// A study row of path `circle`, case `calm`.
+fn study_row(controller: &str, seed: u64, rmse: [f64; 3]) -> crate::offline::study::StudyRow {
+    crate::offline::study::StudyRow {
+        label: "circle".into(),
+        scenario: "circular".into(),
+        controller: controller.into(),
+        case: "calm".into(),
+        seed: Some(seed),
+        rmse,
+        iae: rmse,
+        position_rmse: rmse[0],
+    }
+}
+
+/// The study figure of path `circle`, case `calm`, four seeds: x RMSE 0.0023..0.0025 (its
+/// labels repeated at four decimals), y RMSE 0.0002..0.0012 (mixed 2.0e-4 with 0.001).
+fn study_texts() -> Vec<String> {
+    use crate::offline::study::summarize;
+    let rows: Vec<_> = (0..4u64)
+        .flat_map(|s| {
+            let e = s as f64 * 1e-5;
+            [
+                study_row("pid", s, [0.0023 + e, 0.0002 + e, 0.5 + e]),
+                study_row("fuzzy-pid", s, [0.0024 + 2.0 * e, 0.0012 - e, 0.4]),
+            ]
+        })
+        .collect();
+    let tmp = tempfile::tempdir().expect("temp dir");
+    study_plot(&rows, &summarize(&rows), tmp.path()).expect("study_plot");
+    svg_texts(&tmp.path().join("study.svg"))
+}
+
+#[test]
+fn the_study_figures_axes_are_labelled_distinctly_in_one_format_each() {
+    let texts = study_texts();
+    // Each axis' labels are a run of numbers between texts that are not.
+    let mut axes: Vec<Vec<&str>> = vec![Vec::new()];
+    for t in texts.iter().filter(|t| !t.is_empty()) {
+        match t.parse::<f64>() {
+            Ok(_) => axes.last_mut().expect("one").push(t),
+            Err(_) if axes.last().is_some_and(|a| !a.is_empty()) => axes.push(Vec::new()),
+            Err(_) => {}
+        }
+    }
+    // (scientific, decimals)
+    let form = |t: &str| match t.split_once('e') {
+        Some((m, _)) => (true, m.split_once('.').map_or(0, |(_, d)| d.len())),
+        None => (false, t.split_once('.').map_or(0, |(_, d)| d.len())),
+    };
+    let axes: Vec<Vec<&str>> = axes.into_iter().filter(|a| !a.is_empty()).collect();
+    assert!(axes.len() >= 3, "the value axes: {texts:?}");
+    for labels in &axes {
+        let distinct: HashSet<&&str> = labels.iter().collect();
+        assert_eq!(distinct.len(), labels.len(), "repeated: {labels:?}");
+        let forms: HashSet<_> = labels
+            .iter()
+            .filter(|t| **t != "0")
+            .map(|t| form(t))
+            .collect();
+        assert!(forms.len() <= 1, "mixed formats: {labels:?}");
+    }
+}
+
+#[test]
+fn axis_labels_take_their_precision_from_the_span() {
+    let labels = |lo: f64, hi: f64| {
+        let f = AxisLabels::new(lo..hi, 10);
+        plotters::coord::types::RangedCoordf64::from(lo..hi)
+            .key_points(10)
+            .iter()
+            .map(|v| f.label(v))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(
+        labels(0.00229, 0.00251)[..3],
+        ["0.00230", "0.00235", "0.00240"]
+    );
+    assert_eq!(labels(0.0, 1.0)[..3], ["0", "0.2", "0.4"]);
+    assert_eq!(labels(0.0, 0.0005)[..3], ["0", "1e-4", "2e-4"]);
+    assert_eq!(labels(-10.0, 10.0)[..2], ["-10", "-5"]);
 }
