@@ -1,21 +1,27 @@
 //! The study figure (`asv study`'s `study.svg`/`.png`): the distribution of each run's RMSE
 //! per path and axis, every run a dot and each law's mean with its 95 % interval, side by
-//! side per disturbance case.
+//! side per disturbance case; and under each path's row the paired differences Fuzzy-PID −
+//! PID with their 95 % intervals against zero, which the study table's stars come from.
 
+use std::ops::Range;
+
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::draw::{grid, header, stacked, text_style, AxisLabels, Entry, PALETTE};
+use super::draw::{grid, header, stacked, text_style, AxisLabels, Entry, PALETTE, REFERENCE};
 use super::Drawing;
-use crate::offline::study::{Estimate, StudyRow, Summary};
+use crate::offline::study::{Estimate, Group, StudyRow, Summary};
 
 /// Stem of the figure's files.
 pub(super) const STUDY_STEM: &str = "study";
-/// Height of one path's row of panels, px.
-const ROW_H: u32 = 300;
+/// Height of one row of panels, px: a path has two, its RMSEs and their differences.
+const ROW_H: u32 = 240;
 /// Tick labels on a value axis (plotters' default count).
 const Y_LABELS: usize = 10;
+/// The laws' difference the second row shows, as the summary names it.
+const DIFFERENCE: &str = "Fuzzy-PID − PID";
 
 /// The study's rows and summary, ready to draw.
 pub(super) struct StudyFigure<'a> {
@@ -52,7 +58,7 @@ impl<'a> StudyFigure<'a> {
     }
 
     pub(super) fn size(&self) -> (u32, u32) {
-        (1500, 90 + ROW_H * self.labels.len().max(1) as u32)
+        (1500, 90 + 2 * ROW_H * self.labels.len().max(1) as u32)
     }
 
     fn color(&self, controller: &str) -> RGBColor {
@@ -71,11 +77,13 @@ impl<'a> StudyFigure<'a> {
         controller: &str,
         metric: &str,
     ) -> Option<Estimate> {
-        self.summary
-            .groups
-            .iter()
-            .find(|g| g.label == label && g.case == case && g.controller == controller)
-            .and_then(|g| g.metrics.get(metric).copied())
+        let group = |g: &&Group| g.controller == controller;
+        find(&self.summary.groups, (label, case, metric), group)
+    }
+
+    /// Path `label`'s paired difference Fuzzy-PID − PID of `metric` in `case`.
+    fn difference(&self, label: &str, case: &str, metric: &str) -> Option<Estimate> {
+        find(&self.summary.differences, (label, case, metric), |_| true)
     }
 
     /// Where controller `k`'s dots and bar sit beside its case's tick: the laws side by side,
@@ -111,19 +119,37 @@ impl<'a> StudyFigure<'a> {
     ) -> DrawResult<(), DB> {
         let values = self.values(label, axis);
         let (lo, hi) = padded_span(&values);
-        let n_cases = self.cases.len();
+        let caption = format!("{label}: {desc}");
+        let mut chart = self.chart(panel, (&caption, desc), lo..hi, bottom)?;
+        self.draw_dots(&mut chart, &values)?;
+        self.draw_estimates(&mut chart, label, metric)?;
+        if values.is_empty() {
+            note(&mut chart, "no runs", (0.0, 0.5 * (lo + hi)))?;
+        }
+        Ok(())
+    }
+
+    /// A panel's chart over `y` with its `caption` and grid: a column per case, the values
+    /// described by `desc` and labelled in one format.
+    fn chart<'p, DB: DrawingBackend>(
+        &self,
+        panel: &'p DrawingArea<DB, Shift>,
+        (caption, desc): (&str, &str),
+        y: Range<f64>,
+        bottom: bool,
+    ) -> DrawResult<Chart<'p, DB>, DB> {
+        let cases = &self.cases;
         let mut chart = ChartBuilder::on(panel)
             .margin(8)
             .margin_right(16)
-            .caption(format!("{label}: {desc}"), text_style(15))
+            .caption(caption, text_style(15))
             .x_label_area_size(if bottom { 40 } else { 30 })
             .y_label_area_size(70)
-            .build_cartesian_2d(-0.5f64..n_cases as f64 - 0.5, lo..hi)?;
-        let cases = &self.cases;
-        let labels = AxisLabels::new(lo..hi, Y_LABELS);
+            .build_cartesian_2d(-0.5f64..cases.len() as f64 - 0.5, y.clone())?;
+        let labels = AxisLabels::new(y, Y_LABELS);
         grid(chart.configure_mesh().disable_x_mesh(), 12, 13)
             .y_desc(desc)
-            .x_labels(n_cases.max(1) * 2 + 1)
+            .x_labels(cases.len().max(1) * 2 + 1)
             .x_label_formatter(&|v| {
                 let k = v.round();
                 match (v - k).abs() < 1e-6 && k >= 0.0 {
@@ -134,14 +160,46 @@ impl<'a> StudyFigure<'a> {
             .y_labels(Y_LABELS)
             .y_label_formatter(&|v| labels.label(v))
             .draw()?;
-        self.draw_dots(&mut chart, &values)?;
-        self.draw_estimates(&mut chart, label, metric)?;
-        if values.is_empty() {
-            chart.draw_series(std::iter::once(Text::new(
-                "no runs",
-                (0.0, 0.5 * (lo + hi)),
-                text_style(14).pos(Pos::new(HPos::Center, VPos::Center)),
-            )))?;
+        Ok(chart)
+    }
+
+    /// One panel under path `label`'s RMSE: per case the paired difference Fuzzy-PID − PID
+    /// of the metric, its mean and 95 % interval, against a dashed zero line; an interval
+    /// clear of zero is a starred difference in the study table.
+    fn draw_differences<DB: DrawingBackend>(
+        &self,
+        panel: &DrawingArea<DB, Shift>,
+        label: &str,
+        (metric, desc, _): (&str, &str, usize),
+        bottom: bool,
+    ) -> DrawResult<(), DB> {
+        let found: Vec<(usize, Estimate)> = (self.cases.iter().enumerate())
+            .filter_map(|(c, case)| Some((c, self.difference(label, case, metric)?)))
+            .collect();
+        let ends = found.iter().flat_map(|(c, e)| {
+            let hw = if e.half_width.is_finite() {
+                e.half_width
+            } else {
+                0.0
+            };
+            [(*c, 0, e.mean - hw), (*c, 0, e.mean + hw), (*c, 0, 0.0)]
+        });
+        let (lo, hi) = padded_span(&ends.collect::<Vec<_>>());
+        let n_cases = self.cases.len();
+        let caption = format!("{label}: {desc}, {DIFFERENCE}");
+        let mut chart = self.chart(panel, (&caption, &format!("Δ {desc}")), lo..hi, bottom)?;
+        chart.draw_series(DashedLineSeries::new(
+            [(-0.5, 0.0), (n_cases as f64 - 0.5, 0.0)],
+            6,
+            4,
+            ShapeStyle::from(REFERENCE).stroke_width(1),
+        ))?;
+        for (c, e) in &found {
+            draw_interval(&mut chart, *c as f64, e, REFERENCE)?;
+        }
+        if found.is_empty() {
+            let at = (0.5 * (n_cases as f64 - 1.0), 0.5 * (lo + hi));
+            note(&mut chart, "no paired runs", at)?;
         }
         Ok(())
     }
@@ -189,29 +247,73 @@ impl<'a> StudyFigure<'a> {
                     continue;
                 };
                 let x = c as f64 + self.offset(k) + 0.09;
-                let color = self.color(ctl);
-                let style = ShapeStyle::from(color).stroke_width(2);
-                if e.half_width.is_finite() {
-                    let (a, b) = (e.mean - e.half_width, e.mean + e.half_width);
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(x, a), (x, b)],
-                        style,
-                    )))?;
-                    for y in [a, b] {
-                        chart.draw_series(std::iter::once(PathElement::new(
-                            vec![(x - 0.03, y), (x + 0.03, y)],
-                            style,
-                        )))?;
-                    }
-                }
-                chart.draw_series(std::iter::once(PathElement::new(
-                    vec![(x - 0.05, e.mean), (x + 0.05, e.mean)],
-                    ShapeStyle::from(color).stroke_width(3),
-                )))?;
+                draw_interval(chart, x, &e, self.color(ctl))?;
             }
         }
         Ok(())
     }
+}
+
+/// A study panel's chart: cases across, values up.
+type Chart<'p, DB> = ChartContext<'p, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// `text` centred at `at`: what a panel with nothing to draw says.
+fn note<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    text: &str,
+    at: (f64, f64),
+) -> DrawResult<(), DB> {
+    chart.draw_series(std::iter::once(Text::new(
+        text.to_string(),
+        at,
+        text_style(14).pos(Pos::new(HPos::Center, VPos::Center)),
+    )))?;
+    Ok(())
+}
+
+/// The estimate of `metric` among `groups` of path `label` in `case` that `pick` takes.
+fn find(
+    groups: &[Group],
+    (label, case, metric): (&str, &str, &str),
+    pick: impl Fn(&&Group) -> bool,
+) -> Option<Estimate> {
+    groups
+        .iter()
+        .filter(|g| g.label == label && g.case == case)
+        .find(pick)
+        .and_then(|g| g.metrics.get(metric).copied())
+}
+
+/// An estimate at `x`: its mean as a bar, with its 95 % interval when it has one.
+fn draw_interval<DB: DrawingBackend, X, Y>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
+    x: f64,
+    e: &Estimate,
+    color: RGBColor,
+) -> DrawResult<(), DB>
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let style = ShapeStyle::from(color).stroke_width(2);
+    if e.half_width.is_finite() {
+        let (a, b) = (e.mean - e.half_width, e.mean + e.half_width);
+        chart.draw_series(std::iter::once(PathElement::new(
+            vec![(x, a), (x, b)],
+            style,
+        )))?;
+        for y in [a, b] {
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![(x - 0.03, y), (x + 0.03, y)],
+                style,
+            )))?;
+        }
+    }
+    chart.draw_series(std::iter::once(PathElement::new(
+        vec![(x - 0.05, e.mean), (x + 0.05, e.mean)],
+        ShapeStyle::from(color).stroke_width(3),
+    )))?;
+    Ok(())
 }
 
 impl Drawing for StudyFigure<'_> {
@@ -221,7 +323,7 @@ impl Drawing for StudyFigure<'_> {
         _bitmap: bool,
     ) -> DrawResult<(), DB> {
         root.fill(&WHITE)?;
-        let entries: Vec<Entry> = self
+        let mut entries: Vec<Entry> = self
             .controllers
             .iter()
             .map(|c| Entry {
@@ -230,9 +332,23 @@ impl Drawing for StudyFigure<'_> {
                 dashed: false,
             })
             .collect();
-        let body = header(root, "RMSE of every run, per path, axis and case", &entries)?;
-        stacked(&body, (self.labels.len().max(1), 3), |p, panel, bottom| {
-            self.draw_panel(panel, &self.labels[p / 3], AXES[p % 3], bottom)
+        entries.push(Entry {
+            label: format!("{DIFFERENCE}, paired by seed (bar: mean ± 95 %)"),
+            color: REFERENCE,
+            dashed: false,
+        });
+        let title = "RMSE of every run, per path, axis and case, and the laws' difference";
+        let body = header(root, title, &entries)?;
+        let rows = 2 * self.labels.len().max(1);
+        stacked(&body, (rows, 3), |p, panel, bottom| {
+            let (row, axis) = (p / 3, AXES[p % 3]);
+            let Some(label) = self.labels.get(row / 2) else {
+                return Ok(());
+            };
+            match row % 2 {
+                0 => self.draw_panel(panel, label, axis, bottom),
+                _ => self.draw_differences(panel, label, axis, bottom),
+            }
         })
     }
 }

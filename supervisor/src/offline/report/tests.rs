@@ -955,6 +955,16 @@ fn study_texts() -> Vec<String> {
 }
 
 #[test]
+fn the_study_figure_draws_the_paired_differences() {
+    let texts = study_texts();
+    for axis in ["x RMSE [m]", "y RMSE [m]", "ψ RMSE [rad]"] {
+        let caption = format!("circle: {axis}, Fuzzy-PID − PID");
+        assert!(texts.contains(&caption), "no `{caption}`: {texts:?}");
+    }
+    assert!(texts.iter().any(|t| t == "Δ x RMSE [m]"), "{texts:?}");
+}
+
+#[test]
 fn the_study_figures_axes_are_labelled_distinctly_in_one_format_each() {
     let texts = study_texts();
     // Each axis' labels are a run of numbers between texts that are not.
