@@ -182,7 +182,8 @@ pub fn bench_plot(
 }
 
 /// Draws the study figure (every run's RMSE per path, axis and case, each law's mean with its
-/// 95 % interval) into `out/study.svg` and `out/study.png`. Returns the files written.
+/// 95 % interval, and the paired differences Fuzzy-PID − PID with theirs) into
+/// `out/study.svg` and `out/study.png`. Returns the files written.
 pub fn study_plot(
     rows: &[crate::offline::study::StudyRow],
     summary: &crate::offline::study::Summary,
