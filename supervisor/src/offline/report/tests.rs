@@ -1,6 +1,6 @@
 //! The report's figures drawn from real runs, and its refusals of bad run folders.
 
-use super::draw::{decades, decimate, tick_label, PALETTE, TIME_BUCKETS};
+use super::draw::{decades, decimate, tick_label, AxisLabels, PALETTE, TIME_BUCKETS};
 use super::figures::Figure;
 use super::latency::bench_size;
 use super::*;
@@ -653,7 +653,7 @@ fn timing_csv_adds_the_timing_figure_with_the_deadline_and_the_failsafes() {
         "skipped tick",
         "Wake-up lateness per tick (after t₀ + k·T)",
         "Loop latency per tick (state_k → cmd_k)",
-        "tick",
+        "t [s]",
         // The deadline (8000 µs) sets the top of the log axis.
         "5000",
     ] {
@@ -860,4 +860,156 @@ fn a_malformed_timing_csv_is_an_error_naming_its_line() {
             path.display()
         )
     );
+}
+
+/// The number of points of every `<polyline>` (a line) in the SVG whose stroke is `colour`.
+fn svg_polylines(path: &Path, colour: RGBColor) -> Vec<usize> {
+    let text = fs::read_to_string(path).expect("reading the SVG");
+    let doc = roxmltree::Document::parse(&text).expect("an SVG is XML");
+    let hex = format!("#{:02X}{:02X}{:02X}", colour.0, colour.1, colour.2);
+    doc.descendants()
+        .filter(|n| n.tag_name().name() == "polyline")
+        .filter(|n| {
+            n.attribute("stroke")
+                .is_some_and(|s| s.eq_ignore_ascii_case(&hex))
+        })
+        .map(|n| {
+            n.attribute("points")
+                .unwrap_or_default()
+                .split_whitespace()
+                .count()
+        })
+        .collect()
+}
+
+#[test]
+fn the_timing_figure_is_against_time_and_marks_swaps_and_restarts() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = write_run_with_events(tmp.path(), &scenario(), true);
+    write_timing_csv(&dir, 500);
+    let out = tmp.path().join("plots");
+    report(std::slice::from_ref(&dir), &out).expect("report");
+    let texts = svg_texts(&out.join("timing.svg"));
+    let count = |t: &str| texts.iter().filter(|x| *x == t).count();
+    // As on every other time panel: the swap and the restart on both panels.
+    assert_eq!(count("→ fuzzy-pid#2"), 2, "the swap: {texts:?}");
+    assert_eq!(count("restart → fuzzy-pid#3"), 2, "the restart: {texts:?}");
+    // Against t = k·dt: 500 ticks of 0.01 s end at 5 s, not at tick 500.
+    assert_eq!((count("t [s]"), count("tick")), (1, 0), "{texts:?}");
+    assert_eq!(count("400"), 0, "a tick label: {texts:?}");
+}
+
+#[test]
+fn the_timing_figure_of_a_long_run_is_a_band_under_a_line_of_a_few_hundred_points() {
+    let (tmp, dirs) = timed_runs();
+    write_timing_csv(&dirs[0], 10_000);
+    let out = tmp.path().join("plots");
+    report(&dirs[..1], &out).expect("report");
+    let svg = out.join("timing.svg");
+    // The legend's swatch is a line of two points.
+    let lines: Vec<usize> = svg_polylines(&svg, PALETTE[0])
+        .into_iter()
+        .filter(|n| *n > 2)
+        .collect();
+    // One line per panel, of at most 300 buckets' maxima: 10,000 ticks read into 1250
+    // buckets drew 2500 points, a zigzag that filled the panel.
+    assert_eq!(lines.len(), 2, "{lines:?}");
+    assert!(lines.iter().all(|n| (100..=300).contains(n)), "{lines:?}");
+    let text = fs::read_to_string(&svg).expect("reading the SVG");
+    assert!(
+        text.contains("<polygon") && text.contains("fill=\"#1F77B4\""),
+        "no band from the minima to the maxima"
+    );
+}
+
+/// A study row of path `circle`, case `calm`.
+fn study_row(controller: &str, seed: u64, rmse: [f64; 3]) -> crate::offline::study::StudyRow {
+    crate::offline::study::StudyRow {
+        label: "circle".into(),
+        scenario: "circular".into(),
+        controller: controller.into(),
+        case: "calm".into(),
+        seed: Some(seed),
+        rmse,
+        iae: rmse,
+        position_rmse: rmse[0],
+    }
+}
+
+/// The study figure of path `circle`, case `calm`, four seeds: x RMSE 0.0023..0.0025 (its
+/// labels repeated at four decimals), y RMSE 0.0002..0.0012 (mixed 2.0e-4 with 0.001).
+fn study_texts() -> Vec<String> {
+    use crate::offline::study::summarize;
+    let rows: Vec<_> = (0..4u64)
+        .flat_map(|s| {
+            let e = s as f64 * 1e-5;
+            [
+                study_row("pid", s, [0.0023 + e, 0.0002 + e, 0.5 + e]),
+                study_row("fuzzy-pid", s, [0.0024 + 2.0 * e, 0.0012 - e, 0.4]),
+            ]
+        })
+        .collect();
+    let tmp = tempfile::tempdir().expect("temp dir");
+    study_plot(&rows, &summarize(&rows), tmp.path()).expect("study_plot");
+    svg_texts(&tmp.path().join("study.svg"))
+}
+
+#[test]
+fn the_study_figure_draws_the_paired_differences() {
+    let texts = study_texts();
+    for axis in ["x RMSE [m]", "y RMSE [m]", "ψ RMSE [rad]"] {
+        let caption = format!("circle: {axis}, Fuzzy-PID − PID");
+        assert!(texts.contains(&caption), "no `{caption}`: {texts:?}");
+    }
+    assert!(texts.iter().any(|t| t == "Δ x RMSE [m]"), "{texts:?}");
+}
+
+#[test]
+fn the_study_figures_axes_are_labelled_distinctly_in_one_format_each() {
+    let texts = study_texts();
+    // Each axis' labels are a run of numbers between texts that are not.
+    let mut axes: Vec<Vec<&str>> = vec![Vec::new()];
+    for t in texts.iter().filter(|t| !t.is_empty()) {
+        match t.parse::<f64>() {
+            Ok(_) => axes.last_mut().expect("one").push(t),
+            Err(_) if axes.last().is_some_and(|a| !a.is_empty()) => axes.push(Vec::new()),
+            Err(_) => {}
+        }
+    }
+    // (scientific, decimals)
+    let form = |t: &str| match t.split_once('e') {
+        Some((m, _)) => (true, m.split_once('.').map_or(0, |(_, d)| d.len())),
+        None => (false, t.split_once('.').map_or(0, |(_, d)| d.len())),
+    };
+    let axes: Vec<Vec<&str>> = axes.into_iter().filter(|a| !a.is_empty()).collect();
+    assert!(axes.len() >= 3, "the value axes: {texts:?}");
+    for labels in &axes {
+        let distinct: HashSet<&&str> = labels.iter().collect();
+        assert_eq!(distinct.len(), labels.len(), "repeated: {labels:?}");
+        let forms: HashSet<_> = labels
+            .iter()
+            .filter(|t| **t != "0")
+            .map(|t| form(t))
+            .collect();
+        assert!(forms.len() <= 1, "mixed formats: {labels:?}");
+    }
+}
+
+#[test]
+fn axis_labels_take_their_precision_from_the_span() {
+    let labels = |lo: f64, hi: f64| {
+        let f = AxisLabels::new(lo..hi, 10);
+        plotters::coord::types::RangedCoordf64::from(lo..hi)
+            .key_points(10)
+            .iter()
+            .map(|v| f.label(v))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(
+        labels(0.00229, 0.00251)[..3],
+        ["0.00230", "0.00235", "0.00240"]
+    );
+    assert_eq!(labels(0.0, 1.0)[..3], ["0", "0.2", "0.4"]);
+    assert_eq!(labels(0.0, 0.0005)[..3], ["0", "1e-4", "2e-4"]);
+    assert_eq!(labels(-10.0, 10.0)[..2], ["-10", "-5"]);
 }
