@@ -262,30 +262,7 @@ pub fn replay_into(
     let mut last_tau = [0.0; 3];
     for (expected_k, row) in (0u64..).zip(rows) {
         let r = row?;
-        if r.k != expected_k {
-            return Err(ReplayError::Mismatch(format!(
-                "log.csv: tick {} where tick {expected_k} was due: a replay needs every tick",
-                r.k
-            )));
-        }
-        let t = scenario.time_of(r.k);
-        let at = reference.at(t);
-        if t.to_bits() != r.t.to_bits() || at.eta.map(f64::to_bits) != r.eta_ref.map(f64::to_bits) {
-            return Err(ReplayError::Mismatch(format!(
-                "log.csv: tick {}: the scenario gives t = {t:?}, η_ref = {:?} where the log has \
-                 t = {:?}, η_ref = {:?}: the scenario is not the run's (name it with --scenario)",
-                r.k, at.eta, r.t, r.eta_ref
-            )));
-        }
-        let input = ControlInput {
-            k: r.k,
-            dt: scenario.dt,
-            eta: r.eta,
-            nu: r.nu,
-            eta_ref: at.eta,
-            eta_ref_dot: at.eta_dot,
-            eta_ref_ddot: at.eta_ddot,
-        };
+        let input = recorded_input(scenario, &reference, &r, expected_k)?;
         if skipped.binary_search(&r.k).is_ok() {
             let held_by = single.as_ref().map_or(r.controller, |(l, _)| *l);
             sink(&ReplayRow {
@@ -314,6 +291,40 @@ pub fn replay_into(
         })?;
     }
     Ok(())
+}
+
+/// Tick `r`'s controller input, after checking that it is the tick due (`expected_k`) of
+/// this scenario (its time and reference, to the bit).
+fn recorded_input(
+    scenario: &Scenario,
+    reference: &asv_reference::Reference,
+    r: &TickRecord,
+    expected_k: u64,
+) -> Result<ControlInput, ReplayError> {
+    if r.k != expected_k {
+        return Err(ReplayError::Mismatch(format!(
+            "log.csv: tick {} where tick {expected_k} was due: a replay needs every tick",
+            r.k
+        )));
+    }
+    let t = scenario.time_of(r.k);
+    let at = reference.at(t);
+    if t.to_bits() != r.t.to_bits() || at.eta.map(f64::to_bits) != r.eta_ref.map(f64::to_bits) {
+        return Err(ReplayError::Mismatch(format!(
+            "log.csv: tick {}: the scenario gives t = {t:?}, η_ref = {:?} where the log has \
+             t = {:?}, η_ref = {:?}: the scenario is not the run's (name it with --scenario)",
+            r.k, at.eta, r.t, r.eta_ref
+        )));
+    }
+    Ok(ControlInput {
+        k: r.k,
+        dt: scenario.dt,
+        eta: r.eta,
+        nu: r.nu,
+        eta_ref: at.eta,
+        eta_ref_dot: at.eta_dot,
+        eta_ref_ddot: at.eta_ddot,
+    })
 }
 
 #[cfg(test)]
