@@ -125,6 +125,42 @@ fn a_refused_swap_is_never_restarted_and_frees_the_swap_slot_at_once() {
     assert!(run_files(&prefix).is_empty(), "{:?}", run_files(&prefix));
 }
 
+/// A swap candidate that dies at start (a Python script missing a module, say) is refused,
+/// and the refusal tells the caller of `asv swap` the candidate's own last line: it used to
+/// say only "ended with exit code 1", the traceback reaching the supervisor's terminal only.
+#[test]
+fn a_refused_swap_tells_its_caller_what_the_candidate_said_last() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let bad = script(
+        dir.path(),
+        "no-numpy.sh",
+        "echo 'Traceback (most recent call last):' >&2\n\
+         echo \"ModuleNotFoundError: No module named 'numpy'\" >&2\nexit 1",
+    );
+    let out = dir.path().join("run");
+    let run = Running::start(&run_args(&out, &["--duration", "20"]));
+    let o = asv(&[
+        "swap",
+        "--run",
+        &run.prefix,
+        "--bin",
+        bad.to_str().expect("utf-8"),
+    ]);
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "refused: {said}");
+    assert!(
+        said.contains("ended with exit code 1: ModuleNotFoundError: No module named 'numpy'"),
+        "{said}"
+    );
+    kill(run.sup, libc::SIGINT);
+    let o = run.finish();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("[controller#2] ModuleNotFoundError"),
+        "prefixed: {err}"
+    );
+}
+
 /// `--controller-bin` that forks (`sleep 300 &`) and then becomes the real controller: its
 /// child is gone when the run ends, in lockstep and after a SIGKILL of the supervisor.
 #[test]

@@ -39,7 +39,19 @@ struct Console {
     early: Vec<(&'static str, String)>,
     early_bytes: usize,
     early_dropped: u64,
+    /// Each forwarded source's last non-empty line, and whether its pipe is still open.
+    tails: Vec<Tail>,
 }
+
+/// What a source said last: a refused swap tells its caller (`asv swap`) why.
+struct Tail {
+    prefix: String,
+    last: String,
+    open: bool,
+}
+
+/// Sources whose last line is kept (the newest; a run has a few controllers at once).
+const MAX_TAILS: usize = 64;
 
 static CONSOLE: Mutex<Option<Console>> = Mutex::new(None);
 /// Forwarding threads still reading a child's stderr.
@@ -58,6 +70,11 @@ fn with<R>(f: impl FnOnce(&mut Console) -> R) -> R {
 pub fn line(log: &'static str, prefix: &str, line: &str) {
     let shown = format!("{prefix}{line}\n");
     with(|c| {
+        if let Some(t) = c.tails.iter_mut().find(|t| t.prefix == prefix) {
+            if !line.trim().is_empty() {
+                t.last = line.to_string();
+            }
+        }
         match &c.bar {
             Some(bar) => bar.suspend(|| write_stderr(&shown)),
             None => write_stderr(&shown),
@@ -189,6 +206,19 @@ impl Console {
 /// that a child that writes much is never blocked on a full pipe by the supervision loop.
 pub fn forward(input: impl Read + Send + 'static, log: &'static str, prefix: String) {
     FORWARDING.fetch_add(1, Ordering::AcqRel);
+    with(|c| {
+        c.tails.retain(|t| t.prefix != prefix);
+        if c.tails.len() >= MAX_TAILS {
+            let oldest_closed = c.tails.iter().position(|t| !t.open).unwrap_or(0);
+            c.tails.remove(oldest_closed);
+        }
+        c.tails.push(Tail {
+            prefix: prefix.clone(),
+            last: String::new(),
+            open: true,
+        });
+    });
+    let ended = prefix.clone();
     let spawned = std::thread::Builder::new()
         .name(format!("stderr {log}"))
         .spawn(move || {
@@ -210,11 +240,35 @@ pub fn forward(input: impl Read + Send + 'static, log: &'static str, prefix: Str
                     }
                 }
             }
+            with(|c| {
+                if let Some(t) = c.tails.iter_mut().find(|t| t.prefix == ended) {
+                    t.open = false;
+                }
+            });
             FORWARDING.fetch_sub(1, Ordering::AcqRel);
         });
     if let Err(e) = spawned {
         FORWARDING.fetch_sub(1, Ordering::AcqRel);
         tracing::warn!("cannot read {log}'s stderr: {e}");
+    }
+}
+
+/// The last non-empty line the source with `prefix` wrote (its prefix left out), once its
+/// pipe is at its end or `wait` has passed: a child that just exited has its last lines in
+/// flight still.
+pub fn last_line(prefix: &str, wait: Duration) -> Option<String> {
+    let deadline = Instant::now() + wait;
+    loop {
+        let (last, open) = with(|c| {
+            c.tails
+                .iter()
+                .find(|t| t.prefix == prefix)
+                .map_or((None, false), |t| (Some(t.last.clone()), t.open))
+        });
+        if !open || Instant::now() >= deadline {
+            return last.filter(|l| !l.is_empty());
+        }
+        std::thread::sleep(Duration::from_millis(5));
     }
 }
 

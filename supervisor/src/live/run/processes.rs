@@ -22,6 +22,9 @@ const READY_TIMEOUT: Duration = Duration::from_secs(20);
 /// How long one wait for a ready sample lasts before the children are checked again, so a
 /// process that dies during start-up is reported at once.
 const READY_POLL: Duration = Duration::from_millis(20);
+/// How long a refused swap waits for the candidate's last stderr lines, which may still be in
+/// its pipe when its exit is seen.
+const LAST_WORDS_WAIT: Duration = Duration::from_millis(300);
 
 /// The arguments every loop process of the run gets.
 pub(super) fn common_args(opts: &super::options::RunOptions, prefix: &str) -> Vec<String> {
@@ -378,7 +381,13 @@ impl Supervisor<'_> {
             let p = self.pending.take();
             if let Some(id) = p.and_then(|p| p.request) {
                 self.refused.push(epoch);
-                let why = format!("the new controller ended with {exit}");
+                // Its own last word (a Python traceback's last line, say), which the caller
+                // of asv swap would otherwise never see.
+                let prefix = Role::Controller.prefix(epoch);
+                let why = match crate::live::console::last_line(&prefix, LAST_WORDS_WAIT) {
+                    Some(said) => format!("the new controller ended with {exit}: {said}"),
+                    None => format!("the new controller ended with {exit}"),
+                };
                 self.reply(id, 1, epoch, 0, &why)?;
                 return Ok(None);
             }

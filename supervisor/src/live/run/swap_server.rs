@@ -119,7 +119,11 @@ impl Supervisor<'_> {
             ..SwapReply::default()
         };
         let bytes = message.as_bytes();
-        let n = bytes.len().min(r.message.len());
+        // Cut at a character, so that a long message still reads as UTF-8.
+        let n = (0..=bytes.len().min(r.message.len()))
+            .rev()
+            .find(|&n| message.is_char_boundary(n))
+            .unwrap_or(0);
         r.message[..n].copy_from_slice(&bytes[..n]);
         r.message_len = n as u32;
         self.tx_swap.send(r)?;
