@@ -52,13 +52,28 @@ fn manual_pages_exist_for_asv_and_each_subcommand() {
         page.contains("RUST_LOG") && page.contains("NO_COLOR"),
         "{page}"
     );
+    // The environment and the exit codes have the sections man pages have, not EXTRA.
+    assert!(page.contains(".SH ENVIRONMENT") && page.contains(".SH \"EXIT STATUS\""));
+    assert!(!page.contains(".SH EXTRA"), "{page}");
     let run = stdout(&["man", "run"]);
     assert!(run.contains(".TH asv-run 1"), "{run}");
+    // Its NAME is the page's (it read `run`), its synopsis keeps the options' values.
+    assert!(run.contains(".SH NAME\nasv\\-run \\- "), "{run}");
+    assert!(
+        run.contains("[\\fB\\-\\-duration\\fR <\\fIDURATION\\fR>]"),
+        "{run}"
+    );
     assert!(run.contains("\\-\\-lockstep"), "{run}");
     let o = asv(&["man", "nope"]);
     assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.starts_with("error: invalid value 'nope'"), "{err}");
+    assert!(err.contains("possible values: simulate, run,"), "{err}");
+    // The pages are what `asv man <TAB>` offers.
+    let bash = stdout(&["completions", "bash"]);
     assert!(
-        String::from_utf8_lossy(&o.stderr).starts_with("error: man: `nope` is not a subcommand")
+        bash.contains("opts=\"-h --help simulate run report compare swap"),
+        "{bash}"
     );
 }
 

@@ -51,20 +51,37 @@ use asv_run_folder::run_json::{RunInfo, Stamp};
 use clap::builder::{PossibleValue, TypedValueParser};
 use clap::{Parser, Subcommand};
 
-/// What `asv --help` ends with: the environment it reads and its exit codes.
-const AFTER_HELP: &str = "\
+/// The environment `asv` reads (`--help`'s and the manual page's).
+macro_rules! environment {
+    () => {
+        "\
 Environment:
   RUST_LOG   log filter for asv and the processes it starts (default: warn), e.g.
              RUST_LOG=asv=info or RUST_LOG=asv_node=debug
   NO_COLOR   when set and not empty, no colours; there are none either when stderr is
-             not a terminal
+             not a terminal"
+    };
+}
 
+/// Its exit codes (likewise).
+macro_rules! exit_status {
+    () => {
+        "\
 Exit status:
   0    success
   1    the run failed (a process died beyond its restarts, a file could not be written, ...)
   2    bad input: a scenario, an argument or a folder to fix (error: file: key: reason)
   129  hung up (SIGHUP: the terminal closed): stopped as by Ctrl-C, the partial log kept
-  130  interrupted by SIGINT or SIGTERM (Ctrl-C): the partial log kept";
+  130  interrupted by SIGINT or SIGTERM (Ctrl-C): the partial log kept"
+    };
+}
+
+/// The environment, for the manual page's ENVIRONMENT.
+const ENVIRONMENT: &str = environment!();
+/// The exit codes, for its EXIT STATUS.
+const EXIT_STATUS: &str = exit_status!();
+/// What `asv --help` ends with: the environment it reads and its exit codes.
+const AFTER_HELP: &str = concat!(environment!(), "\n\n", exit_status!());
 
 /// Real-time ASV trajectory tracking: the paper's vessel, PID and Fuzzy-PID controllers.
 #[derive(Debug, Parser)]
