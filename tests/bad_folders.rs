@@ -83,26 +83,15 @@ fn a_fifo_or_a_link_in_a_run_folder_is_refused_without_blocking() {
         let o = run(&args);
         assert_bad_input(&o, &["log.csv: ", "a symbolic link, not followed"]);
     }
-    // The optional timing.csv (absent from a simulated run) is opened the same way.
+    // The optional timing.csv (absent from a simulated run) is opened the same way, by every
+    // reader (the replay too, for the ticks the plant skipped).
     fs::remove_file(&log).expect("removing the link");
     fs::rename(&kept, &log).expect("log.csv back");
     mkfifo(&dir.join("timing.csv"));
-    for args in &readers(&dir, tmp.path(), 3)[1..] {
+    for args in &readers(&dir, tmp.path(), 3) {
         let o = run(args);
         assert_bad_input(&o, &["timing.csv: ", "not a regular file (a named pipe)"]);
     }
-    let o = run(&[
-        "replay".into(),
-        utf8(&dir).into(),
-        "-q".into(),
-        "--out".into(),
-        utf8(&tmp.path().join("replay-4")).into(),
-    ]);
-    assert!(
-        o.status.success(),
-        "replay reads no timing.csv: {}",
-        stderr(&o)
-    );
 }
 
 /// `dir`'s log.csv rewritten by `edit` (its text to the new text).
