@@ -344,10 +344,10 @@ fn asv_stop_ends_a_run_as_ctrl_c_does_and_returns_0() {
         String::from_utf8_lossy(&stop.stderr)
     );
     assert!(said.starts_with(&format!("{prefix}: stopped")), "{said}");
-    assert!(
-        !alive(run.sup),
-        "the supervisor is gone when asv stop returns"
-    );
+    // The supervisor has exited (a zombie until this test reaps it) when asv stop returns.
+    let stat = std::fs::read_to_string(format!("/proc/{}/stat", run.sup)).unwrap_or_default();
+    let state = stat.rsplit_once(") ").map(|(_, rest)| &rest[..1]);
+    assert!(matches!(state, None | Some("Z")), "{stat}");
     let o = run.finish();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(130), "{err}");
