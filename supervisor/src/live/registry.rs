@@ -22,6 +22,9 @@ pub const RUN_TAG: &str = "asv";
 /// ~100 bytes, anything bigger is not ours.
 const MAX_ENTRY_BYTES: u64 = 16 << 10;
 
+/// The suffix of a bridge's counters in the registry folder (not a session entry).
+pub const BRIDGE_STATS: &str = ".bridge.json";
+
 /// Controllers an entry lists at most: the active one and the newest others.
 pub const MAX_LISTED_CONTROLLERS: usize = 16;
 
@@ -296,7 +299,10 @@ pub fn list_in(dir: &Path) -> Result<Vec<SessionInfo>, RegistryError> {
         let path = e.path();
         let name = e.file_name();
         let name = name.to_string_lossy();
-        if name.starts_with('.') || !name.ends_with(".json") {
+        // A bridge's counters (`<run>.bridge.json`, live::run::remote::stats_path) live here
+        // too until their run reads them: not an entry, and not this lister's to remove (it
+        // removed them under another run's `asv status`, and timing.json lost `remote`).
+        if name.starts_with('.') || !name.ends_with(".json") || name.ends_with(BRIDGE_STATS) {
             continue;
         }
         match read_entry(&path) {
@@ -451,6 +457,21 @@ mod tests {
             vec!["asv_00000000000000bb_.json".to_string()],
             "no temp file left"
         );
+    }
+
+    /// A bridge's counters wait in the registry folder for their run: listing the sessions
+    /// (any `asv status`) leaves them alone; a garbage entry beside them is removed.
+    #[test]
+    fn a_bridges_counters_are_no_entry_and_are_left_alone() {
+        let d = scratch();
+        let stats = d
+            .path()
+            .join(format!("asv_00000000000000dd_{BRIDGE_STATS}"));
+        std::fs::write(&stats, "{\"forwarded\":{}}").expect("counters");
+        std::fs::write(d.path().join("garbage.json"), "{").expect("garbage");
+        assert!(list_in(d.path()).expect("list").is_empty());
+        assert!(stats.is_file(), "the counters are there still");
+        assert!(!d.path().join("garbage.json").exists(), "garbage removed");
     }
 
     #[test]

@@ -98,7 +98,7 @@ pub fn find_bridge(bin_dir: &Path) -> Result<Program, String> {
 pub(super) fn stats_path(prefix: &str) -> Option<PathBuf> {
     crate::live::registry::dir()
         .ok()
-        .map(|d| d.join(format!("{prefix}.bridge.json")))
+        .map(|d| d.join(format!("{prefix}{}", crate::live::registry::BRIDGE_STATS)))
 }
 
 /// The bridge's counters, once it has exited (`None` without a bridge or a readable file);
